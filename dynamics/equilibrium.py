@@ -1,0 +1,52 @@
+"""Hover equilibrium: solve B(q) u = G(q) (3.36) for a given yaw."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .model import TiltrotorModel
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """An equilibrium point x_R = [q_R, 0], u_R of (3.37); ``residual`` is max |B u - G|."""
+
+    q: np.ndarray
+    u: np.ndarray
+    residual: float
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.concatenate([self.q, np.zeros(10)])
+
+
+def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
+                      position: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Equilibrium:
+    """Hover equilibrium of (3.36) at yaw ``psi`` (rad) and the given position.
+
+    x, y, z and psi are free (section 3.3.1); the ten unknowns
+    [phi, theta, alpha_R, alpha_L, gamma_1, gamma_2, f_R, f_L, tau_aR, tau_aL]
+    solve the ten equations B(q) u - G(q) = 0 with f_R, f_L > 0. Solved by
+    Levenberg-Marquardt from the level-hover guess, to machine precision.
+    """
+    psi = float(psi)
+
+    def unpack(z):
+        q = np.array([*position, z[0], z[1], psi, z[2], z[3], z[4], z[5]], dtype=float)
+        return q, z[6:10]
+
+    def residual(z):
+        q, u = unpack(z)
+        return model.generalized_input(q, u) - model.gravity(q)
+
+    half = 0.5 * model.params.mass * model.params.g
+    z0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, half, half, 0.0, 0.0])
+    sol = least_squares(residual, z0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+    q, u = unpack(sol.x)
+    res = float(np.max(np.abs(residual(sol.x))))
+    if u[0] <= 0 or u[1] <= 0 or res > 1e-8:
+        raise RuntimeError(f"hover equilibrium not found (residual {res:.3g}, thrusts {u[:2]})")
+    return Equilibrium(q=q, u=np.asarray(u, float), residual=res)

@@ -1,0 +1,174 @@
+"""Vehicle parameters (Table 2.1, eq. 2.68) loaded from ``params/vehicle.yaml``."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .config import ParamError, as_float, as_vector, load_yaml_mapping, params_path, parse_overrides
+
+# key -> (kind, constraint); kinds: "scalar", "vec3", "vec10"
+_SCHEMA: dict[str, tuple[str, str]] = {
+    "m1": ("scalar", "positive"), "m2": ("scalar", "positive"),
+    "m3": ("scalar", "positive"), "m4": ("scalar", "positive"),
+    "d1": ("vec3", ""), "d2": ("vec3", ""), "d3": ("vec3", ""),
+    "I1": ("vec3", "positive"), "I2": ("vec3", "positive"),
+    "I3": ("vec3", "positive"), "I4": ("vec3", "positive"),
+    "l": ("scalar", "positive"), "g": ("scalar", "positive"),
+    "k_tau": ("scalar", "nonnegative"), "b": ("scalar", "positive"),
+    "beta": ("scalar", ""),
+    "mu": ("vec10", "nonnegative"),
+    "thrust_min": ("scalar", "nonnegative"), "thrust_max": ("scalar", "positive"),
+    "servo_torque_max": ("scalar", "positive"),
+}
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of the tilt-rotor with suspended load (SI units).
+
+    Bodies: 1 main body, 2 right rotor group, 3 left rotor group, 4 load.
+    ``d_i`` are offsets in the body frame B (FLU) from the origin of B,
+    ``I_i`` principal inertias in each body's own frame C_i (Table 2.1).
+    ``mu`` is the diagonal of the friction matrix of (2.68), applied as the
+    generalized force ``-mu * qdot`` (see model notes: friction opposes motion).
+    """
+
+    m1: float
+    m2: float
+    m3: float
+    m4: float
+    d1: tuple[float, float, float]
+    d2: tuple[float, float, float]
+    d3: tuple[float, float, float]
+    I1: tuple[float, float, float]
+    I2: tuple[float, float, float]
+    I3: tuple[float, float, float]
+    I4: tuple[float, float, float]
+    l: float
+    g: float
+    k_tau: float
+    b: float
+    beta: float
+    mu: tuple[float, ...]
+    thrust_min: float
+    thrust_max: float
+    servo_torque_max: float
+    source: str = dataclasses.field(default="<code>", compare=False)
+
+    @property
+    def mass(self) -> float:
+        """Total mass m = sum m_i (2.44)."""
+        return self.m1 + self.m2 + self.m3 + self.m4
+
+    @property
+    def d_y(self) -> float:
+        """Rotor lateral arm d_y = |d_y2| = d_y3 (2.58)."""
+        return abs(self.d2[1])
+
+    @property
+    def d_z(self) -> float:
+        """Rotor vertical arm d_z = d_z2 = d_z3 (2.58)."""
+        return self.d2[2]
+
+    @property
+    def k_tau_over_b(self) -> float:
+        """Drag-torque to thrust ratio k_tau / b of (2.56)."""
+        return self.k_tau / self.b
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower actuator limits [f_R, f_L, tau_aR, tau_aL]."""
+        return np.array([self.thrust_min, self.thrust_min, -self.servo_torque_max, -self.servo_torque_max])
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper actuator limits [f_R, f_L, tau_aR, tau_aL]."""
+        return np.array([self.thrust_max, self.thrust_max, self.servo_torque_max, self.servo_torque_max])
+
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """Clip an input vector to the actuator limits of section 2.6."""
+        return np.minimum(np.maximum(u, self.u_min), self.u_max)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain mapping of every parameter (lists for vectors), without ``source``."""
+        out = {}
+        for f in dataclasses.fields(self):
+            if f.name == "source":
+                continue
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    def fingerprint(self) -> str:
+        """Short SHA-256 of the parameter values, to tie designed gains to a vehicle."""
+        blob = json.dumps({k: np.round(np.asarray(v, float), 12).tolist() for k, v in self.as_dict().items()},
+                          sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
+                       source: str = "--set") -> "VehicleParams":
+        """A copy with some keys replaced, validated like the file."""
+        ov = parse_overrides(overrides)
+        if not ov:
+            return self
+        data = self.as_dict()
+        for key, value in ov.items():
+            if key not in _SCHEMA:
+                raise ParamError(source, key, f"unknown vehicle parameter (known: {', '.join(_SCHEMA)})")
+            data[key] = value
+        return _validate(data, f"{self.source} + {source}")
+
+    def perturbed(self, fraction: float, rng: np.random.Generator) -> "VehicleParams":
+        """Masses and inertias each scaled by an independent factor in [1-fraction, 1+fraction].
+
+        Used for the thesis's +-30 % robustness runs (section 3.4 and 4.4.2).
+        """
+        if not 0 <= fraction < 1:
+            raise ParamError("uncertainty", "fraction", f"must be in [0, 1), got {fraction}")
+        data = self.as_dict()
+        for key in ("m1", "m2", "m3", "m4"):
+            data[key] = data[key] * float(rng.uniform(1 - fraction, 1 + fraction))
+        for key in ("I1", "I2", "I3", "I4"):
+            data[key] = [v * float(rng.uniform(1 - fraction, 1 + fraction)) for v in data[key]]
+        return _validate(data, f"{self.source} (perturbed +-{fraction:.0%})")
+
+
+def _validate(data: Mapping[str, Any], source: str) -> VehicleParams:
+    unknown = [k for k in data if k not in _SCHEMA]
+    if unknown:
+        raise ParamError(source, unknown[0], f"unknown key (known: {', '.join(_SCHEMA)})")
+    missing = [k for k in _SCHEMA if k not in data]
+    if missing:
+        raise ParamError(source, missing[0], "missing key")
+    values: dict[str, Any] = {}
+    for key, (kind, constraint) in _SCHEMA.items():
+        kw = {"positive": constraint == "positive", "nonnegative": constraint == "nonnegative"}
+        if kind == "scalar":
+            values[key] = as_float(source, key, data[key], **kw)
+        else:
+            values[key] = as_vector(source, key, data[key], 3 if kind == "vec3" else 10, **kw)
+    if values["thrust_max"] <= values["thrust_min"]:
+        raise ParamError(source, "thrust_max", "must exceed thrust_min")
+    return VehicleParams(**values, source=source)
+
+
+def load_vehicle(path: str | Path | None = None,
+                 overrides: Iterable[str] | Mapping[str, Any] | None = None) -> VehicleParams:
+    """Load and validate ``params/vehicle.yaml`` (or ``path``), then apply overrides.
+
+    Raises
+    ------
+    ParamError
+        Naming the file, the key and the problem (missing key, wrong type or
+        shape, non-positive mass or inertia, unknown key).
+    """
+    path = Path(path) if path is not None else params_path("vehicle.yaml")
+    params = _validate(load_yaml_mapping(path), str(path))
+    return params.with_overrides(overrides) if overrides else params

@@ -1,0 +1,50 @@
+"""The ``tiltrotor`` command: one entry point, one subcommand per job.
+
+Each subcommand lives with the code it drives and registers itself here;
+modules are imported only when their subcommand runs, so ``tiltrotor --help``
+stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help). Each module defines add_arguments(parser) and run(args) -> int.
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "equilibrium": ("tiltrotor.equilibrium_cmd", "print the hover equilibrium (3.36)-(3.37)"),
+    "demo": ("tiltrotor.demo", "run the demo: equilibrium and a 10 s open-loop hover simulation"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tiltrotor",
+        description="Tilt-rotor UAV with suspended load: dynamics, controllers, SITL and ground tools.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from dynamics.config import ParamError
+
+    args = build_parser().parse_args(argv)
+    module = importlib.import_module(args._module)
+    try:
+        return int(module.run(args) or 0)
+    except ParamError as exc:
+        print(f"tiltrotor {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tiltrotor {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
