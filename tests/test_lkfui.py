@@ -1,0 +1,426 @@
+"""LKFUI and classic KF (thesis chapter 5): model, gain, bias, tracking, faulty fixes, accuracy.
+
+The truth in these tests is a point mass (mass = vehicle total mass) at 100 Hz,
+m xi_dd = T^I + d - m g e_z, integrated exactly under a zero-order hold; the
+filters get T^I with 1 N (3 sigma) noise and DgpsEmulator fixes. Because both
+filters are linear with data-independent gains, the mean of the estimation
+error equals the error of a noise-free run: bias is measured exactly that way,
+and confirmed with noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.estimation.lkfui import (ClassicKf, Lkfui, constrained_gain, input_matrix, known_force_enu,
+                                        load_estimator, make_estimator, transition)
+from dynamics.config import ParamError
+from dynamics.kinematics import rotation_body_to_world
+from sitl.gps import DgpsEmulator, ForceNoise, GpsFix, load_sensors
+
+PRM = load_estimator()
+SENS = load_sensors()
+
+# Disturbance profile of these tests (N, world ENU), held from each time on.
+STEPS = ((0.0, (0.0, 0.0, 0.0)), (5.0, (2.0, -1.5, 1.0)), (15.0, (-3.0, 2.0, -2.0)),
+         (25.0, (1.0, 3.0, -1.0)), (35.0, (0.0, 0.0, 0.0)), (45.0, (-2.0, -2.0, 3.0)))
+
+
+def step_profile(t: float) -> np.ndarray:
+    d = STEPS[0][1]
+    for t0, v in STEPS:
+        if t >= t0 - 1e-12:
+            d = v
+    return np.array(d, dtype=float)
+
+
+def simulate(estimators, seed=0, duration=60.0, disturbance=step_profile, sensors=None,
+             gps_noise=True, force_noise=True, on_step=None):
+    """Fly a point mass along a gentle manoeuvre; feed the same data to every estimator.
+
+    Returns (t, true positions, dict name -> estimated positions, dict name -> list of
+    (t, d_hat, d_true, x_post) at each assimilated fix).
+    """
+    sp = sensors if sensors is not None else SENS
+    if not gps_noise:
+        sp = sp.with_overrides({"pos_sigma3_m": 0.0, "vel_sigma3_m_s": 0.0})
+    gps = DgpsEmulator(sp, seed=seed)
+    fnoise = ForceNoise(sp.force_sigma3_n if force_noise else 0.0, seed=seed)
+    m, g, tau = PRM.mass_kg, PRM.gravity_m_s2, PRM.tau_s
+    n = int(round(duration / tau))
+    p, v = np.zeros(3), np.zeros(3)
+    ts = np.arange(1, n + 1) * tau
+    truth = np.zeros((n, 3))
+    est_p = {k: np.zeros((n, 3)) for k in estimators}
+    dh = {k: [] for k in estimators}
+    noise = fnoise.sample(n)
+    for fx in gps.sample(0.0, p, v):
+        for k, e in estimators.items():
+            if e.correct(fx):
+                dh[k].append((0.0, e.state.d_hat.copy(), disturbance(0.0), e.state.x_post.copy()))
+    for i in range(n):
+        t = i * tau
+        a_cmd = np.array([0.5 * math.sin(0.3 * t), 0.4 * math.cos(0.2 * t), 0.2 * math.sin(0.5 * t)])
+        thrust = m * a_cmd + np.array([0.0, 0.0, m * g])
+        d = disturbance(t)
+        acc = (thrust + d) / m - np.array([0.0, 0.0, g])
+        p = p + tau * v + 0.5 * tau * tau * acc
+        v = v + tau * acc
+        tn = ts[i]
+        fixes = gps.sample(tn, p, v)
+        for k, e in estimators.items():
+            e.predict(tn, thrust + noise[i])
+            for fx in fixes:
+                if e.correct(fx):
+                    dh[k].append((tn, e.state.d_hat.copy(), d, e.state.x_post.copy()))
+            est_p[k][i] = e.estimate.position if on_step is None else on_step(k, e, tn, p, v)
+        truth[i] = p
+    return ts, truth, est_p, dh
+
+
+# ------------------------------------------------------------------------------ params, model
+def test_params_defaults_and_errors(tmp_path, params):
+    assert PRM.h == 10 and PRM.tau_s == 0.01 and PRM.gps_period_s == 0.1
+    assert PRM.mass_kg == pytest.approx(params.mass) and PRM.gravity_m_s2 == params.g
+    assert PRM.q_diag == (1e-3, 1e-3, 1e-3, 2e-3, 2e-3, 2e-3)                         # (5.38)
+    assert np.allclose(np.sqrt(PRM.r_diag), [0.5] * 3 + [0.1 / 3] * 3)              # section 5.5
+    assert load_estimator(overrides=["filter=lkf"]).filter == "lkf"
+    assert isinstance(make_estimator(load_estimator(overrides={"filter": "lkf"})), ClassicKf)
+    with pytest.raises(ParamError, match="gps_period_s.*integer"):
+        load_estimator(overrides={"gps_period_s": 0.105})
+    with pytest.raises(ParamError, match="bogus"):
+        load_estimator(overrides={"bogus": 1})
+    with pytest.raises(ParamError, match=r"r_diag\[2\]"):
+        load_estimator(overrides={"r_diag": [1, 1, 0, 1, 1, 1]})
+    bad = tmp_path / "est.yaml"
+    bad.write_text("filter: ukf\n")
+    with pytest.raises(ParamError, match="est.yaml"):
+        load_estimator(bad)
+
+
+def test_known_force_matches_model(model, rng):
+    for _ in range(20):
+        q = rng.normal(size=10)
+        u = np.array([rng.uniform(0, 17), rng.uniform(0, 17), 0.1, -0.2])
+        f = known_force_enu(rotation_body_to_world(*q[3:6]), q[6], q[7], u[0], u[1], model.params.beta)
+        assert np.allclose(f, model.generalized_input(q, u)[:3], atol=1e-12)
+
+
+def test_multirate_matrices():
+    """A_Ts = A^h and sum_j A^j G = Gbar (5.3), (5.8)-(5.10)."""
+    m, tau, h = PRM.mass_kg, PRM.tau_s, PRM.h
+    A, G = transition(tau), input_matrix(tau, m)
+    assert np.allclose(np.linalg.matrix_power(A, h), transition(PRM.gps_period_s), atol=1e-15)
+    gsum = sum(np.linalg.matrix_power(A, j) @ G for j in range(h))
+    assert np.allclose(gsum, input_matrix(PRM.gps_period_s, m), rtol=1e-12, atol=0)
+
+
+# ------------------------------------------------------------------------------ gain
+def _random_spd(rng, n):
+    M = rng.normal(size=(n, n))
+    return M @ M.T + n * np.eye(n)
+
+
+def test_constrained_gain_properties(rng):
+    P, R = _random_spd(rng, 6), np.diag(rng.uniform(0.1, 1.0, 6))
+    Pyy, Pxy = P + R, P
+    E = F = input_matrix(0.1, PRM.mass_kg)
+    L, K = constrained_gain(Pxy, Pyy, E, F)
+    assert np.allclose(K, Pxy @ np.linalg.inv(Pyy))
+    assert np.allclose(L @ E, F, atol=1e-12)                                         # (5.15)
+
+    def joseph_trace(L):
+        I = np.eye(6) - L
+        return np.trace(I @ P @ I.T + L @ R @ L.T)
+
+    # L has minimum trace among gains satisfying the constraint (5.28)
+    N = np.eye(6) - E @ np.linalg.pinv(E)          # D N E = 0 for any D
+    for _ in range(10):
+        assert joseph_trace(L + 1e-3 * rng.normal(size=(6, 6)) @ N) > joseph_trace(L)
+    # vacuous constraint: F = K E (K already satisfies it) or no columns -> classic gain
+    assert np.allclose(constrained_gain(Pxy, Pyy, E, K @ E)[0], K, atol=1e-12)
+    assert np.array_equal(constrained_gain(Pxy, Pyy, np.zeros((6, 0)), np.zeros((6, 0)))[0], K)
+    assert np.array_equal(constrained_gain(Pxy, Pyy, None, None)[0], K)
+
+
+class _VacuousLkfui(Lkfui):
+    """LKFUI with F_k = K_k E_k: the constraint holds for the Kalman gain itself."""
+
+    def _constraint(self, gbar, C, P_xy, P_yy):
+        E = C @ gbar
+        return E, (P_xy @ np.linalg.inv(P_yy)) @ E
+
+
+def test_lkf_equals_lkfui_when_constraint_vacuous():
+    kf, vac = ClassicKf(PRM), _VacuousLkfui(PRM)
+    posts = []
+
+    def record(k, e, t, p, v):
+        if k == "kf":
+            posts.append((e.state.x_post.copy(), e.state.P_post.copy()))
+        else:
+            xk, Pk = posts[-1]
+            assert np.allclose(e.state.x_post, xk, atol=1e-9, rtol=0)
+            assert np.allclose(e.state.P_post, Pk, atol=1e-12, rtol=0)
+            assert np.allclose(e.state.x_prior, kf.state.x_prior, atol=1e-9, rtol=0)
+        return e.estimate.position
+
+    simulate({"kf": kf, "vac": vac}, seed=3, duration=10.0, on_step=record)
+    assert kf.state.fixes_used == vac.state.fixes_used == 101
+
+
+# ------------------------------------------------------------------------------ bias, tracking
+D_CONST = np.array([3.0, -3.0, 3.0])
+
+
+def _bias_per_newton(err, ts):
+    return err[ts > 10.0].mean(axis=0) / D_CONST
+
+
+def test_bias_under_constant_force_noise_free():
+    """Mean error = noise-free error (linear filter): LKFUI 0, KF ~5 cm/N, tau_s-G ~3.5 cm/N."""
+    ests = {"lkfui": Lkfui(PRM), "lkf": ClassicKf(PRM),
+            "tau": Lkfui(load_estimator(overrides={"g_matrix": "tau_s"}))}
+    ts, truth, est, dh = simulate(ests, duration=20.0, disturbance=lambda t: D_CONST,
+                                  gps_noise=False, force_noise=False)
+    b = {k: _bias_per_newton(est[k] - truth, ts) for k in ests}
+    assert np.abs(est["lkfui"] - truth)[ts > 5.0].max() < 1e-9
+    assert np.allclose(dh["lkfui"][-1][1], D_CONST, atol=1e-9)
+    assert np.allclose(b["lkf"], -0.0507, atol=0.002)              # 5.07 cm of lag per newton
+    assert np.allclose(b["tau"], -0.0350, atol=0.002)              # literal G of (5.7)
+    assert np.allclose(dh["tau"][-1][1] / D_CONST, 10.0, rtol=0.01)  # 10x too large
+    assert np.all(dh["lkf"][-1][1] == 0.0)
+
+
+def test_bias_under_constant_force_with_noise():
+    ests = {"lkfui": Lkfui(PRM), "lkf": ClassicKf(PRM)}
+    bias = {k: [] for k in ests}
+    for seed in range(2):
+        ests = {"lkfui": Lkfui(PRM), "lkf": ClassicKf(PRM)}
+        ts, truth, est, _ = simulate(ests, seed=seed, duration=40.0, disturbance=lambda t: D_CONST)
+        for k in ests:
+            bias[k].append(_bias_per_newton(est[k] - truth, ts))
+    b_ui, b_kf = np.mean(bias["lkfui"], axis=0), np.mean(bias["lkf"], axis=0)
+    assert np.all(np.abs(b_ui) < 0.015)                  # noise of a 2 x 30 s mean: ~0.005 m/N
+    assert np.all((b_kf < -0.035) & (b_kf > -0.065))     # ~5 cm/N
+
+
+def test_disturbance_estimate_follows_steps():
+    """Tolerance: exactly (1e-9 N) from the second fix after a step without noise; with noise the
+    mean of d_hat over the fixes in (t_step + 0.1 s, t_step + 1 s] is within 0.5 N per axis
+    (d_hat itself has sigma ~0.75 N per fix, its 9-fix mean ~0.1 N)."""
+    steps = [t0 for t0, _ in STEPS[1:]]
+    _, _, _, dh = simulate({"u": Lkfui(PRM)}, duration=50.0, gps_noise=False, force_noise=False)
+    t = np.array([x[0] for x in dh["u"]])
+    dhat = np.array([x[1] for x in dh["u"]])
+    for ts in steps:
+        sel = (t > ts + 0.15) & (t < ts + 10.0 - 0.05)
+        assert np.allclose(dhat[sel], step_profile(ts), atol=1e-9)
+    worst = 0.0
+    for seed in range(2):
+        _, _, _, dh = simulate({"u": Lkfui(PRM)}, seed=seed, duration=50.0)
+        t = np.array([x[0] for x in dh["u"]])
+        dhat = np.array([x[1] for x in dh["u"]])
+        for ts in steps:
+            sel = (t > ts + 0.15) & (t <= ts + 1.0 + 1e-9)
+            assert sel.sum() == 9
+            worst = max(worst, np.abs(dhat[sel].mean(axis=0) - step_profile(ts)).max())
+    assert worst < 0.5, worst
+
+
+# ------------------------------------------------------------------------------ faulty fixes
+def _fix(t, p, v, seq=None):
+    return GpsFix(seq=int(round(t * 10)) if seq is None else seq, t_validity=t, t_available=t,
+                  time_usec=int(t * 1e6), p_enu=tuple(p), v_enu=tuple(v), lat_deg=0.0, lon_deg=0.0,
+                  alt_m=0.0, h_acc_m=0.5, v_acc_m=0.5, vel_acc_m_s=0.033, fix_type=4,
+                  satellites_visible=12)
+
+
+HOVER = np.array([0.0, 0.0, PRM.mass_kg * PRM.gravity_m_s2])
+
+
+def test_gap_predicts_through_and_recovers():
+    sens = SENS.with_overrides({"outages": [[10.05, 10.15], [20.0, 23.0]]})
+    est = Lkfui(PRM)
+    seen = {}
+
+    def probe(k, e, t, p, v):
+        st = e.estimate
+        err = np.abs(st.position - p).max()
+        seen.setdefault("rows", []).append((t, st.status.gps_age_s, st.status.predicting_through_gap, err))
+        return st.position
+
+    simulate({"u": est}, seed=1, duration=30.0, sensors=sens, on_step=probe)
+    rows = np.array(seen["rows"])
+    t, age, gap, err = rows.T
+
+    def at(tq):
+        return rows[np.argmin(np.abs(t - tq))]
+
+    assert at(10.0)[2] == 0 and at(10.19)[2] == 1 and at(10.19)[1] == pytest.approx(0.19)
+    assert at(10.3)[2] == 0                           # one missing fix: flagged, then recovered
+    assert at(22.99)[1] == pytest.approx(3.09, abs=1e-6) and at(22.99)[2] == 1
+    assert np.all(gap[(t > 20.2) & (t < 23.09)] == 1) and at(23.15)[2] == 0
+    assert np.all(np.isfinite(err)) and err[(t > 20.0) & (t < 23.1)].max() < 1.0
+    assert err[(t > 25.0)].max() < 0.5
+    assert est.state.fixes_used == 301 - 1 - 31       # fixes at 0.0 .. 30.0 s minus the outages
+
+
+@pytest.mark.parametrize("latency", [0.05, 0.25])
+def test_late_fixes_are_replayed_exactly(latency):
+    """A late fix gives the same posterior as if it had arrived on time (replay from history)."""
+    on_time, late = Lkfui(PRM), Lkfui(PRM)
+    _, _, p0, dh0 = simulate({"a": on_time}, seed=2, duration=10.0)
+    _, _, p1, dh1 = simulate({"a": late}, seed=2, duration=10.0,
+                             sensors=SENS.with_overrides({"latency_s": latency}))
+    n_late = int(math.ceil(latency * 10 - 1e-9))      # fixes still in flight at the end
+    assert len(dh1["a"]) == len(dh0["a"]) - n_late
+    for a, b in zip(dh0["a"], dh1["a"]):
+        assert b[0] == pytest.approx(a[0] + latency)
+        assert np.allclose(a[1], b[1], atol=1e-9, rtol=0) and np.allclose(a[3], b[3], atol=1e-9, rtol=0)
+    if latency < PRM.gps_period_s:
+        # just after each late fix both filters hold the same fixes: same 100 Hz estimate
+        sel = np.array([round(i * PRM.tau_s - latency, 9) * 10 % 1 == 0 for i in range(1, 1001)])
+        sel[:100] = False
+        assert sel.sum() == 90
+        assert np.allclose(p0["a"][sel], p1["a"][sel], atol=1e-9, rtol=0)
+    st = late.estimate.status
+    assert st.last_fix_late_s == pytest.approx(latency) and st.last_fix_rejected_reason is None
+
+
+def test_repeated_out_of_order_future_and_too_old_fixes_rejected():
+    est = Lkfui(load_estimator(overrides={"history_s": 0.2}))
+    for i in range(1, 21):
+        est.predict(i * 0.01, HOVER)
+    f1, f2 = _fix(0.1, [0.1, 0, 0], [0, 0, 0]), _fix(0.2, [0.2, 0, 0], [0, 0, 0])
+    assert est.correct(f2)
+    before = est.estimate
+    assert not est.correct(f2) and est.estimate.status.last_fix_rejected_reason == "repeated"
+    assert not est.correct(f1) and est.estimate.status.last_fix_rejected_reason == "out_of_order"
+    assert not est.correct(_fix(0.3, [0, 0, 0], [0, 0, 0])) and est.state.last_fix_rejected_reason == "future"
+    assert np.array_equal(est.estimate.position, before.position)
+    for i in range(21, 61):
+        est.predict(i * 0.01, HOVER)
+    # validity 0.3 s, now 0.6 s: older than the 0.2 s of history kept
+    assert not est.correct(_fix(0.3, [0, 0, 0], [0, 0, 0]))
+    assert est.state.last_fix_rejected_reason == "too_old"
+    assert est.correct(_fix(0.5, [0, 0, 0], [0, 0, 0])) and est.state.last_fix_rejected_reason is None
+    st = est.estimate.status
+    assert st.fixes_used == 2 and st.fixes_rejected == 4 and st.last_fix_late_s == pytest.approx(0.1)
+
+
+def test_nan_fields():
+    est = Lkfui(PRM)
+    for i in range(1, 11):
+        est.predict(i * 0.01, HOVER)
+    assert est.correct(_fix(0.1, [np.nan, 0, 0], [0.1, 0, 0]))
+    st = est.estimate
+    assert st.status.last_fix_partial == "velocity_only" and np.all(np.isfinite(st.x))
+    assert np.all(np.isfinite(st.covariance)) and st.covariance[0, 0] > 0.9   # position not observed
+    for i in range(11, 21):
+        est.predict(i * 0.01, HOVER)
+    assert est.correct(_fix(0.2, [0.3, 0, 0], [0, np.inf, 0]))
+    assert est.estimate.status.last_fix_partial == "position_only"
+    for i in range(21, 31):
+        est.predict(i * 0.01, HOVER)
+    x_before = est.estimate.x
+    assert not est.correct(_fix(0.3, [np.nan] * 3, [np.nan] * 3))
+    assert est.state.last_fix_rejected_reason == "nan" and np.array_equal(est.estimate.x, x_before)
+    assert not est.correct(dataclasses.replace(_fix(0.3, [0] * 3, [0] * 3), t_validity=float("nan")))
+    assert est.state.last_fix_rejected_reason == "nan"
+    kf = ClassicKf(PRM)
+    kf.predict(0.1, HOVER)
+    assert kf.correct(_fix(0.1, [0, np.nan, 0], [0, 0, 0])) and kf.estimate.status.last_fix_partial
+
+
+def test_predict_time_and_input_checks():
+    est = Lkfui(PRM)
+    est.predict(0.01, HOVER)
+    x = est.estimate.x
+    est.predict(0.01, HOVER)                     # same time: no-op
+    assert np.array_equal(est.estimate.x, x)
+    with pytest.raises(ValueError, match="backwards"):
+        est.predict(0.0, HOVER)
+    with pytest.raises(ValueError, match="finite"):
+        est.predict(0.02, [0, np.nan, 0])
+    est.predict(0.02, HOVER + [0.0, 0.0, PRM.mass_kg])    # 1 m/s^2 up for 10 ms
+    assert est.estimate.velocity[2] == pytest.approx(0.01, abs=1e-12)
+
+
+# ------------------------------------------------------------------------------ covariance
+def test_covariance_spd_over_10_minutes():
+    """Joseph form + symmetrisation: P stays symmetric PD and bounded for 10 min with 5 % of the
+    fixes missing and a 2 s outage, and returns exactly to the steady state of a clean run.
+    P depends only on the fix times, so the filter is predicted at 10 Hz here."""
+    rng = np.random.default_rng(7)
+    est, clean = Lkfui(PRM), Lkfui(PRM)
+    tau = PRM.tau_s
+    for i in range(10, 60001, 10):
+        t = i * tau
+        est.predict(t, HOVER)
+        if i % 10 == 0:
+            fx = _fix(t, rng.normal(0, 0.5, 3), rng.normal(0, 0.033, 3))
+            if t > 480.0 or (rng.random() > 0.05 and not 300.0 <= t <= 302.0):
+                est.correct(fx)
+                P = est.state.P_post
+                assert np.array_equal(P, P.T)
+                assert np.linalg.eigvalsh(P).min() > 1e-4 and np.trace(P) < np.sum(PRM.p0_diag)
+            if t > 540.0:
+                clean.predict(t, HOVER)
+                clean.correct(fx)
+    P = est.state.P_post
+    assert np.sqrt(P[0, 0]) == pytest.approx(0.1242, abs=5e-4)       # the thesis's sigma ~ 0.124 m
+    assert np.allclose(P, clean.state.P_post, rtol=1e-6, atol=0) and est.state.fixes_used > 5500
+
+
+def test_printed_covariance_update_loses_symmetry():
+    """Why the Joseph form: (5.24) as printed, iterated without symmetrisation, diverges."""
+    Q, R = np.diag(PRM.q_diag), np.diag(PRM.r_diag)
+    A, G = transition(PRM.gps_period_s), input_matrix(PRM.gps_period_s, PRM.mass_kg)
+    P_pr = P_jo = np.diag(PRM.p0_diag)
+    asym = []
+    for k in range(800):
+        for form in ("printed", "joseph"):
+            P = A @ (P_pr if form == "printed" else P_jo) @ A.T + Q
+            L, _ = constrained_gain(P, P + R, G, G)
+            if form == "printed":
+                P_pr = P - L @ P.T - P @ L.T + L @ (P + R) @ L.T
+            else:
+                I = np.eye(6) - L
+                P_jo = I @ P @ I.T + L @ R @ L.T
+        asym.append(np.abs(P_pr - P_pr.T).max())
+    assert asym[200] < 1e-10 and asym[-1] > 1e-2            # grows ~x10 per 4 s, P diverges near 65 s
+    assert np.abs(P_jo - P_jo.T).max() < 1e-15 and np.trace(P_jo) == pytest.approx(0.04964, abs=1e-5)
+
+
+# ------------------------------------------------------------------------------ accuracy
+def _quantiles(seeds, duration):
+    q95, q998 = [], []
+    for seed in seeds:
+        ts, truth, est, _ = simulate({"u": Lkfui(PRM)}, seed=seed, duration=duration)
+        e = np.abs(est["u"] - truth)[ts > 2.0]
+        q95.append(np.quantile(e, 0.95, axis=0))
+        q998.append(np.quantile(e, 0.998, axis=0))
+    return np.array(q95), np.array(q998)
+
+
+def test_point_mass_error_quantiles():
+    q95, q998 = _quantiles(range(4), 40.0)
+    med95, med998 = np.median(q95, axis=0), np.median(q998, axis=0)
+    print(f"\nLKFUI |x - x_hat| per axis, median of 4 seeds x 38 s: 95 % {med95}, 99.8 % {med998}")
+    assert np.all(med95 <= 0.253) and np.all(med998 <= 0.38)
+    assert np.all(med95 > 0.12)                         # not trivially small: the GPS is noisy
+
+
+@pytest.mark.slow
+def test_point_mass_error_quantiles_20_seeds():
+    q95, q998 = _quantiles(range(20), 120.0)
+    med95, med998 = np.median(q95, axis=0), np.median(q998, axis=0)
+    print(f"\n20 seeds x 118 s: 95 % median {med95} worst {q95.max(axis=0)}; "
+          f"99.8 % median {med998} worst {q998.max(axis=0)}")
+    assert np.all(med95 <= 0.253) and np.all(med998 <= 0.38)
+    assert np.all(q998.max(axis=0) <= 0.45)
