@@ -24,8 +24,12 @@ class Equilibrium:
 
 
 def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
-                      position: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Equilibrium:
+                      position: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                      inverted: bool = False) -> Equilibrium:
     """Hover equilibrium of (3.36) at yaw ``psi`` (rad) and the given position.
+
+    ``inverted=True`` balances the load upright above the vehicle (gamma_1 near pi,
+    the inverted pendulum of section 4.3.4) instead of hanging below it.
 
     x, y, z and psi are free (section 3.3.1); the ten unknowns
     [phi, theta, alpha_R, alpha_L, gamma_1, gamma_2, f_R, f_L, tau_aR, tau_aL]
@@ -43,7 +47,7 @@ def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
         return model.generalized_input(q, u) - model.gravity(q)
 
     half = 0.5 * model.params.mass * model.params.g
-    z0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, half, half, 0.0, 0.0])
+    z0 = np.array([0.0, 0.0, 0.0, 0.0, np.pi if inverted else 0.0, 0.0, half, half, 0.0, 0.0])
     sol = least_squares(residual, z0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
     q, u = unpack(sol.x)
     res = float(np.max(np.abs(residual(sol.x))))

@@ -15,6 +15,10 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "equilibrium": ("tiltrotor.equilibrium_cmd", "print the hover equilibrium (3.36)-(3.37)"),
     "demo": ("tiltrotor.demo", "run the demo: equilibrium and a 10 s open-loop hover simulation"),
+    "sim": ("tiltrotor.sim_cmd", "fly a scenario offline and score it (MSE, IAVU, load swing)"),
+    "poles": ("tiltrotor.poles_cmd", "closed-loop poles of the cascade at hover (ZOH or continuous)"),
+    "sweep": ("tiltrotor.sweep_cmd", "Monte Carlo of a scenario over seeded parameter draws"),
+    "design": ("tiltrotor.design_cmd", "LMI synthesis of the chapter-3 gains (3.19)-(3.21), (3.31)"),
 }
 
 

@@ -1,0 +1,93 @@
+"""The controller's state estimate x_hat = [q, q_dot] from the sensors of one control period.
+
+Attitude, body rates, tilt-servo and load angles come from their sensors (body
+rates mapped to Euler-angle rates with W_eta^-1, eq. 2.39); position and
+velocity come from the LKFUI (or the classic KF) fed with the 10 Hz DGPS and the
+known force T^I of (2.55) computed from the attitude estimate and the thrusts
+commanded over the last period. ``truth`` passes the true state through, for
+research runs (the chapter-4 full-state case).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynamics.kinematics import euler_rate_matrix, rotation_body_to_world
+
+from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator
+
+ESTIMATORS = ("truth", "lkfui", "kf")
+
+
+@dataclass(frozen=True)
+class Fix:
+    """A position/velocity fix in the world ENU frame, valid at ``t_validity`` (what the filter reads)."""
+
+    t_validity: float
+    p_enu: np.ndarray
+    v_enu: np.ndarray
+    seq: int = 0
+
+
+class StateEstimator:
+    """Builds x_hat each control period.
+
+    Parameters
+    ----------
+    kind : {"truth", "lkfui", "kf"}
+    beta : float
+        Rotor cant of the nominal vehicle (for T^I).
+    params : LkfuiParams, optional
+        Filter parameters (default ``params/estimator.yaml``); ``kind`` picks the filter.
+    """
+
+    def __init__(self, kind: str, beta: float, params: LkfuiParams | None = None):
+        if kind not in ESTIMATORS:
+            raise ValueError(f"unknown estimator {kind!r} (known: {', '.join(ESTIMATORS)})")
+        self.kind = kind
+        self.beta = beta
+        self.params = params if params is not None else load_estimator()
+        if kind != "truth":
+            self.params = self.params.with_overrides({"filter": "lkfui" if kind == "lkfui" else "lkf"})
+        self.filter = None
+        self.last: Estimate | None = None
+
+    def initialise(self, t: float, position, velocity) -> None:
+        """Start the filter at a known point (e.g. the first fix, or the spawn point)."""
+        if self.kind != "truth":
+            self.filter = make_estimator(self.params, t0=t, position=np.asarray(position, float),
+                                         velocity=np.asarray(velocity, float))
+
+    def update(self, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes, thrust_applied,
+               truth: np.ndarray | None = None, force_noise=None) -> np.ndarray:
+        """x_hat at time t.
+
+        ``thrust_applied`` = (f_R, f_L) commanded over the period that just ended;
+        ``fixes`` are the fixes that arrived since the last call; ``force_noise``
+        (a callable returning a 3-vector) perturbs T^I as in section 5.5.
+        """
+        eta = np.asarray(eta, float)
+        eta_dot = np.linalg.solve(euler_rate_matrix(eta[0], eta[1]), np.asarray(omega_body, float))
+        if self.kind == "truth":
+            if truth is None:
+                raise ValueError("truth estimator needs the true state")
+            p, v = truth[:3], truth[10:13]
+        else:
+            if self.filter is None:
+                first = fixes[0] if fixes else None
+                self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3))
+            R = rotation_body_to_world(*eta)
+            force = known_force_enu(R, alpha[0], alpha[1], thrust_applied[0], thrust_applied[1], self.beta)
+            if force_noise is not None:
+                force = force + force_noise()
+            self.filter.predict(t, force)
+            for fix in fixes:
+                self.filter.correct(fix)
+            self.last = self.filter.estimate
+            p, v = self.last.position, self.last.velocity
+        x = np.empty(20)
+        x[0:3], x[3:6], x[6:8], x[8:10] = p, eta, alpha, gamma
+        x[10:13], x[13:16], x[16:18], x[18:20] = v, eta_dot, alpha_dot, gamma_dot
+        return x

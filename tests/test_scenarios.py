@@ -1,0 +1,160 @@
+"""Closed-loop scenarios of chapter 4 flown by the offline runner at 100 Hz."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from autopilot.control.analysis import discrete_closed_loop, load_participation, discrete_closed_loop_matrix, \
+    pendulum_equilibrium
+from autopilot.control.gains import load_controllers
+from dynamics.config import ParamError
+from dynamics.model import TiltrotorModel
+from dynamics.params import load_vehicle
+from sim.runner import run_scenario
+from sim.scenario import load_scenario, scenario_names
+
+
+@pytest.fixture(scope="module")
+def square_runs():
+    return {c: run_scenario("square", c) for c in ("nlpt", "nlls")}
+
+
+@pytest.mark.parametrize("controller", ["nlpt", "nlls"])
+def test_hover_holds_the_equilibrium(controller, hover):
+    res = run_scenario("hover", controller)
+    assert res.stable and res.t_end == pytest.approx(20.0)
+    assert np.max(np.abs(res.x[:, :10] - hover.q)) < 1e-4
+
+
+def test_square_tradeoff_of_table_4_5(square_runs):
+    nlpt, nlls = square_runs["nlpt"], square_runs["nlls"]
+    assert nlpt.stable and nlls.stable
+    # NLLS: less load swing, more x-y tracking error (thesis 4.4.1)
+    assert nlls.scores["max_swing"]["g1"] < nlpt.scores["max_swing"]["g1"]
+    assert nlls.scores["max_swing"]["g2"] < nlpt.scores["max_swing"]["g2"]
+    assert nlls.scores["mse"]["x"] > nlpt.scores["mse"]["x"]
+    assert nlls.scores["mse"]["y"] > nlpt.scores["mse"]["y"]
+    for res in (nlpt, nlls):
+        assert res.scores["mse"]["z"] < 1e-6 and res.scores["saturation_s"] == 0.0
+
+
+@pytest.mark.parametrize("controller", ["nlpt", "nlls"])
+def test_square_with_yaw_steps_is_stable(controller):
+    res = run_scenario("square-step", controller)
+    assert res.stable
+    assert res.scores["mse"]["x"] < 0.05 and res.scores["mse"]["y"] < 0.05
+
+
+def test_recover_returns_to_hover():
+    res = run_scenario("recover", "nlls")
+    assert res.stable
+    assert np.max(np.abs(res.x[-1, :3] - res.ref_pos[-1])) < 0.05
+
+
+def test_inverted_pendulum_stays_upright_and_follows_the_line():
+    res = run_scenario("pendulum", "pendulum")
+    assert res.stable
+    assert res.scores["max_swing"]["g1"] < 1.0 and res.scores["max_swing"]["g2"] < 5.0
+    after = res.t > 10
+    assert np.max(np.abs(res.x[after, :3] - res.ref_pos[after])) < 0.1
+    assert res.x[-1, 0] > 1.5  # it flew along the 5 cm/s line
+
+
+def test_thesis_gains_at_1khz_reproduce_the_square_tradeoff():
+    nlpt = run_scenario("square", "nlpt", gains="thesis", rate_hz=1000)
+    nlls = run_scenario("square", "nlls", gains="thesis", rate_hz=1000)
+    assert nlpt.stable and nlls.stable
+    ratio_x = nlpt.scores["mse"]["x"] / nlls.scores["mse"]["x"]
+    ratio_y = nlpt.scores["mse"]["y"] / nlls.scores["mse"]["y"]
+    # Table 4.5: 0.62 and 0.72
+    assert 0.4 < ratio_x < 0.8 and 0.5 < ratio_y < 0.9
+    assert nlls.scores["max_swing"]["g1"] < nlpt.scores["max_swing"]["g1"]
+
+
+def test_default_gains_meet_the_damping_goal_at_100hz():
+    cp = load_controllers()
+    g = cp.gains("default")
+    model = TiltrotorModel(load_vehicle())
+    for mode in ("nlpt", "nlls"):
+        res = discrete_closed_loop(model, g, mode, 100.0)
+        assert res.stable
+        if mode == "nlls":
+            assert res.min_damping() >= 0.3
+        else:
+            # NLPT feeds nothing back from the load: only its load-swing modes may stay below 0.3
+            from dynamics.equilibrium import hover_equilibrium
+            J = discrete_closed_loop_matrix(model, g, mode, 100.0, hover_equilibrium(model))
+            z, share = load_participation(J)
+            s = np.log(z.astype(complex)) * 100.0
+            keep = (np.abs(s) > 1e-6) & (share < 0.5)
+            assert np.min(-s[keep].real / np.abs(s[keep])) >= 0.3
+            assert np.sum(~keep & (np.abs(s) > 1e-6)) == 4   # two load-swing pairs
+    pmodel = TiltrotorModel(load_vehicle(overrides={"l": 2.0}))
+    res = discrete_closed_loop(pmodel, g, "pendulum", 100.0, pendulum_equilibrium(pmodel))
+    assert res.stable and res.min_damping() >= 0.3
+
+
+def test_divergence_is_reported_not_raised():
+    res = run_scenario("pendulum", "pendulum", gains="thesis")
+    assert not res.stable
+    assert res.status.value in ("diverged", "nonfinite") and "t =" in res.reason
+    assert res.summary()["stable"] is False and "reason" in res.summary()
+
+
+def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
+    names = scenario_names()
+    for n in ("hover", "square", "square-step", "recover", "disturbed", "pendulum"):
+        assert n in names
+        load_scenario(n)
+    with pytest.raises(ParamError, match="unknown scenario"):
+        load_scenario("nowhere")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration: 5\nreference: {type: spiral}\n")
+    with pytest.raises(ParamError, match="reference.type"):
+        load_scenario(bad)
+    bad.write_text("duration: 5\nreference: {type: hold}\ndisturbances: [{axis: w, start: 0, end: 1, force: 1}]\n")
+    with pytest.raises(ParamError, match="axis"):
+        load_scenario(bad)
+
+
+def test_disturbed_profile_is_fixed():
+    sc = load_scenario("disturbed")
+    np.testing.assert_array_equal(sc.disturbance(15.0)[:3], [0.5, 0.0, 0.0])
+    np.testing.assert_array_equal(sc.disturbance(40.0)[:3], [0.0, -0.5, 0.5])
+    np.testing.assert_array_equal(sc.disturbance(80.0), np.zeros(10))
+
+
+def test_sim_command_json_log_and_plot(tmp_path):
+    log, png = tmp_path / "f.csv", tmp_path / "f.png"
+    out = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "sim", "square", "--controller", "nlpt", "--json",
+                          "--log", str(log), "--plot", str(png)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data["mse"]) == {"x", "y", "z", "psi"} and set(data["iavu"]) == {"fR", "fL", "tauR", "tauL"}
+    assert set(data["max_swing"]) == {"g1", "g2"} and data["stable"] is True
+    assert log.stat().st_size > 10000 and png.stat().st_size > 20000
+
+
+def test_poles_command_prints_thesis_comparison():
+    out = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "poles", "--controller", "nlpt", "--gains",
+                          "thesis", "--continuous"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and "thesis (4.81)" in out.stdout and "-96.3" in out.stdout
+    js = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "poles", "--controller", "nlls", "--json"],
+                        capture_output=True, text=True, timeout=300)
+    data = json.loads(js.stdout)
+    assert data["stable"] and data["min_damping"] >= 0.3 and data["rate_hz"] == 100.0
+
+
+def test_gps_scenario_on_the_lkfui_estimate():
+    res = run_scenario("gps")
+    s = res.summary()
+    assert s["stable"] and s["estimator"] == "lkfui"
+    for axis in "xyz":
+        assert s["est_err"]["p95"][axis] <= 0.253       # thesis 5.5: 0.253 m at 95 %
+        assert s["est_err"]["p998"][axis] <= 0.38       # and 0.38 m at 99.8 %
+        assert s["track_within_30cm"][axis] >= 0.95
+    # the 1 s mean of the disturbance estimate is within a few tenths of a newton of the steps
+    assert max(s["dist_rms_1s_mean"].values()) < 0.5

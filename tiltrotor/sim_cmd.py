@@ -1,0 +1,67 @@
+"""``tiltrotor sim``: fly a scenario offline (controller against the plant, no networking)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario name (params/scenarios/NAME.yaml) or a scenario file")
+    parser.add_argument("--controller", help="nlpt, nlls or pendulum (default: the scenario's)")
+    parser.add_argument("--gains", help="cascade gain set: default or thesis")
+    parser.add_argument("--rate", type=float, dest="rate_hz", help="controller rate in Hz (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the parameter draw and noise")
+    parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
+                        help="vehicle override (e.g. l=2.0) or uncertainty=0.3 (repeatable)")
+    parser.add_argument("--json", action="store_true", help="print the scores as one JSON object")
+    parser.add_argument("--plot", metavar="FILE.png", help="write a figure of the flight")
+    parser.add_argument("--log", metavar="FILE.csv", help="write the flight log (one row per control period)")
+
+
+def print_table(summary: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{summary['scenario']} - {summary['controller'].upper()} at {summary['rate_hz']:g} Hz "
+                        f"(seed {summary['seed']})")
+    table.add_column("metric")
+    table.add_column("x", justify="right")
+    table.add_column("y", justify="right")
+    table.add_column("z", justify="right")
+    table.add_column("psi", justify="right")
+    m = summary["mse"]
+    table.add_row("MSE (m², rad²)", *(f"{m[k]:.3e}" for k in ("x", "y", "z", "psi")))
+    i = summary["iavu"]
+    table.add_row("IAVU f_R, f_L, τ_αR, τ_αL", *(f"{i[k]:.4g}" for k in ("fR", "fL", "tauR", "tauL")))
+    s = summary["max_swing"]
+    table.add_row("max swing γ1, γ2 (deg)", f"{s['g1']:.3f}", f"{s['g2']:.3f}", "", "")
+    table.add_row("saturation (s)", f"{summary['saturation_s']:.2f}", "", "", "")
+    stable = "yes" if summary["stable"] else f"NO - {summary.get('reason', '')}"
+    table.add_row("stable", stable, "", "", "")
+    Console().print(table)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.runner import run_scenario
+    from sim.scenario import load_scenario
+
+    from .progress import progress_bar
+
+    sc = load_scenario(args.scenario)
+    with progress_bar(f"sim {sc.name}", sc.duration, enabled=not args.json) as advance:
+        res = run_scenario(sc, args.controller, seed=args.seed, rate_hz=args.rate_hz, gains=args.gains,
+                           overrides=args.overrides, progress=advance)
+    if args.log:
+        res.to_flightlog().write_csv(args.log)
+    if args.plot:
+        from flightlog.plot import plot_flight
+
+        plot_flight(res.to_flightlog(), args.plot,
+                    title=f"{sc.name} - {res.controller.upper()} at {res.rate_hz:g} Hz")
+    summary = res.summary()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_table(summary)
+    return 0
