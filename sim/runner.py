@@ -16,6 +16,7 @@ import numpy as np
 from autopilot.control.cascade import MODES as CASCADE_MODES
 from autopilot.control.cascade import CascadeController
 from autopilot.control.gains import load_controllers
+from autopilot.control.linear import LINEAR_MODES, LinearController
 from dynamics.config import ParamError, parse_overrides
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.integrate import Plant
@@ -30,7 +31,7 @@ from sitl.gps import DgpsEmulator, ForceNoise, load_sensors
 from . import metrics
 from .scenario import Scenario, build_reference, load_scenario
 
-CONTROLLERS = CASCADE_MODES
+CONTROLLERS = CASCADE_MODES + LINEAR_MODES
 POSITION_BOUND = 50.0     # m from the reference: beyond it the run has diverged
 TILT_BOUND = 1.5          # rad |phi| or |theta|: the vehicle has flipped
 RATE_BOUND = 1e3          # rad/s or m/s on any velocity
@@ -94,6 +95,9 @@ def make_controller(name: str, model: TiltrotorModel, gains_name: str | None, co
     if name in CASCADE_MODES:
         cp = load_controllers(overrides=controller_overrides)
         return CascadeController(model, cp.gains(gains_name), name)
+    if name in LINEAR_MODES:
+        # for a linear law, --gains names a gain file (default params/gains_<kind>.yaml)
+        return LinearController(model, name, gains_name)
     raise ParamError("--controller", name, f"unknown controller (known: {', '.join(CONTROLLERS)})")
 
 
@@ -203,7 +207,7 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, *, see
             fixes = gps.sample(tk, x[:3], x[10:13])
             thrust = U[k - 1, :2] if k > 0 else ctl.state.thrust
             x_hat = est.update(tk, x[3:6], omega, x[6:8], x[16:18], x[8:10], x[18:20], fixes, thrust,
-                               force_noise=force_noise.sample)
+                               force_noise=force_noise.sample if sc.force_noise else None)
             EST[k], DEST[k], DMEAN[k] = x_hat[:3], est.last.disturbance, est.last.disturbance_mean
         try:
             u = ctl.step(x_hat, ref, dt)

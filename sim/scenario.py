@@ -46,6 +46,7 @@ class Scenario:
     swing_after: float = 5.0
     estimator: str = "truth"
     gains: str | None = None
+    force_noise: bool = True
     source: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -73,7 +74,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     raw = load_yaml_mapping(path)
     src = str(path)
     allowed = {"name", "description", "duration", "controller", "vehicle", "load", "initial", "reference",
-               "disturbances", "swing_after", "extra", "estimator", "gains"}
+               "disturbances", "swing_after", "extra", "estimator", "gains", "force_noise"}
     for k in raw:
         if k not in allowed:
             raise ParamError(src, k, f"unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -111,6 +112,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                     load=load, initial=init, reference=dict(ref), disturbances=tuple(steps),
                     swing_after=as_float(src, "swing_after", raw.get("swing_after", 5.0), nonnegative=True),
                     estimator=str(raw.get("estimator", "truth")), gains=raw.get("gains"),
+                    force_noise=bool(raw.get("force_noise", True)),
                     source=src, extra=dict(raw.get("extra") or {}))
 
 

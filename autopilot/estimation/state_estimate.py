@@ -19,6 +19,8 @@ from dynamics.kinematics import euler_rate_matrix, rotation_body_to_world
 from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator
 
 ESTIMATORS = ("truth", "lkfui", "kf")
+# Steady-state variances of the filter with the thesis's sensors (m^2, (m/s)^2).
+KNOWN_START_VARIANCE = (0.0156, 0.0156, 0.0156, 0.0011, 0.0011, 0.0011)
 
 
 @dataclass(frozen=True)
@@ -28,7 +30,7 @@ class Fix:
     t_validity: float
     p_enu: np.ndarray
     v_enu: np.ndarray
-    seq: int = 0
+    seq: int | None = None
 
 
 class StateEstimator:
@@ -54,11 +56,20 @@ class StateEstimator:
         self.filter = None
         self.last: Estimate | None = None
 
-    def initialise(self, t: float, position, velocity) -> None:
-        """Start the filter at a known point (e.g. the first fix, or the spawn point)."""
+    def initialise(self, t: float, position, velocity, known: bool = True) -> None:
+        """Start the filter at a point.
+
+        ``known=True`` (the spawn point, known as well as the filter's steady state):
+        P_0 is the steady-state covariance of the DGPS filter (sigma 0.125 m, 0.033 m/s)
+        instead of ``p0_diag``, so the first fixes do not yank the estimate (and the
+        controller) by their full noise.
+        """
         if self.kind != "truth":
             self.filter = make_estimator(self.params, t0=t, position=np.asarray(position, float),
                                          velocity=np.asarray(velocity, float))
+            if known:
+                self.filter.reset(t, np.asarray(position, float), np.asarray(velocity, float),
+                                  covariance=np.diag(KNOWN_START_VARIANCE))
 
     def update(self, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes, thrust_applied,
                truth: np.ndarray | None = None, force_noise=None) -> np.ndarray:
@@ -77,7 +88,8 @@ class StateEstimator:
         else:
             if self.filter is None:
                 first = fixes[0] if fixes else None
-                self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3))
+                self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3),
+                                known=False)
             R = rotation_body_to_world(*eta)
             force = known_force_enu(R, alpha[0], alpha[1], thrust_applied[0], thrust_applied[1], self.beta)
             if force_noise is not None:

@@ -1,0 +1,85 @@
+"""The chapter-3 linear laws (D-stable, D-stable H-infinity) as controllers.
+
+u = K dx + u_R (section 3.4) on the 24-state error of (3.32): dx = [q - q_ref,
+q_dot - q_dot_ref, int dx, int dy, int dz, int dpsi], with the feed-forward u_R of
+(3.41) at the hover configuration q_R and the reference's velocity and
+acceleration. Gains come from the stored, fingerprinted design files of
+``tiltrotor design`` (:mod:`autopilot.control.linear_gains`). Integrators are
+frozen while an actuator saturates; switching into a linear mode sets them so
+the first command equals the last one (bumpless, least squares over the four
+integral gains).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dynamics.equilibrium import hover_equilibrium
+from dynamics.model import TiltrotorModel
+
+from .lmi import linear_control, linear_feedforward
+from .linear_gains import load_gains
+
+LINEAR_MODES = ("dstable", "hinf")
+
+
+class LinearController:
+    """State feedback with integral action and feed-forward (3.41).
+
+    Parameters
+    ----------
+    model : TiltrotorModel
+        Nominal model (its parameters must match the gain file's fingerprint).
+    kind : {"dstable", "hinf"}
+    gains_path : str, optional
+        Gain file (default ``params/gains_<kind>.yaml``).
+    """
+
+    def __init__(self, model: TiltrotorModel, kind: str, gains_path: str | None = None):
+        if kind not in LINEAR_MODES:
+            raise ValueError(f"unknown linear mode {kind!r} (known: {', '.join(LINEAR_MODES)})")
+        self.model = model
+        self.kind = kind
+        self.gains = load_gains(gains_path, model.params, kind=kind)
+        self.K = np.asarray(self.gains.K, float)
+        self.q_R = hover_equilibrium(model).q.copy()
+        self.integ = np.zeros(4)
+        self.last_u = hover_equilibrium(model).u.copy()
+
+    @property
+    def mode(self) -> str:
+        return self.kind
+
+    def _parts(self, x: np.ndarray, ref):
+        q_ref = self.q_R.copy()
+        q_ref[0:3] = ref.pos
+        q_ref[5] = ref.psi
+        qd_ref = np.zeros(10)
+        qd_ref[0:3] = ref.vel
+        qd_ref[5] = ref.psi_dot
+        qdd_ref = np.zeros(10)
+        qdd_ref[0:3] = ref.acc
+        qdd_ref[5] = ref.psi_ddot
+        u_R = linear_feedforward(self.model, q_ref, qd_ref, qdd_ref, q_R=self.q_R)
+        x_ref24 = np.concatenate([q_ref, qd_ref, np.zeros(4)])
+        err = np.array([x[0] - ref.pos[0], x[1] - ref.pos[1], x[2] - ref.pos[2],
+                        (x[5] - ref.psi + math.pi) % (2 * math.pi) - math.pi])
+        return u_R, x_ref24, err
+
+    def bumpless_from(self, u_prev: np.ndarray, x: np.ndarray, ref) -> None:
+        """Set the integral states so that the next command equals ``u_prev``."""
+        u_R, x_ref24, _ = self._parts(x, ref)
+        u0 = linear_control(self.K, np.concatenate([x, np.zeros(4)]), x_ref24, u_R)
+        KI = self.K[:, 20:24]
+        self.integ = np.linalg.lstsq(KI, np.asarray(u_prev, float) - u0, rcond=None)[0]
+
+    def step(self, x: np.ndarray, ref, dt: float, mode: str | None = None) -> np.ndarray:
+        u_R, x_ref24, err = self._parts(x, ref)
+        raw = linear_control(self.K, np.concatenate([x, self.integ]), x_ref24, u_R)
+        u = self.model.params.saturate(raw)
+        if np.all(u == raw):
+            self.integ = self.integ + err * dt
+        self.last_u = u
+        return u

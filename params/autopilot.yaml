@@ -1,0 +1,17 @@
+# The autopilot process (tiltrotor autopilot): link, estimator, failsafes, mission defaults.
+rate_hz: 100                   # Hz, control loop (real time: absolute deadlines; lockstep: one step per sensor frame)
+sitl_port: 14560               # UDP port of the SITL on 127.0.0.1
+sysid: 1                       # MAVLink system id
+compid: 1                      # MAVLink component id (MAV_COMP_ID_AUTOPILOT1)
+mode: NLLS                     # control law at start: NLPT, NLLS, PENDULUM, DSTABLE or HINF
+gains: default                 # cascade gain set of params/controllers.yaml
+estimator: lkfui               # lkfui, kf, or truth (true state from the SITL, for research)
+spawn_altitude_m: 10.0         # m above home where the vehicle spawns (the estimator starts there)
+gps_hold_s: 1.0                # s without a DGPS fix: hold on the estimate and warn
+gps_descend_s: 5.0             # s without a DGPS fix: descend slowly
+descend_rate_m_s: 0.3          # m/s, failsafe descent rate
+sitl_silent_s: 0.5             # s without a sensor frame: stop commanding and warn
+mission_speed_m_s: 0.5         # m/s, default speed along mission legs (DO_CHANGE_SPEED changes it)
+acceptance_radius_m: 0.3       # m, default waypoint acceptance radius (param2 = 0)
+turn_time_s: 1.0               # s, yaw turn at a corner with yaw along the path
+rtl_altitude_m: 10.0           # m above home for NAV_RETURN_TO_LAUNCH

@@ -1,0 +1,14 @@
+# The SITL process (tiltrotor sitl): link, pacing, spawn and sensor noise.
+port: 14560                  # UDP port on 127.0.0.1 where the SITL listens for the autopilot
+rate_hz: 100                 # Hz, control period advanced per actuator message (lockstep) or per tick (real time)
+substep: 0.01                # s, RK4 substep of the plant (capped at the control period)
+spawn_altitude_m: 10.0       # m above home: the vehicle spawns airborne in hover (ground contact is out of scope)
+silent_hold_s: 0.5           # s, real time: hold the last command this long when the autopilot is silent, then zero thrust
+peer_timeout_s: 2.0          # s without any message from the autopilot: report it and stop
+send_truth: true             # also send the true state (DEBUG_FLOAT_ARRAY "truth") for the truth-passthrough estimator
+attitude_sigma_rad: 0.0      # rad, 1-sigma white noise on roll, pitch, yaw
+gyro_sigma_rad_s: 0.0        # rad/s, 1-sigma white noise on the body rates
+servo_sigma_rad: 0.0         # rad, 1-sigma noise on the tilt-servo angles alpha_R, alpha_L
+servo_rate_sigma_rad_s: 0.0  # rad/s, 1-sigma noise on the tilt-servo rates
+load_sigma_rad: 0.0          # rad, 1-sigma noise on the load angles gamma_1, gamma_2
+load_rate_sigma_rad_s: 0.0   # rad/s, 1-sigma noise on the load-angle rates

@@ -1,0 +1,1 @@
+"""Run-time helpers shared by the SITL and autopilot processes (timing, process signals)."""

@@ -1,0 +1,91 @@
+"""A small non-blocking MAVLink-over-UDP endpoint for the SITL <-> autopilot link.
+
+Every datagram is parsed on its own (a truncated packet cannot spoil the next
+one); bad CRCs, unknown ids and random bytes are counted, never raised.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+
+def _reset(parser) -> None:
+    """Empty a pymavlink parser between datagrams (its initial expected length is 8 bytes)."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+
+
+class MavUdp:
+    """``bind`` to listen (answering the last sender) or ``remote`` to send to a fixed address."""
+
+    def __init__(self, sysid: int, compid: int, bind: tuple[str, int] | None = None,
+                 remote: tuple[str, int] | None = None):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(bind if bind is not None else ("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.remote = remote
+        self._learn = remote is None   # a listening endpoint answers whoever talked last
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.rx_packets = 0
+        self.rx_errors = 0
+        self.last_rx = 0.0
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def recv(self, timeout: float = 0.0, max_datagrams: int = 2000) -> list:
+        """Messages from the datagrams waiting (waiting up to ``timeout`` for the first)."""
+        out = []
+        if timeout > 0:
+            ready, _, _ = select.select([self.sock], [], [], timeout)
+            if not ready:
+                return out
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.rx_errors += 1
+                break
+            try:
+                msgs = self._parser.parse_buffer(bytearray(data)) or []
+            except Exception:   # pymavlink raises MAVError and others on garbage
+                msgs = []
+                self.rx_errors += 1
+            _reset(self._parser)
+            good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+            self.rx_errors += len(msgs) - len(good)
+            if good:
+                self.rx_packets += len(good)
+                self.last_rx = time.monotonic()
+                if self._learn:
+                    self.remote = addr
+                out.extend(good)
+        return out
+
+    def send(self, msg) -> None:
+        """Pack and send to the remote; silently drops if nobody is known or the buffer is full."""
+        if self.remote is None:
+            return
+        try:
+            self.sock.sendto(msg.pack(self.mav), self.remote)
+        except (BlockingIOError, OSError):
+            pass
+
+    def send_many(self, msgs) -> None:
+        for m in msgs:
+            self.send(m)
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,226 @@
+"""The SITL process loop: plant and sensors on one side of a MAVLink UDP link.
+
+Lockstep (deterministic, as fast as the pair can go): frame k (sensors at
+t_k) is sent, and the plant advances to t_k+1 only when HIL_ACTUATOR_CONTROLS
+answering t_k arrives; the frame is re-sent if no answer comes within
+``LOCKSTEP_RESEND_S``. Real time: the plant advances every control period on
+absolute wall-clock deadlines under the latest command; when the autopilot is
+silent the last command is held for ``silent_hold_s``, then thrust is cut.
+Either way, an autopilot silent for ``peer_timeout_s`` ends the run, as does a
+crash (z below the ground).
+"""
+
+from __future__ import annotations
+
+import enum
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightlog.log import CsvLogWriter
+from mavlink_contract import sim_link
+from mavlink_contract.frames import ned_to_enu
+from runtime.timing import PeriodicSchedule
+from runtime.udp import MavUdp
+
+from .vehicle import SitlVehicle
+
+
+class SitlExit(enum.Enum):
+    COMPLETED = 0
+    AUTOPILOT_SILENT = 4
+    CRASHED = 3
+    INTERRUPTED = 130
+
+
+@dataclass
+class SitlReport:
+    status: SitlExit
+    t_end: float
+    steps: int
+    wall_s: float
+    resent_frames: int
+    rx_errors: int
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.t_end / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+class SitlProcess:
+    """Holds the vehicle, the link and the log; :meth:`run` is the loop."""
+
+    def __init__(self, vehicle: SitlVehicle, port: int, lockstep: bool = True, duration: float | None = None,
+                 log_path: str | None = None, log_meta: dict | None = None, say=print):
+        self.v = vehicle
+        self.cfg = vehicle.config
+        self.link = MavUdp(sim_link.SITL_SYSID, sim_link.SITL_COMPID, bind=("127.0.0.1", port))
+        self.lockstep = lockstep
+        self.duration = duration
+        self.say = say
+        self.ref_pos = np.full(3, np.nan)
+        self.ref_psi = np.nan
+        self.est_pos = np.full(3, np.nan)
+        self.log = CsvLogWriter(log_path, meta=log_meta or {}, est_pos=True) if log_path else None
+        self.resent = 0
+        self._last_hb = -1.0
+        self._silence_reported = False
+
+    # ---------------------------------------------------------------- messages
+    def _frame_messages(self):
+        s = self.v.sensors()
+        mav = self.link.mav
+        msgs = []
+        for fix in s.fixes:
+            msgs.append(mav.gps_raw_int_encode(**fix.gps_raw_int_fields()))
+            msgs.append(mav.hil_gps_encode(**fix.hil_gps_fields()))
+        msgs += sim_link.encode_frame(mav, s.t, s.eta, s.omega_body, s.alpha, s.alpha_dot, s.gamma, s.gamma_dot,
+                                      s.truth if self.cfg.send_truth else None)
+        return msgs
+
+    def _heartbeat(self, now: float) -> None:
+        if now - self._last_hb >= 1.0:
+            self._last_hb = now
+            self.link.send(self.link.mav.heartbeat_encode(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID,
+                                                          0, 0, mavlink.MAV_STATE_ACTIVE))
+
+    def _statustext(self, severity: int, text: str) -> None:
+        self.say(f"sitl: {text}")
+        self.link.send(self.link.mav.statustext_encode(severity, text[:50].encode()))
+
+    def _absorb(self, msg) -> tuple[float, np.ndarray] | None:
+        """Record reference/estimate messages; return (t, u) for an actuator message."""
+        kind = msg.get_type()
+        try:
+            if kind == "HIL_ACTUATOR_CONTROLS":
+                return sim_link.decode_actuators(msg)
+            if kind == "POSITION_TARGET_LOCAL_NED":
+                p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
+                if np.all(np.isfinite(p)):
+                    self.ref_pos = p
+                    self.ref_psi = float(np.pi / 2 - msg.yaw) if np.isfinite(msg.yaw) else np.nan
+            elif kind == "LOCAL_POSITION_NED":
+                p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
+                if np.all(np.isfinite(p)):
+                    self.est_pos = p
+        except (AttributeError, TypeError, ValueError):
+            self.link.rx_errors += 1
+        return None
+
+    def _log_row(self) -> None:
+        if self.log is not None:
+            x = self.v.state.x
+            self.log.write(self.v.t, x, self.v.u, self.ref_pos, self.ref_psi, self.v.d[:3], est_pos=self.est_pos)
+
+    # ---------------------------------------------------------------- loops
+    def wait_for_autopilot(self, timeout: float) -> bool:
+        """Block until the autopilot's first message (its HEARTBEAT) arrives."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.link.recv(timeout=0.1):
+                return True
+        return False
+
+    def run(self) -> SitlReport:
+        wall0 = time.perf_counter()
+        try:
+            status = self._run_lockstep() if self.lockstep else self._run_realtime()
+        except KeyboardInterrupt:
+            status = SitlExit.INTERRUPTED
+        finally:
+            if self.log is not None:
+                self.log.close()
+        report = SitlReport(status, self.v.t, self.v.k, time.perf_counter() - wall0, self.resent, self.link.rx_errors)
+        self.link.close()
+        return report
+
+    def _done(self) -> bool:
+        return self.duration is not None and self.v.t >= self.duration - 1e-9
+
+    def _run_lockstep(self) -> SitlExit:
+        frame = self._frame_messages()
+        self.link.send_many(frame)
+        sent_at = last_rx = time.monotonic()
+        while not self._done():
+            now = time.monotonic()
+            self._heartbeat(now)
+            answered = None
+            for msg in self.link.recv(timeout=0.05):
+                last_rx = now
+                r = self._absorb(msg)
+                if r is not None and abs(r[0] - self.v.t) < 0.5e-6:
+                    answered = r[1]
+            if answered is not None:
+                self._log_row()
+                self.v.update(answered)
+                if self.v.crashed():
+                    self._log_row()
+                    self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: z below ground at t={self.v.t:.2f} s")
+                    return SitlExit.CRASHED
+                frame = self._frame_messages()
+                self.link.send_many(frame)
+                sent_at = time.monotonic()
+                continue
+            now = time.monotonic()
+            if now - last_rx > self.cfg.peer_timeout_s:
+                self._statustext(mavlink.MAV_SEVERITY_ERROR,
+                                 f"autopilot silent for {self.cfg.peer_timeout_s:g} s at t={self.v.t:.2f} s")
+                return SitlExit.AUTOPILOT_SILENT
+            if now - sent_at > sim_link.LOCKSTEP_RESEND_S:
+                self.link.send_many(frame)     # lost frame or lost answer: ask again
+                self.resent += 1
+                sent_at = now
+        self._log_row()
+        return SitlExit.COMPLETED
+
+    def _run_realtime(self) -> SitlExit:
+        sched = PeriodicSchedule(self.v.dt)
+        u = self.v.hover_input.copy()
+        last_cmd = time.monotonic()
+        while not self._done():
+            now = time.monotonic()
+            self._heartbeat(now)
+            for msg in self.link.recv():
+                r = self._absorb(msg)
+                if r is not None:
+                    u, last_cmd = r[1], now
+                    self._silence_reported = False
+            silent = now - last_cmd
+            if silent > self.cfg.peer_timeout_s and self.link.last_rx and now - self.link.last_rx > self.cfg.peer_timeout_s:
+                self._statustext(mavlink.MAV_SEVERITY_ERROR, f"autopilot silent, stopping at t={self.v.t:.2f} s")
+                return SitlExit.AUTOPILOT_SILENT
+            if silent > self.cfg.silent_hold_s:
+                if not self._silence_reported:
+                    self._statustext(mavlink.MAV_SEVERITY_WARNING,
+                                     f"no actuator command for {self.cfg.silent_hold_s:g} s: thrust cut")
+                    self._silence_reported = True
+                u = np.array([0.0, 0.0, 0.0, 0.0])
+            self._log_row()
+            self.v.update(u)
+            if self.v.crashed():
+                self._log_row()
+                self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: z below ground at t={self.v.t:.2f} s")
+                return SitlExit.CRASHED
+            self.link.send_many(self._frame_messages())
+            sched.wait()
+        self._log_row()
+        return SitlExit.COMPLETED
+
+
+def main_loop(vehicle: SitlVehicle, port: int, lockstep: bool, duration, log_path, meta, connect_timeout=30.0,
+              say=None) -> int:
+    say = say or (lambda s: print(s, file=sys.stderr, flush=True))
+    proc = SitlProcess(vehicle, port, lockstep, duration, log_path, meta, say=say)
+    say(f"sitl: listening on udp 127.0.0.1:{proc.link.port} ({'lockstep' if lockstep else 'real time'})")
+    if not proc.wait_for_autopilot(connect_timeout):
+        say(f"sitl: no autopilot within {connect_timeout:g} s")
+        proc.link.close()
+        return SitlExit.AUTOPILOT_SILENT.value
+    rep = proc.run()
+    say(f"sitl: {rep.status.name.lower()} at t={rep.t_end:.2f} s after {rep.steps} steps, "
+        f"{rep.wall_s:.1f} s wall ({rep.realtime_factor:.1f}x real time), {rep.resent_frames} frames re-sent, "
+        f"{rep.rx_errors} bad packets")
+    return rep.status.value

@@ -1,0 +1,130 @@
+"""The flying pair: the real SITL and autopilot processes over MAVLink UDP on 127.0.0.1 (lockstep)."""
+
+import json
+import os
+import random
+import signal
+import socket
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from pair_helpers import ROOT, free_port, run_tiltrotor, stop, tiltrotor, wait_for_text
+
+
+@pytest.fixture(scope="module")
+def square_flight(tmp_path_factory):
+    log = tmp_path_factory.mktemp("pair") / "square.csv"
+    out = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "25", "--json", "--log", str(log))
+    assert out.returncode == 0, out.stdout + out.stderr
+    return json.loads(out.stdout), log
+
+
+def test_square_mission_flies_like_the_offline_runner(square_flight):
+    pair, _ = square_flight
+    assert pair["stable"] and pair["items_reached"] == [1, 2, 3, 4, 5]
+    sim = json.loads(run_tiltrotor("sim", "square-lkfui", "--json").stdout)
+    for axis in ("x", "y", "z"):
+        assert abs(pair["mse"][axis] - sim["mse"][axis]) <= 0.2 * sim["mse"][axis], (axis, pair["mse"], sim["mse"])
+    assert pair["realtime_factor"] > 1.0
+
+
+def test_lockstep_runs_are_reproducible(square_flight, tmp_path):
+    _, first = square_flight
+    second = tmp_path / "again.csv"
+    out = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "25", "--json",
+                        "--log", str(second))
+    assert out.returncode == 0
+    assert first.read_bytes() == second.read_bytes()
+
+
+def _pair(tmp_path, duration="60", gcs=None):
+    sitl_port = free_port()
+    ap_err, sitl_err = tmp_path / "ap.log", tmp_path / "sitl.log"
+    gcs_args = ["--gcs", gcs] if gcs else ["--gcs", f"udpout:127.0.0.1:{free_port()}"]
+    ap = tiltrotor("autopilot", "--sitl-port", str(sitl_port), *gcs_args, stderr=open(ap_err, "w"))
+    time.sleep(0.5)
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", duration, stderr=open(sitl_err, "w"))
+    assert wait_for_text(ap_err, "autopilot:", 30) is not None
+    assert wait_for_text(sitl_err, "listening", 30) is not None
+    return ap, sitl, ap_err, sitl_err, sitl_port
+
+
+def test_killing_the_sitl_is_reported_by_the_autopilot(tmp_path):
+    ap, sitl, ap_err, sitl_err, _ = _pair(tmp_path)
+    try:
+        time.sleep(2.0)
+        sitl.send_signal(signal.SIGKILL)
+        sitl.wait(10)
+        waited = wait_for_text(ap_err, "SITL silent", 5)
+        assert waited is not None and waited < 2.0
+        assert ap.poll() is None            # fails safe (stops commanding), keeps serving ground stations
+    finally:
+        stop(ap)
+        stop(sitl)
+    assert "Traceback" not in ap_err.read_text()
+
+
+def test_killing_the_autopilot_is_reported_by_the_sitl(tmp_path):
+    ap, sitl, ap_err, sitl_err, _ = _pair(tmp_path)
+    try:
+        time.sleep(2.0)
+        ap.send_signal(signal.SIGKILL)
+        ap.wait(10)
+        t0 = time.monotonic()
+        code = sitl.wait(10)
+        assert time.monotonic() - t0 < 3.0
+        assert code == 4
+        assert "autopilot silent" in sitl_err.read_text()
+    finally:
+        stop(ap)
+        stop(sitl)
+    assert "Traceback" not in sitl_err.read_text()
+
+
+def _garbage(rng: random.Random, mav) -> list[bytes]:
+    good = mav.heartbeat_encode(6, 8, 0, 0, 4).pack(mav)
+    att = mav.attitude_encode(5, float("nan"), 0, 0, 0, 0, 0).pack(mav)
+    act = mav.hil_actuator_controls_encode(123, [float("nan")] * 16, 0, 0).pack(mav)
+    out = [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))) for _ in range(200)]
+    out += [good[: rng.randint(1, len(good) - 1)] for _ in range(50)]           # truncated packets
+    out += [good, att, act, mav.param_request_list_encode(1, 1).pack(mav)] * 20  # valid but unexpected
+    corrupted = bytearray(good)
+    corrupted[-1] ^= 0xFF                                                        # bad CRC
+    out += [bytes(corrupted)] * 20
+    return out
+
+
+def test_garbage_on_both_ports_neither_crashes_nor_stalls(tmp_path):
+    gcs_port = free_port()
+    ap, sitl, ap_err, sitl_err, sitl_port = _pair(tmp_path, duration="20", gcs=f"udpin:127.0.0.1:{gcs_port}")
+    rng = random.Random(1)
+    mav = mavlink.MAVLink(None, srcSystem=77, srcComponent=1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        time.sleep(0.5)
+        packets = _garbage(rng, mav)
+        for i in range(10000):                              # a flood, to both ports
+            sock.sendto(packets[i % len(packets)], ("127.0.0.1", sitl_port if i % 2 else gcs_port))
+        code = sitl.wait(120)                               # the flight still completes its 20 s
+        assert code == 0, sitl_err.read_text()
+        assert "completed at t=20.00" in sitl_err.read_text()
+        assert ap.poll() is None
+    finally:
+        sock.close()
+        stop(ap)
+        stop(sitl)
+    for f in (ap_err, sitl_err):
+        assert "Traceback" not in f.read_text()
+
+
+def test_realtime_loop_keeps_its_period(tmp_path):
+    """A short real-time flight; the 60 s drift check lives in benchmarks/bench_realtime.py."""
+    out = run_tiltrotor("launch", "--realtime", "--duration", "4", "--json", "--estimator", "truth", timeout=120)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["stable"]
+    assert 0.7 < data["realtime_factor"] < 1.2
+    assert data["jitter_ms"]["late_p50"] < 2.0
