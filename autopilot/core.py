@@ -47,7 +47,8 @@ class Autopilot:
         self.say = say or (lambda severity, text: None)
         self.dt = 1.0 / cfg.rate_hz
         self.gainset: GainSet = load_controllers().gains(cfg.gains)
-        self.cascade = CascadeController(model, self.gainset, "nlls")
+        start_law = LAW[CustomMode[cfg.mode]]
+        self.cascade = CascadeController(model, self.gainset, start_law if start_law in CASCADE_MODES else "nlls")
         self.linear: dict[str, LinearController] = {}
         self.mode = CustomMode[cfg.mode]
         self._select_law(self.mode, initial=True)
@@ -181,7 +182,10 @@ class Autopilot:
             self.u = np.zeros(4)
             return self.u
         try:
-            u = self._controller().step(self.x_hat, ref, self.dt)
+            ctl = self._controller()
+            # the cascade flies the law it is told (its state's mode only remembers the last one)
+            u = ctl.step(self.x_hat, ref, self.dt, LAW[self.mode]) if ctl is self.cascade else \
+                ctl.step(self.x_hat, ref, self.dt)
         except (np.linalg.LinAlgError, ValueError, ZeroDivisionError) as exc:
             self.say(mavlink.MAV_SEVERITY_CRITICAL, f"control law failed: {exc}"[:50])
             u = self.u

@@ -34,6 +34,9 @@ from .params import VehicleParams
 
 # q_pin = q[_PERM] and q = q_pin[_PERM] (the permutation is its own inverse).
 _PERM = np.array([0, 1, 2, 5, 4, 3, 6, 7, 9, 8])
+# Flat indices taking a 10 x 10 Pinocchio matrix to thesis order in one call: A.take(_PERM2).
+_PERM2 = (_PERM[:, None] * 10 + _PERM[None, :])
+_LOWER = np.tril_indices(10, -1)
 
 
 def _build_pinocchio_model(p: VehicleParams, gravity: float) -> pin.Model:
@@ -91,9 +94,9 @@ class TiltrotorModel:
     # ------------------------------------------------------------------ pieces of (2.9)
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) (10 x 10), exact from body Jacobians (CRBA), symmetric positive definite."""
-        M = pin.crba(self._model, self._data, np.ascontiguousarray(q[_PERM]))
-        M = np.triu(M) + np.triu(M, 1).T
-        return M[np.ix_(_PERM, _PERM)]
+        M = pin.crba(self._model, self._data, np.ascontiguousarray(q[_PERM])).copy()
+        M[_LOWER] = M.T[_LOWER]      # CRBA guarantees only the upper triangle
+        return M.take(_PERM2)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q) = dP/dq (2.51) with P = sum m_i g z_i."""
@@ -120,7 +123,7 @@ class TiltrotorModel:
         """
         C = pin.computeCoriolisMatrix(self._model0, self._data0, np.ascontiguousarray(q[_PERM]),
                                       np.ascontiguousarray(qd[_PERM]))
-        return C[np.ix_(_PERM, _PERM)]
+        return C.take(_PERM2)
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """Friction generalized force -mu q_d (2.61), mu of (2.68), opposing motion."""

@@ -224,7 +224,9 @@ def _err(prog: str, text: str) -> None:
 def _console():
     from rich.console import Console
     width = None if sys.stdout.isatty() else 120
-    return Console(highlight=False, width=width)
+    # soft_wrap: a message line (e.g. one naming a long file path) stays one line when piped;
+    # tables still fit the width.
+    return Console(highlight=False, width=width, soft_wrap=True)
 
 
 def _connect(args, on_message=None):

@@ -83,9 +83,25 @@ class MavUdp:
         except (BlockingIOError, OSError):
             pass
 
-    def send_many(self, msgs) -> None:
+    def send_many(self, msgs, max_datagram: int = 1400) -> None:
+        """Send several messages packed back to back in as few datagrams as fit (as ArduPilot does)."""
+        if self.remote is None:
+            return
+        buf = bytearray()
         for m in msgs:
-            self.send(m)
+            packet = m.pack(self.mav)
+            if buf and len(buf) + len(packet) > max_datagram:
+                self._sendto(bytes(buf))
+                buf = bytearray()
+            buf += packet
+        if buf:
+            self._sendto(bytes(buf))
+
+    def _sendto(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.remote)
+        except (BlockingIOError, OSError):
+            pass
 
     def close(self) -> None:
         self.sock.close()

@@ -110,10 +110,13 @@ class SitlProcess:
             self.link.rx_errors += 1
         return None
 
-    def _log_row(self) -> None:
+    def _log_row(self, u: np.ndarray | None = None) -> None:
+        """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""
         if self.log is not None:
             x = self.v.state.x
-            self.log.write(self.v.t, x, self.v.u, self.ref_pos, self.ref_psi, self.v.d[:3], est_pos=self.est_pos)
+            u = self.v.params.saturate(np.asarray(u, float)) if u is not None else self.v.u
+            d = self.v.disturbance(self.v.t)[:3] if self.v.disturbance is not None else np.zeros(3)
+            self.log.write(self.v.t, x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos)
 
     # ---------------------------------------------------------------- loops
     def wait_for_autopilot(self, timeout: float) -> bool:
@@ -154,7 +157,7 @@ class SitlProcess:
                 if r is not None and abs(r[0] - self.v.t) < 0.5e-6:
                     answered = r[1]
             if answered is not None:
-                self._log_row()
+                self._log_row(answered)
                 self.v.update(answered)
                 if self.v.crashed():
                     self._log_row()
@@ -198,7 +201,7 @@ class SitlProcess:
                                      f"no actuator command for {self.cfg.silent_hold_s:g} s: thrust cut")
                     self._silence_reported = True
                 u = np.array([0.0, 0.0, 0.0, 0.0])
-            self._log_row()
+            self._log_row(u)
             self.v.update(u)
             if self.v.crashed():
                 self._log_row()

@@ -14,7 +14,7 @@ import sys
 # subcommand -> (module, one-line help). Each module defines add_arguments(parser) and run(args) -> int.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "equilibrium": ("tiltrotor.equilibrium_cmd", "print the hover equilibrium (3.36)-(3.37)"),
-    "demo": ("tiltrotor.demo", "run the demo: equilibrium and a 10 s open-loop hover simulation"),
+    "demo": ("tiltrotor.demo", "the demo: the SITL/autopilot pair flies the thesis square mission"),
     "sim": ("tiltrotor.sim_cmd", "fly a scenario offline and score it (MSE, IAVU, load swing)"),
     "poles": ("tiltrotor.poles_cmd", "closed-loop poles of the cascade at hover (ZOH or continuous)"),
     "sweep": ("tiltrotor.sweep_cmd", "Monte Carlo of a scenario over seeded parameter draws"),

@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         return status or 1
     summary = score(log_path)
     summary["items_reached"] = sorted(set(reached))
-    summary["realtime_factor"] = summary["t_end"] / wall if wall > 0 else None
+    summary["realtime_factor"] = _sitl_rtf(workdir / "sitl.log") or (summary["t_end"] / wall if wall > 0 else None)
     summary["jitter_ms"] = _jitter(workdir / "autopilot.log")
     summary["log"] = log_path
     summary["stable"] = summary["stable"] and status == 0
@@ -164,6 +164,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         _table(summary, args)
     return 0 if summary["stable"] else 1
+
+
+def _sitl_rtf(path: Path) -> float | None:
+    """The SITL loop's own real-time factor (simulated / wall seconds, start-up excluded)."""
+    import re
+
+    m = re.search(r"\(([\d.]+)x real time\)", path.read_text() if path.exists() else "")
+    return float(m.group(1)) if m else None
 
 
 def _jitter(path: Path) -> dict:

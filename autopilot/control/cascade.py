@@ -49,6 +49,7 @@ MODES = ("nlpt", "nlls", "pendulum")
 
 _I_LEVEL1 = [2, 3, 6, 7]     # z, phi, alpha_R, alpha_L
 _I_LEVEL3 = [0, 1, 8, 9]     # x, y, gamma_1, gamma_2
+_BLOCK3 = np.ix_(_I_LEVEL3, _I_LEVEL3)
 
 
 def wrap_angle(a: float) -> float:
@@ -143,9 +144,10 @@ def solution1_attitude(ups1_h1: float, ups2_h2: float, phi: float, psi: float, f
 def load_relative(q: np.ndarray, qd: np.ndarray, l: float, R: np.ndarray, W: np.ndarray):
     """d = R_IB d4 (4.82) and its time derivative d_dot = R_IB (omega x d4 + L gamma_dot)."""
     d4 = load_offset(q[8], q[9], l)
-    omega = W @ qd[3:6]
+    w = W @ qd[3:6]
     d4_dot = load_offset_jacobian(q[8], q[9], l) @ qd[8:10]
-    return R @ d4, R @ (np.cross(omega, d4) + d4_dot)
+    cross = np.array([w[1] * d4[2] - w[2] * d4[1], w[2] * d4[0] - w[0] * d4[2], w[0] * d4[1] - w[1] * d4[0]])
+    return R @ d4, R @ (cross + d4_dot)
 
 
 def _rot_and_w(phi: float, theta: float, psi: float):
@@ -218,8 +220,8 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
         cs = bumpless_transfer(cs, mode, gains, q, qd, ref, d, d_dot, p.l, p.g)
     v_xy, rates3 = outer_acceleration(mode, outer, q, qd, ref, cs, d, d_dot, p.l, p.g)
     idx = _I_LEVEL3
-    Mb = M[np.ix_(idx, idx)]
-    hb = C[np.ix_(idx, idx)] @ qd[idx] + G[idx]
+    Mb = M[_BLOCK3]
+    hb = C[_BLOCK3] @ qd[idx] + G[idx]
     Mb_inv = np.linalg.inv(Mb)
     delta3 = Mb_inv[:2, :2]
     b3 = -Mb_inv[:2, 2:] @ hb[2:]

@@ -5,9 +5,14 @@ q_dot - q_dot_ref, int dx, int dy, int dz, int dpsi], with the feed-forward u_R 
 (3.41) at the hover configuration q_R and the reference's velocity and
 acceleration. Gains come from the stored, fingerprinted design files of
 ``tiltrotor design`` (:mod:`autopilot.control.linear_gains`). Integrators are
-frozen while an actuator saturates; switching into a linear mode sets them so
-the first command equals the last one (bumpless, least squares over the four
-integral gains).
+frozen while an actuator saturates (conditional integration: the anti-windup);
+switching into a linear mode sets them so the first command equals the last one
+(bumpless, least squares over the four integral gains).
+
+The unsaturated command of each step is kept (``last_raw``) with its running
+extremes (``raw_min``, ``raw_max``): the input peaks the linear law asks for,
+e.g. the negative thrust the thesis-region gains command from a 20 cm offset
+(docs/linear_results.md).
 """
 
 from __future__ import annotations
@@ -47,6 +52,9 @@ class LinearController:
         self.q_R = hover_equilibrium(model).q.copy()
         self.integ = np.zeros(4)
         self.last_u = hover_equilibrium(model).u.copy()
+        self.last_raw = self.last_u.copy()
+        self.raw_min = np.full(4, np.inf)
+        self.raw_max = np.full(4, -np.inf)
 
     @property
     def mode(self) -> str:
@@ -81,5 +89,9 @@ class LinearController:
         u = self.model.params.saturate(raw)
         if np.all(u == raw):
             self.integ = self.integ + err * dt
+        self.last_raw = raw
+        if np.all(np.isfinite(raw)):
+            self.raw_min = np.minimum(self.raw_min, raw)
+            self.raw_max = np.maximum(self.raw_max, raw)
         self.last_u = u
         return u

@@ -1,0 +1,252 @@
+"""The ground CLI driven as a user would (``python -m ground ...``) against the REAL pair.
+
+The real ``tiltrotor autopilot`` and ``tiltrotor sitl`` processes run in
+lockstep on free 127.0.0.1 UDP ports. The autopilot has two ground-station
+endpoints, as a user would set it up:
+
+* ``udpin:127.0.0.1:G``: the CLI reaches it with ``--url udpout:127.0.0.1:G``
+  (commands, missions, parameters);
+* ``udpout:127.0.0.1:R``: the autopilot streams telemetry there and the CLI
+  listens with ``--url udpin:127.0.0.1:R`` (``watch``, ``record``).
+
+Every wait is bounded (process time-outs, ``--timeout`` of the CLI).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ground.missionfile import load_mission
+from pair_helpers import ROOT, free_port, stop, tiltrotor, wait_for_text
+
+MISSIONS = ROOT / "missions"
+NAMES = ("square", "pendulum-line", "survey")
+EXTS = (".plan", ".waypoints", ".yaml")
+ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+           MAVLINK20="1", COLUMNS="160", PYTHONUNBUFFERED="1")
+PANELS = ("Path: flown vs reference", "Tracking error", "Body attitude", "Rotor tilt",
+          "Load swing", "Inputs")
+
+
+def ground(*argv, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+    """Run ``python -m ground ARGV`` to completion (bounded)."""
+    return subprocess.run([sys.executable, "-m", "ground", *map(str, argv)], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, timeout=timeout_s)
+
+
+def ok(p: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
+    assert p.returncode == 0, (p.args, p.returncode, p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr
+    return p
+
+
+def same_on_wire(a, b) -> bool:
+    """Item equality at the wire's precision (float32 params and altitude, NaN == NaN)."""
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, float):
+            x, y = np.float32(x), np.float32(y)
+            if not (x == y or (np.isnan(x) and np.isnan(y))):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+class Pair:
+    """A real autopilot + SITL in lockstep; ``cmd`` and ``tele`` are the CLI's two URLs."""
+
+    def __init__(self, tmp: Path, sitl_duration: float | None, log: Path | None = None):
+        self.tmp = tmp
+        self.sitl_port, gcs_in, tele = free_port(), free_port(), free_port()
+        self.cmd = f"udpout:127.0.0.1:{gcs_in}"
+        self.tele = f"udpin:127.0.0.1:{tele}"
+        self.ap_err, self.sitl_err = tmp / "autopilot.log", tmp / "sitl.log"
+        self.log = log
+        self.sitl = None
+        self.ap = tiltrotor("autopilot", "--sitl-port", str(self.sitl_port),
+                            "--gcs", f"udpin:127.0.0.1:{gcs_in}", "--gcs", f"udpout:127.0.0.1:{tele}",
+                            stderr=open(self.ap_err, "w"))
+        assert wait_for_text(self.ap_err, "autopilot:", 30) is not None, self.ap_err.read_text()
+        if sitl_duration is not None:
+            self.start_sitl(sitl_duration)
+
+    def start_sitl(self, duration: float) -> None:
+        extra = ["--log", str(self.log)] if self.log is not None else []
+        self.sitl = tiltrotor("sitl", "--port", str(self.sitl_port), "--duration", f"{duration:g}",
+                              *extra, stderr=open(self.sitl_err, "w"))
+        assert wait_for_text(self.sitl_err, "listening", 30) is not None, self.sitl_err.read_text()
+
+    def G(self, *argv, **kw) -> subprocess.CompletedProcess:
+        """A command verb (connection options after the verb, as a user would type them)."""
+        return ground(*argv, "--url", self.cmd, "--timeout", "5", **kw)
+
+    def flying(self) -> bool:
+        return self.sitl is not None and self.sitl.poll() is None and self.ap.poll() is None
+
+    def close(self) -> None:
+        for p in (self.sitl, self.ap):
+            if p is not None:
+                stop(p)
+        for f in (self.ap_err, self.sitl_err):
+            if f.exists():
+                assert "Traceback" not in f.read_text(), f.read_text()
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    """The pair, the vehicle holding at home + 10 m; the SITL outlives the module's tests."""
+    p = Pair(tmp_path_factory.mktemp("ground_real"), sitl_duration=3000)
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+# --- missions --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", NAMES)
+def test_upload_download_every_shipped_mission_in_every_format(pair, tmp_path, name):
+    for ext in EXTS:
+        src = MISSIONS / f"{name}{ext}"
+        want = load_mission(src)
+        n = len(want.items)
+        p = ok(pair.G("mission", "upload", src))
+        assert f"MISSION_ACK: accepted — {n} items from {src}" in p.stdout, p.stdout
+        assert f"{n}/{n}" in p.stdout                        # the progress bar ended full
+        for back in EXTS:                                    # download to every format too
+            out = tmp_path / f"down-{name}{ext.lstrip('.')}{back}"
+            p = ok(pair.G("mission", "download", out))
+            assert f"downloaded {n} items to {out}" in p.stdout
+            got = load_mission(out)
+            assert len(got.items) == n, (src, out)
+            for a, b in zip(want.items, got.items):
+                assert same_on_wire(a, b), (src, out, a, b)
+            assert got.home is not None and abs(got.home.lat - want.home.lat) < 1e-6 \
+                and abs(got.home.lon - want.home.lon) < 1e-6      # HOME_POSITION of the autopilot
+    p = ok(pair.G("mission", "download"))                    # no FILE: a table
+    assert f"mission on the autopilot ({n} items)" in p.stdout and "WAYPOINT" in p.stdout
+    assert pair.flying(), pair.sitl_err.read_text()
+
+
+# --- modes ------------------------------------------------------------------------------------------
+
+def test_mode_change_shows_in_the_heartbeat(pair):
+    for mode in ("PENDULUM", "nlpt", "NLLS"):               # any case
+        p = ok(pair.G("mode", mode))
+        assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout, p.stdout
+        assert f"HEARTBEAT: mode {mode.upper()}" in p.stdout, p.stdout
+    p = ok(ground("--url", pair.cmd, "--timeout", "5", "mode", "PENDULUM"))   # options before the verb
+    assert "HEARTBEAT: mode PENDULUM" in p.stdout
+    p = ok(ground("watch", "--once", "--url", pair.tele, "--timeout", "5"))   # the telemetry stream
+    assert "PENDULUM" in p.stdout and "ARMED" in p.stdout
+    p = pair.G("mode", "TURBO")
+    assert p.returncode == 2 and "unknown mode 'TURBO'" in p.stderr and "Traceback" not in p.stderr
+    ok(pair.G("mode", "NLLS"))
+    assert pair.flying(), pair.sitl_err.read_text()
+
+
+@pytest.mark.xfail(reason="autopilot: the linear laws (HINF, DSTABLE) saturate the rotors and crash the "
+                          "SITL vehicle within ~1.5 s of being selected in flight", strict=False)
+def test_switching_to_hinf_in_flight_keeps_flying(tmp_path):
+    fp = Pair(tmp_path, sitl_duration=60)
+    try:
+        p = ok(fp.G("mode", "HINF"))
+        assert "HEARTBEAT: mode HINF" in p.stdout
+        time.sleep(3.0)                                     # ~10 simulated seconds in lockstep
+        assert fp.flying(), fp.sitl_err.read_text()
+    finally:
+        fp.close()
+
+
+# --- parameters -------------------------------------------------------------------------------------
+
+def test_param_set_read_back_and_out_of_range_refused(pair):
+    p = ok(pair.G("param", "list", "MIS_*"))
+    assert "MIS_SPEED" in p.stdout and "RTL_ALT" not in p.stdout
+    old = ok(pair.G("param", "get", "MIS_SPEED")).stdout.strip().split(" = ")[1]
+    p = ok(pair.G("param", "set", "MIS_SPEED", "0.7"))
+    assert f"MIS_SPEED: {old} -> 0.7 (accepted)" in p.stdout, p.stdout
+    assert ok(pair.G("param", "get", "MIS_SPEED")).stdout.strip() == "MIS_SPEED = 0.7"
+    p = pair.G("param", "set", "MIS_SPEED", "1000")         # range [0.05, 5]
+    assert p.returncode == 1, (p.stdout, p.stderr)
+    assert "refused 1000, still 0.7" in p.stdout and "outside [0.05, 5]" in p.stdout, p.stdout
+    assert ok(pair.G("param", "get", "MIS_SPEED")).stdout.strip() == "MIS_SPEED = 0.7"
+    p = pair.G("param", "set", "NO_SUCH_PARAM", "1")
+    assert p.returncode == 2 and "unknown parameter" in p.stderr
+    ok(pair.G("param", "set", "MIS_SPEED", old))
+    assert pair.flying(), pair.sitl_err.read_text()
+
+
+# --- a recorded mission flight, plotted ---------------------------------------------------------------
+
+def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
+    """Upload, start, record while the SITL flies the square from t = 0; plot the .tlog and the CSV."""
+    tlog, csv = tmp_path / "flight.tlog", tmp_path / "flight.csv"
+    png_tlog, png_csv = tmp_path / "tlog.png", tmp_path / "csv.png"
+    fp = Pair(tmp_path, sitl_duration=None, log=csv)
+    rec = None
+    try:
+        ok(fp.G("mission", "upload", MISSIONS / "square.plan"))
+        rec = subprocess.Popen([sys.executable, "-m", "ground", "record", str(tlog), "--duration", "12",
+                                "--url", fp.tele, "--timeout", "5"], cwd=ROOT, env=ENV,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        t0 = time.monotonic()
+        while not tlog.exists() or tlog.stat().st_size == 0:      # recording has begun
+            assert rec.poll() is None, rec.communicate()
+            assert time.monotonic() - t0 < 10
+            time.sleep(0.05)
+        p = ok(fp.G("start"))
+        assert "COMMAND_ACK MISSION_START: accepted" in p.stdout
+        fp.start_sitl(30)                                   # the mission flies from t = 0
+        assert fp.sitl.wait(60) == 0, fp.sitl_err.read_text()
+        assert "completed at t=30.00" in fp.sitl_err.read_text()
+        assert rec.poll() is None, "the recording ended before the flight (machine too slow?)"
+        out, err = rec.communicate(timeout=30)
+        assert rec.returncode == 0, (out, err)
+        assert "recording system 1" in out and "recorded" in out
+    finally:
+        if rec is not None and rec.poll() is None:
+            rec.kill()
+            rec.wait(10)
+        fp.close()
+
+    from pymavlink import mavutil
+    conn = mavutil.mavlink_connection(str(tlog), dialect="all")
+    kinds, reached, texts = set(), [], []
+    while (m := conn.recv_match()) is not None:
+        kinds.add(m.get_type())
+        if m.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        elif m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+    conn.close()
+    assert {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "NAMED_VALUE_FLOAT",
+            "POSITION_TARGET_LOCAL_NED", "MISSION_CURRENT"} <= kinds, kinds
+    assert reached == [1, 2, 3, 4, 5], reached            # the whole square, in the recording
+    assert any("mission complete" in t for t in texts), texts
+
+    import matplotlib.image as mpimg
+    outputs = {}
+    for log, png in ((tlog, png_tlog), (csv, png_csv)):
+        p = outputs[log] = ok(ground("plot", log, "-o", png))
+        assert f"{log}: " in p.stdout and f"-> {png}" in p.stdout
+        for panel in PANELS:
+            assert panel in p.stdout, (log, panel, p.stdout)
+        img = mpimg.imread(png)
+        assert img.shape[0] > 500 and img.shape[1] > 500
+        assert img[..., :3].std() > 0.05                  # not blank
+    assert "Position estimate error" in outputs[csv].stdout   # the SITL log has the true state too
+    from flightlog.log import read_log
+    flown = read_log(tlog)
+    assert flown.t[-1] - flown.t[0] > 20.0                # sim time of the recorded flight
+    xy = flown.q[:, :2]
+    assert np.nanmax(np.ptp(xy, axis=0)) > 2.0            # it flew the 2.5 m square, not a hover

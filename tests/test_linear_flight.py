@@ -1,0 +1,230 @@
+"""The chapter-3 linear laws flown by the offline runner (thesis 3.4 and 4.4.2).
+
+Which H-infinity gain flies where (docs/linear_results.md):
+
+- ``params/gains_hinf.yaml`` (thesis region Re s < -2.4, cone 18 deg, |s| < 80): its
+  continuous closed loop is in the region, but under the 100 Hz zero-order hold the
+  sampled loop is *linearly unstable* (largest |z| = 1.66; gains up to 4.3e3 N/m). It
+  diverges at 100 Hz on every scenario, cleanly reported. At 200 Hz the sampled loop
+  is stable (|z| 0.987) and it flies; the thesis comparison (Tables 3.1, 3.2, 4.7,
+  4.8) is therefore asserted with the thesis gains at 200 Hz.
+- ``params/gains_hinf_a1_c40_r40.yaml`` (documented variant: Re s < -1, cone 40 deg,
+  |s| < 40): stable under the 100 Hz ZOH (|z| 0.988), the H-infinity law for the
+  100 Hz SITL. The D-stable thesis gains fly at 100 Hz (|z| 0.974).
+
+"Hold the disturbance steps": at every edge of a force step (on and off) the
+position error max(|x - x_ref|, |y - y_ref|, |z - z_ref|) peaks below 5 cm within
+the 5 s after the edge and is back within 1.5 cm from 3 s to 5 s after it.
+"""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+import sim.runner as runner
+from autopilot.control.linear import LinearController
+from autopilot.control.linear_gains import load_gains
+from dynamics.config import params_path
+from dynamics.equilibrium import hover_equilibrium
+from dynamics.linearize import extend_with_integrals, linearize
+from sim.runner import run_scenario
+from sim.scenario import load_scenario
+
+HINF_100 = str(params_path("gains_hinf_a1_c40_r40.yaml"))      # the H-infinity variant that flies at 100 Hz
+DSTABLE_MILD = str(params_path("gains_dstable_a1_c40_r80.yaml"))
+
+HOLD_PEAK = 0.05        # m, peak error within 5 s of a step edge
+HOLD_BACK = 0.015       # m, error from 3 s to 5 s after the edge
+
+_cache: dict = {}
+
+
+def fly(scenario, controller, gains=None, rate_hz=100.0, **kw):
+    key = (scenario, controller, gains, rate_hz, tuple(sorted(kw.items())))
+    if key not in _cache:
+        _cache[key] = run_scenario(scenario, controller, gains=gains, rate_hz=rate_hz, **kw)
+    return _cache[key]
+
+
+def assert_diverged_cleanly(res, duration):
+    assert not res.stable
+    assert res.status.value in ("diverged", "nonfinite")
+    assert "at t =" in res.reason and res.t_end < duration
+    s = res.summary()
+    assert s["stable"] is False and s["reason"] == res.reason
+    assert np.all(np.isfinite(res.x))
+
+
+def step_edges(name):
+    sc = load_scenario(name)
+    return sorted({s.start for s in sc.disturbances} | {s.end for s in sc.disturbances})
+
+
+def assert_holds_steps(res, name="disturbed"):
+    e = np.abs(res.x[:, :3] - res.ref_pos).max(axis=1)
+    for te in step_edges(name):
+        peak = e[(res.t >= te) & (res.t < te + 5)].max()
+        back = e[(res.t >= te + 3) & (res.t < te + 5)].max()
+        assert peak < HOLD_PEAK, f"edge {te}: peak error {peak:.4f} m"
+        assert back < HOLD_BACK, f"edge {te}: error {back:.4f} m 3-5 s after"
+
+
+# ------------------------------------------------------------------ sampled-data stability
+def _zoh_max_abs_z(model, K, rate_hz):
+    eq = hover_equilibrium(model)
+    lin = extend_with_integrals(linearize(model, eq.x, eq.u))
+    A, B = lin.A, lin.B_u
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M / rate_hz)
+    return float(np.abs(np.linalg.eigvals(E[:n, :n] + E[:n, n:] @ K)).max())
+
+
+def test_thesis_hinf_is_unstable_under_the_100hz_hold(model):
+    """Continuous design in the region, sampled loop unstable at 100 Hz, stable at 200 Hz."""
+    hinf = load_gains(None, model.params, kind="hinf")
+    assert np.abs(hinf.K).max() > 4e3
+    assert _zoh_max_abs_z(model, hinf.K, 100) > 1.5
+    assert _zoh_max_abs_z(model, hinf.K, 200) < 1.0
+    for g in (load_gains(None, model.params, kind="dstable"), load_gains(HINF_100, model.params, kind="hinf")):
+        assert _zoh_max_abs_z(model, g.K, 100) < 0.99
+    variant = load_gains(HINF_100, model.params, kind="hinf")
+    assert variant.region["radius"] == 40.0 and variant.region["alpha"] == 1.0
+    assert np.abs(variant.K).max() < 600
+
+
+# ------------------------------------------------------------------ disturbed (3.4, 4.4.2)
+def test_dstable_flies_disturbed_and_holds_the_steps():
+    res = fly("disturbed", "dstable")
+    assert res.stable and res.t_end == pytest.approx(85.0)
+    assert res.scores["saturation_s"] == 0.0
+    assert_holds_steps(res)
+
+
+@pytest.mark.parametrize("gains,rate", [(None, 200.0), (HINF_100, 100.0)], ids=["thesis@200Hz", "r40@100Hz"])
+def test_hinf_flies_disturbed_and_holds_the_steps(gains, rate):
+    res = fly("disturbed", "hinf", gains, rate)
+    assert res.stable and res.t_end == pytest.approx(85.0)
+    assert res.scores["saturation_s"] == 0.0
+    assert_holds_steps(res)
+
+
+def test_thesis_hinf_at_100hz_diverges_cleanly_on_disturbed():
+    res = fly("disturbed", "hinf")
+    assert_diverged_cleanly(res, 85.0)
+    assert 10.0 < res.t_end < 25.0          # measured: attitude beyond 1.5 rad at t = 17.13 s
+
+
+def test_tables_3_1_3_2_hinf_tracks_better_at_higher_effort():
+    """Thesis: H-inf MSE x, y, psi below D-stable, IAVU of every input above (thesis gains, 200 Hz)."""
+    d, h = fly("disturbed", "dstable"), fly("disturbed", "hinf", None, 200.0)
+    for k in ("x", "y", "psi"):
+        assert h.scores["mse"][k] < d.scores["mse"][k]
+    for k in ("fR", "fL", "tauR", "tauL"):
+        assert h.scores["iavu"][k] > d.scores["iavu"][k]
+
+
+def test_hinf_variant_at_100hz_against_dstable():
+    """The r40 variant beats D-stable on x and psi at higher effort, but NOT on y (measured)."""
+    d, h = fly("disturbed", "dstable"), fly("disturbed", "hinf", HINF_100)
+    assert h.scores["mse"]["x"] < d.scores["mse"]["x"]
+    assert h.scores["mse"]["psi"] < d.scores["mse"]["psi"]
+    assert h.scores["mse"]["y"] > d.scores["mse"]["y"]            # 1.18e-5 vs 9.4e-6
+    for k in ("fR", "fL", "tauR", "tauL"):
+        assert h.scores["iavu"][k] > d.scores["iavu"][k]
+
+
+def test_tables_4_7_4_8_hinf_against_nlls():
+    """Thesis: H-inf tracks x, y better, NLLS tracks z better, H-inf needs far more input variation."""
+    n, h = fly("disturbed", "nlls"), fly("disturbed", "hinf", None, 200.0)
+    assert n.stable
+    for k in ("x", "y"):
+        assert h.scores["mse"][k] < 0.1 * n.scores["mse"][k]
+    assert n.scores["mse"]["z"] < h.scores["mse"]["z"]
+    for k in ("fR", "fL", "tauR", "tauL"):
+        assert h.scores["iavu"][k] > n.scores["iavu"][k]
+
+
+# ------------------------------------------------------------------ beyond the linear range (4.4.2)
+@pytest.mark.parametrize("controller,gains,rate", [("dstable", None, 100.0), ("dstable", DSTABLE_MILD, 100.0),
+                                                   ("hinf", None, 100.0), ("hinf", None, 200.0),
+                                                   ("hinf", HINF_100, 100.0)])
+def test_linear_laws_diverge_cleanly_on_recover(controller, gains, rate):
+    res = fly("recover", controller, gains, rate)
+    assert_diverged_cleanly(res, 20.0)
+    assert res.t_end < 2.0
+
+
+def test_nlls_holds_recover_fast_harsh():
+    for name, dur in (("recover", 20.0), ("fast", 65.0), ("harsh", 85.0)):
+        res = fly(name, "nlls")
+        assert res.stable and res.t_end == pytest.approx(dur), name
+        err = np.abs(res.x[:, :3] - res.ref_pos)[res.t > 5.0].max()
+        assert err < 0.6, (name, err)
+
+
+def test_fast_and_harsh_with_the_linear_laws_at_100hz():
+    """Measured (differs from the thesis, see docs/linear_results.md): the D-stable thesis gains
+    and the H-inf r40 variant fly both; the thesis H-inf gains diverge at 100 Hz (the ZOH, not
+    the scenario); the milder D-stable variant flies `fast` but diverges at the first 2 N step
+    of `harsh`, as the thesis's linear law did."""
+    for name, dur in (("fast", 65.0), ("harsh", 85.0)):
+        for ctl, g in (("dstable", None), ("hinf", HINF_100)):
+            res = fly(name, ctl, g)
+            assert res.stable and res.t_end == pytest.approx(dur), (name, ctl, g)
+        assert_diverged_cleanly(fly(name, "hinf"), dur)
+    assert fly("fast", "dstable", DSTABLE_MILD).stable
+    mild = fly("harsh", "dstable", DSTABLE_MILD)
+    assert_diverged_cleanly(mild, 85.0)
+    assert 10.0 < mild.t_end < 20.0          # first step (2 N on x) at t = 10 s
+
+
+@pytest.mark.slow
+def test_thesis_hinf_at_200hz_flies_fast_and_harsh():
+    for name in ("fast", "harsh"):
+        assert fly(name, "hinf", None, 200.0).stable
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller,gains,rate", [("dstable", None, 100.0), ("hinf", None, 200.0),
+                                                   ("hinf", HINF_100, 100.0), ("nlls", None, 100.0)])
+def test_disturbed_with_30_percent_uncertainty(controller, gains, rate):
+    res = fly("disturbed", controller, gains, rate, uncertainty=0.3, seed=0)
+    assert res.stable
+
+
+# ------------------------------------------------------------------ input peaks from an offset
+def _offset_run(kind, gains, rate, **initial):
+    cap = {}
+    orig = runner.make_controller
+
+    def make(*a, **k):
+        cap["c"] = orig(*a, **k)
+        return cap["c"]
+
+    import dataclasses
+    sc = dataclasses.replace(load_scenario("hover"), name="hover-offset", initial=initial, duration=10.0)
+    runner.make_controller = make
+    try:
+        res = run_scenario(sc, kind, gains=gains, rate_hz=rate)
+    finally:
+        runner.make_controller = orig
+    assert isinstance(cap["c"], LinearController)
+    return res, cap["c"]
+
+
+def test_dstable_input_peaks_from_5_and_20_cm():
+    """5 cm in x or z: converges, the thrust command stays within 0..17 N for x;
+    20 cm in z: commands about -27 N (negative thrust, saturated) and still converges."""
+    res, c = _offset_run("dstable", None, 100.0, x=0.05)
+    assert res.stable and c.raw_min[:2].min() > 0 and c.raw_max[:2].max() < 17
+    res, c = _offset_run("dstable", None, 100.0, z=0.20)
+    assert res.stable and c.raw_min[:2].min() < -20
+    assert np.abs(res.x[-1, :3] - res.ref_pos[-1]).max() < 1e-3
+
+
+def test_thesis_hinf_diverges_from_a_5_cm_offset_even_at_200hz():
+    res, c = _offset_run("hinf", None, 200.0, x=0.05)
+    assert_diverged_cleanly(res, 10.0)
+    assert np.abs(c.raw_max[:2]).max() > 1e3 or np.abs(c.raw_min[:2]).max() > 1e3
