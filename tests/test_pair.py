@@ -128,3 +128,57 @@ def test_realtime_loop_keeps_its_period(tmp_path):
     assert data["stable"]
     assert 0.7 < data["realtime_factor"] < 1.2
     assert data["jitter_ms"]["late_p50"] < 2.0
+
+
+def _gcs(port: int):
+    from pymavlink import mavutil
+
+    os.environ["MAVLINK20"] = "1"
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,
+                                      dialect="all")
+    assert conn.wait_heartbeat(timeout=30) is not None
+    return conn
+
+
+def test_gps_outage_holds_then_descends(tmp_path):
+    """Failsafes: a DGPS outage > 1 s -> hold on the estimate and warn; > 5 s -> descend slowly."""
+    sitl_port, gcs_port = free_port(), free_port()
+    ap_err, sitl_err, log = tmp_path / "ap.log", tmp_path / "sitl.log", tmp_path / "f.csv"
+    ap = tiltrotor("autopilot", "--sitl-port", str(sitl_port), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+                   stderr=open(ap_err, "w"))
+    time.sleep(0.5)
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "14", "--log", str(log),
+                     "--set", "outages=[[2.0, 14.0]]", stderr=open(sitl_err, "w"))
+    try:
+        assert sitl.wait(120) == 0, sitl_err.read_text()
+    finally:
+        stop(ap)
+        stop(sitl)
+    text = ap_err.read_text()
+    assert "holding on the estimate" in text and "descending" in text
+    from flightlog.log import read_log
+
+    flight = read_log(log)
+    z = flight.x[:, 2]
+    t = flight.t
+    assert np.all(np.abs(z[t < 7.0] - 10.0) < 0.6)          # held while predicting through the gap
+    assert z[-1] < z[t < 7.5][-1] - 0.5                      # then descended (0.3 m/s from t = 7 s)
+
+
+def test_crash_below_ground_is_reported_by_both(tmp_path):
+    """A forced disarm in flight: the vehicle falls; z < 0 is a crash that both processes report."""
+    sitl_port, gcs_port = free_port(), free_port()
+    ap_err, sitl_err = tmp_path / "ap.log", tmp_path / "sitl.log"
+    ap = tiltrotor("autopilot", "--sitl-port", str(sitl_port), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+                   stderr=open(ap_err, "w"))
+    try:
+        gcs = _gcs(gcs_port)
+        gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
+        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+        sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "30", stderr=open(sitl_err, "w"))
+        assert sitl.wait(60) == 3                            # SitlExit.CRASHED
+        assert wait_for_text(ap_err, "CRASH", 5) is not None
+    finally:
+        stop(ap)
+    assert "CRASH: z below ground" in sitl_err.read_text()

@@ -9,7 +9,10 @@ import json
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario name (params/scenarios/NAME.yaml) or a scenario file")
     parser.add_argument("--controller", help="nlpt, nlls or pendulum (default: the scenario's)")
-    parser.add_argument("--gains", help="cascade gain set: default or thesis")
+    parser.add_argument("--gains", help="cascade gain set (default, thesis, gps) or, for dstable/hinf, a gain file")
+    parser.add_argument("--estimator", choices=("truth", "lkfui", "kf"),
+                        help="position/velocity from the true state or a filter on the emulated DGPS "
+                             "(default: the scenario's)")
     parser.add_argument("--rate", type=float, dest="rate_hz", help="controller rate in Hz (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the parameter draw and noise")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
@@ -37,6 +40,12 @@ def print_table(summary: dict) -> None:
     s = summary["max_swing"]
     table.add_row("max swing γ1, γ2 (deg)", f"{s['g1']:.3f}", f"{s['g2']:.3f}", "", "")
     table.add_row("saturation (s)", f"{summary['saturation_s']:.2f}", "", "", "")
+    if "est_err" in summary:
+        e = summary["est_err"]
+        table.add_row("estimation error 95 % (m)", *(f"{e['p95'][k]:.3f}" for k in "xyz"), "")
+        table.add_row("estimation error 99.8 % (m)", *(f"{e['p998'][k]:.3f}" for k in "xyz"), "")
+        table.add_row("disturbance RMS error (N)", *(f"{summary['dist_rms'][k]:.3f}" for k in "xyz"), "")
+        table.add_row("tracking within ±0.30 m", *(f"{summary['track_within_30cm'][k]:.1%}" for k in "xyz"), "")
     stable = "yes" if summary["stable"] else f"NO - {summary.get('reason', '')}"
     table.add_row("stable", stable, "", "", "")
     Console().print(table)
@@ -51,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     with progress_bar(f"sim {sc.name}", sc.duration, enabled=not args.json) as advance:
         res = run_scenario(sc, args.controller, seed=args.seed, rate_hz=args.rate_hz, gains=args.gains,
-                           overrides=args.overrides, progress=advance)
+                           overrides=args.overrides, estimator=args.estimator, progress=advance)
     if args.log:
         res.to_flightlog().write_csv(args.log)
     if args.plot:
