@@ -22,6 +22,8 @@ class AutopilotConfig:
     mode: str
     gains: str
     estimator: str
+    dstable_gains: str
+    hinf_gains: str
     spawn_altitude_m: float
     gps_hold_s: float
     gps_descend_s: float
@@ -43,6 +45,17 @@ def _int(src, key, v, lo, hi) -> int:
     return v
 
 
+def _gain_file(src, key, v) -> str:
+    from dynamics.config import PARAMS_DIR
+
+    path = Path(str(v))
+    if not path.is_absolute():
+        path = PARAMS_DIR.parent / path
+    if not path.is_file():
+        raise ParamError(src, key, f"no gain file {v!r}")
+    return str(path)
+
+
 def _validate(raw: Mapping[str, Any], src: str) -> AutopilotConfig:
     keys = set(AutopilotConfig.__dataclass_fields__)
     for k in raw:
@@ -61,7 +74,9 @@ def _validate(raw: Mapping[str, Any], src: str) -> AutopilotConfig:
         raise ParamError(src, "gps_descend_s", "must exceed gps_hold_s")
     return AutopilotConfig(sitl_port=_int(src, "sitl_port", raw["sitl_port"], 0, 65535),
                            sysid=_int(src, "sysid", raw["sysid"], 1, 255), compid=_int(src, "compid", raw["compid"], 1, 255),
-                           mode=mode, gains=str(raw["gains"]), estimator=raw["estimator"], **vals)
+                           mode=mode, gains=str(raw["gains"]), estimator=raw["estimator"],
+                           dstable_gains=_gain_file(src, "dstable_gains", raw["dstable_gains"]),
+                           hinf_gains=_gain_file(src, "hinf_gains", raw["hinf_gains"]), **vals)
 
 
 def load_autopilot_config(path: str | Path | None = None, overrides=None) -> AutopilotConfig:

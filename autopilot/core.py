@@ -85,7 +85,8 @@ class Autopilot:
     def _select_law(self, mode: CustomMode, initial: bool = False) -> None:
         law = LAW[mode]
         if law in LINEAR_MODES and law not in self.linear:
-            self.linear[law] = LinearController(self.model, law)
+            path = self.cfg.dstable_gains if law == "dstable" else self.cfg.hinf_gains
+            self.linear[law] = LinearController(self.model, law, path)
         if law in LINEAR_MODES and not initial and self.ref is not None:
             self.linear[law].bumpless_from(self.u, self.x_hat, self.ref)
         if law in CASCADE_MODES and not initial and LAW[self.mode] in LINEAR_MODES:

@@ -1,3 +1,10 @@
+# VARIANT (not the thesis design) - milder D-stable region.
+#   `tiltrotor design dstable --region 1,40,80`: Re(s) < -1, cone 40 deg, |s| < 80.
+#   |K| <= 78 N/m (thesis region: 498), largest |z| at 100 Hz = 0.987. From a 20 cm z offset it
+#   commands -4.5 N (thesis region: -27 N). Flies disturbed and fast at 100 Hz with ~5x less
+#   input variation but ~80x the x MSE of the thesis-region gain; diverges on `harsh` at
+#   t = 12.1 s (first 2 N step at 10 s), like the thesis's linear law. docs/linear_results.md.
+#   (Comment block added after generation; K is untouched.)
 # LMI state-feedback gain du = K dx (thesis ch. 3), written by `tiltrotor design dstable`.
 # x = [q, q_dot, int dx, int dy, int dz, int dpsi] (3.32); u = K (x - x_R) + u_R (3.41).
 # Valid only for the vehicle with the fingerprint below; regenerate, do not edit.

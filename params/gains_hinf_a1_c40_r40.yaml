@@ -1,3 +1,11 @@
+# VARIANT (not the thesis design) - the H-infinity gain for the 100 Hz SITL.
+#   `tiltrotor design hinf --region 1,40,40`: Re(s) < -1, cone 40 deg, |s| < 40, thesis weights (3.39)-(3.40).
+#   Why: the thesis-region H-inf gain (params/gains_hinf.yaml, |K| up to 4.3e3) is linearly UNSTABLE
+#   under the 100 Hz zero-order hold (largest |z| = 1.66) and diverges at 100 Hz; this one has
+#   |K| <= 574, poles |s| <= 38.5, largest |z| at 100 Hz = 0.988, verified ||H||inf = 79.2
+#   (gamma~ 154.2; thesis < 34.11). Flies disturbed/fast/harsh at 100 Hz without saturating.
+#   Use: tiltrotor sim disturbed --controller hinf --gains params/gains_hinf_a1_c40_r40.yaml
+#   Results: docs/linear_results.md.  (Comment block added after generation; K is untouched.)
 # LMI state-feedback gain du = K dx (thesis ch. 3), written by `tiltrotor design hinf`.
 # x = [q, q_dot, int dx, int dy, int dz, int dpsi] (3.32); u = K (x - x_R) + u_R (3.41).
 # Valid only for the vehicle with the fingerprint below; regenerate, do not edit.

@@ -1,3 +1,10 @@
+# VARIANT (not the thesis design) - NOT for 100 Hz.
+#   `tiltrotor design hinf --region 1,40,80`: Re(s) < -1, cone 40 deg, |s| < 80, thesis weights.
+#   Verified ||H||inf = 63.0 (gamma~ 130.2), but |K| up to 2.1e3 and under the 100 Hz ZOH the
+#   sampled loop is unstable (largest |z| = 1.030): at 100 Hz it only "completes" `disturbed` in a
+#   saturating limit cycle (32 s on the limits, IAVU ~5e4) and diverges with uncertainty 0.3.
+#   Stable at >= 200 Hz (|z| 0.993). Kept for the record; use gains_hinf_a1_c40_r40.yaml at 100 Hz.
+#   Results: docs/linear_results.md.  (Comment block added after generation; K is untouched.)
 # LMI state-feedback gain du = K dx (thesis ch. 3), written by `tiltrotor design hinf`.
 # x = [q, q_dot, int dx, int dy, int dz, int dpsi] (3.32); u = K (x - x_R) + u_R (3.41).
 # Valid only for the vehicle with the fingerprint below; regenerate, do not edit.

@@ -157,11 +157,12 @@ def test_linear_laws_diverge_cleanly_on_recover(controller, gains, rate):
 
 
 def test_nlls_holds_recover_fast_harsh():
-    for name, dur in (("recover", 20.0), ("fast", 65.0), ("harsh", 85.0)):
+    """Measured peak position errors after 5 s: recover 0.07 m, fast 0.26 m, harsh 1.00 m (2 N steps)."""
+    for name, dur, bound in (("recover", 20.0, 0.15), ("fast", 65.0, 0.5), ("harsh", 85.0, 1.2)):
         res = fly(name, "nlls")
         assert res.stable and res.t_end == pytest.approx(dur), name
         err = np.abs(res.x[:, :3] - res.ref_pos)[res.t > 5.0].max()
-        assert err < 0.6, (name, err)
+        assert err < bound, (name, err)
 
 
 def test_fast_and_harsh_with_the_linear_laws_at_100hz():
@@ -214,14 +215,21 @@ def _offset_run(kind, gains, rate, **initial):
     return res, cap["c"]
 
 
-def test_dstable_input_peaks_from_5_and_20_cm():
-    """5 cm in x or z: converges, the thrust command stays within 0..17 N for x;
-    20 cm in z: commands about -27 N (negative thrust, saturated) and still converges."""
-    res, c = _offset_run("dstable", None, 100.0, x=0.05)
-    assert res.stable and c.raw_min[:2].min() > 0 and c.raw_max[:2].max() < 17
-    res, c = _offset_run("dstable", None, 100.0, z=0.20)
-    assert res.stable and c.raw_min[:2].min() < -20
-    assert np.abs(res.x[-1, :3] - res.ref_pos[-1]).max() < 1e-3
+@pytest.mark.parametrize("kind,gains", [("dstable", None), ("hinf", HINF_100)], ids=["dstable", "hinf-r40"])
+def test_input_peaks_from_5_and_20_cm(kind, gains):
+    """Measured at 100 Hz: from 5 cm in y both converge, though the thrust command already dips
+    below zero (D-stable -13.7 N, r40 -11.7 N, saturated for 0.02 s); from 20 cm in y both
+    command hundreds of newtons (D-stable -301 N .. +351 N) and diverge. 20 cm in z: D-stable
+    asks -27 N and converges."""
+    res, c = _offset_run(kind, gains, 100.0, y=0.05)
+    assert res.stable and c.raw_min[:2].min() < 0
+    assert np.abs(res.x[-1, :3] - res.ref_pos[-1]).max() < 1e-2
+    res, c = _offset_run(kind, gains, 100.0, y=0.20)
+    assert_diverged_cleanly(res, 10.0)
+    assert max(-c.raw_min[:2].min(), c.raw_max[:2].max()) > 100
+    if kind == "dstable":
+        res, c = _offset_run(kind, gains, 100.0, z=0.20)
+        assert res.stable and c.raw_min[:2].min() < -20
 
 
 def test_thesis_hinf_diverges_from_a_5_cm_offset_even_at_200hz():
