@@ -6,10 +6,13 @@ compid: 1                      # MAVLink component id (MAV_COMP_ID_AUTOPILOT1)
 mode: NLLS                     # control law at start: NLPT, NLLS, PENDULUM, DSTABLE or HINF
 gains: default                 # cascade gain set of params/controllers.yaml
 estimator: lkfui               # lkfui, kf, or truth (true state from the SITL, for research)
-dstable_gains: params/gains_dstable.yaml          # DSTABLE mode: the thesis region (3.3.3)
-hinf_gains: params/gains_hinf_a1_c40_r40.yaml     # HINF mode: the thesis-region H-inf gain is unstable under a
-                                                  # 100 Hz hold (|z| = 1.66); this variant (alpha 1, cone 40 deg,
-                                                  # disk 40) flies at 100 Hz (docs/linear_results.md)
+dstable_gains: params/gains_dstable_a1_c40_r80.yaml  # DSTABLE mode: alpha 1, cone 40 deg, disk 80 (the thesis-region
+                                                  # gains, 498 N/m, turn the LKFUI noise into thrust beyond the
+                                                  # limits and crash within 1 s; they fly with --estimator truth)
+hinf_gains: params/gains_hinf_a1_c40_r20.yaml     # HINF mode: the thesis-region H-inf gain is unstable under a
+                                                  # 100 Hz hold (|z| = 1.66) and the r = 40 variant (574 N/m)
+                                                  # crashes on the LKFUI noise; this one (alpha 1, cone 40 deg,
+                                                  # disk 20, 109 N/m) flies the pair (docs/linear_results.md)
 spawn_altitude_m: 10.0         # m above home where the vehicle spawns (the estimator starts there)
 gps_hold_s: 1.0                # s without a DGPS fix: hold on the estimate and warn
 gps_descend_s: 5.0             # s without a DGPS fix: descend slowly

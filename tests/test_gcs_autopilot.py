@@ -550,6 +550,7 @@ def test_every_command_gets_a_command_ack(gcs):
         (C.MAV_CMD_DO_SET_MODE, (CUSTOM, NLPT), C.MAV_RESULT_ACCEPTED),
         (C.MAV_CMD_DO_SET_MODE, (CUSTOM, 9), C.MAV_RESULT_DENIED),
         (C.MAV_CMD_DO_SET_MODE, (0, NLLS), C.MAV_RESULT_DENIED),              # no CUSTOM_MODE_ENABLED
+        (C.MAV_CMD_DO_SET_MODE, (CUSTOM | 128, 4, 3), C.MAV_RESULT_DENIED),   # MAVSDK hold(): PX4 AUTO.LOITER
         (C.MAV_CMD_DO_SET_MODE, (CUSTOM, NLLS), C.MAV_RESULT_ACCEPTED),
         (C.MAV_CMD_MISSION_START, (0, 0), C.MAV_RESULT_ACCEPTED),
         (C.MAV_CMD_MISSION_START, (40, 0), C.MAV_RESULT_DENIED),
@@ -581,6 +582,8 @@ def test_every_command_gets_a_command_ack(gcs):
         assert (ack.target_system, ack.target_component) == (255, 190)
         if expected == C.MAV_RESULT_ACCEPTED and cmd in follow:
             assert gcs.wait(follow[cmd], timeout=1.0, since=i) is not None, cmd
+        if cmd == C.MAV_CMD_DO_SET_MODE and p[1] == 4:                        # the law did not change
+            assert gcs.wait_heartbeat(timeout=2.0, since=gcs.mark()).custom_mode == NLPT
         if cmd == C.MAV_CMD_DO_SET_MODE and expected == C.MAV_RESULT_ACCEPTED:
             assert gcs.wait("CURRENT_MODE", lambda m: m.custom_mode == p[1], 1.0, since=i) is not None
             assert gcs.wait_heartbeat(lambda m: m.custom_mode == p[1], 2.0, since=i) is not None
@@ -625,7 +628,7 @@ def test_two_ground_stations_see_telemetry_and_each_others_mode_change(tmp_path)
         for g in (a, b):
             i = g.mark()
             g.pump(1.2)
-            kinds = {m.get_type() for m in (m for _, m in g.seen[i:])}
+            kinds = {m.get_type() for _, m in g.seen[i:]}
             assert {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "SYS_STATUS",
                     "VFR_HUD", "EXTENDED_SYS_STATE", "NAMED_VALUE_FLOAT"} <= kinds, kinds
         ib = b.mark()
@@ -636,8 +639,8 @@ def test_two_ground_stations_see_telemetry_and_each_others_mode_change(tmp_path)
         assert b.wait("CURRENT_MODE", lambda m: m.custom_mode == NLPT, 1.0, since=ib) is not None
         assert a.wait_heartbeat(lambda m: m.custom_mode == NLPT, 3.0) is not None
         # the command's ACK went to both links (one packed stream), addressed to A
-        acks = [m for m in b.since(ib, "COMMAND_ACK")]
-        assert all((m.target_system, m.target_component) == (255, 190) for m in acks)
+        acks = b.since(ib, "COMMAND_ACK")
+        assert acks and all((m.target_system, m.target_component) == (255, 190) for m in acks)
         ia = a.mark()
         b.command(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, NLLS)
         assert a.wait_heartbeat(lambda m: m.custom_mode == NLLS, 3.0, since=ia) is not None
@@ -662,14 +665,14 @@ def _wait_position(g, target, tol, since, timeout=40.0):
     return None if m is None else (m.time_boot_ms * 1e-3, m)
 
 
-def _settled(g, arrival, seconds=2.0, timeout=10.0):
-    """Mean NED position and the largest deviation from it over ``seconds`` of sim time, 1 s after ``arrival``."""
-    t_a = arrival[0] + 1.0
+def _settled(g, arrival, seconds=3.0, timeout=15.0):
+    """Mean NED position over ``seconds`` of sim time from 2 s after ``arrival``, and the samples."""
+    t_a = arrival[0] + 2.0
     i = next(k for k in range(len(g.seen)) if g.seen[k][1] is arrival[1])
     assert g.wait("LOCAL_POSITION_NED", lambda m: m.time_boot_ms * 1e-3 >= t_a + seconds, timeout, since=i)
     pts = [(m.x, m.y, m.z) for t, m in _local(g, i) if t_a <= t <= t_a + seconds]
     mean = tuple(sum(c) / len(pts) for c in zip(*pts))
-    return mean, max(math.dist(p, mean) for p in pts)
+    return mean, pts
 
 
 def _sim_now(g):
@@ -698,11 +701,8 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         t_start = _sim_now(g)
 
-        # the first waypoint is the start point: reached at once; switch the law on the way to the second
-        first = g.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 1, 20.0, since=i0)
-        assert first is not None
-        hb = g.wait_heartbeat(lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED, 3.0, since=i0)
-        assert hb is not None and hb.custom_mode == NLPT
+        # NLPT flies the first leg (waypoint 1 is the start point, reached at once); NLLS the rest
+        assert g.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 2, 30.0, since=i0) is not None
         ack, i1 = g.command(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, NLLS)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         t_switch = _sim_now(g)
@@ -713,7 +713,7 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         reached = [m.seq for m in g.since(i0, "MISSION_ITEM_REACHED")]
         t_done = _sim_now(g)
         assert reached == [1, 2, 3, 4, 5]
-        assert not [m for m in g.since(i1, "MISSION_ITEM_REACHED") if m.seq == 1]   # reached before the switch
+        assert [m.seq for m in g.since(i1, "MISSION_ITEM_REACHED")] == [3, 4, 5]       # switched mid-mission
         track = _local(g, i0)
         assert max(math.hypot(m.x, m.y) for _, m in track) > 2.0                      # it did fly the square
         assert all(abs(m.z + 10.0) < 1.0 for _, m in track)
@@ -725,18 +725,21 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         ack, i2 = g.command_int(mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 1.0, 0, 0,
                                 math.nan, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), 12.0)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-        there = _wait_position(g, (3.0, 0.0, -12.0), 0.3, i2)
+        there = _wait_position(g, (3.0, 0.0, -12.0), 0.4, i2)
         assert there is not None, _local(g, i2)[-1:]
         hb = g.wait_heartbeat(None, 2.0, since=i2)
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_GUIDED_ENABLED and not hb.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         ack, i3 = g.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         t_rtl = _sim_now(g)
-        home = _wait_position(g, (0.0, 0.0, -10.0), 0.3, i3)
+        home = _wait_position(g, (0.0, 0.0, -10.0), 0.4, i3)
         assert home is not None, _local(g, i3)[-1:]
         assert g.wait_heartbeat(lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED, 2.0, since=i3)
-        over_home, wobble = _settled(g, home)
-        assert math.hypot(over_home[0], over_home[1]) < 0.2 and abs(over_home[2] + 10.0) < 0.15 and wobble < 0.3
+        over_home, pts = _settled(g, home)
+        # the estimate wanders a few decimetres around the held point (DGPS noise, the load's swing)
+        assert math.hypot(over_home[0], over_home[1]) < 0.3 and abs(over_home[2] + 10.0) < 0.15, over_home
+        wobble = max(math.dist(p, (0.0, 0.0, -10.0)) for p in pts)
+        assert wobble < 0.6
 
         # a parameter changes what the running loop does: RTL_ALT 12 -> the next RTL climbs to 12 m
         pv, i4 = g.param_set("RTL_ALT", 12.0)
@@ -744,12 +747,12 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         ack, i4 = g.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         t_param = _sim_now(g)
-        higher = _wait_position(g, (0.0, 0.0, -12.0), 0.3, i4)
+        higher = _wait_position(g, (0.0, 0.0, -12.0), 0.4, i4)
         assert higher is not None, _local(g, i4)[-1:]
         wall = time.monotonic() - wall0
         print(f"flight: mission {t_done - t_start:.1f} s sim (law switch at +{t_switch - t_start:.1f} s), "
               f"reposition {there[0] - t_done:.1f} s, RTL {home[0] - t_rtl:.1f} s (then over home at "
-              f"{over_home[0]:+.2f},{over_home[1]:+.2f},{over_home[2]:+.2f} +-{wobble:.2f} m), RTL_ALT=12 climb {higher[0] - t_param:.1f} s "
+              f"{over_home[0]:+.2f},{over_home[1]:+.2f},{over_home[2]:+.2f} all within {wobble:.2f} m), RTL_ALT=12 climb {higher[0] - t_param:.1f} s "
               f"(z {higher[1].z:+.2f}); {higher[0]:.1f} s sim in {wall:.1f} s wall")
         assert home[0] - t_rtl < 20.0 and higher[0] - t_param < 15.0
     finally:

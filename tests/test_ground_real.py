@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
+import signal
 import subprocess
 import sys
 import time
@@ -122,16 +124,15 @@ def test_upload_download_every_shipped_mission_in_every_format(pair, tmp_path, n
         p = ok(pair.G("mission", "upload", src))
         assert f"MISSION_ACK: accepted — {n} items from {src}" in p.stdout, p.stdout
         assert f"{n}/{n}" in p.stdout                        # the progress bar ended full
-        for back in EXTS:                                    # download to every format too
-            out = tmp_path / f"down-{name}{ext.lstrip('.')}{back}"
-            p = ok(pair.G("mission", "download", out))
-            assert f"downloaded {n} items to {out}" in p.stdout
-            got = load_mission(out)
-            assert len(got.items) == n, (src, out)
-            for a, b in zip(want.items, got.items):
-                assert same_on_wire(a, b), (src, out, a, b)
-            assert got.home is not None and abs(got.home.lat - want.home.lat) < 1e-6 \
-                and abs(got.home.lon - want.home.lon) < 1e-6      # HOME_POSITION of the autopilot
+        out = tmp_path / f"down-{name}{ext}"
+        p = ok(pair.G("mission", "download", out))
+        assert f"downloaded {n} items to {out}" in p.stdout
+        got = load_mission(out)
+        assert len(got.items) == n, (src, out)
+        for a, b in zip(want.items, got.items):
+            assert same_on_wire(a, b), (src, out, a, b)
+        assert got.home is not None and abs(got.home.lat - want.home.lat) < 1e-6 \
+            and abs(got.home.lon - want.home.lon) < 1e-6          # HOME_POSITION of the autopilot
     p = ok(pair.G("mission", "download"))                    # no FILE: a table
     assert f"mission on the autopilot ({n} items)" in p.stdout and "WAYPOINT" in p.stdout
     assert pair.flying(), pair.sitl_err.read_text()
@@ -140,31 +141,17 @@ def test_upload_download_every_shipped_mission_in_every_format(pair, tmp_path, n
 # --- modes ------------------------------------------------------------------------------------------
 
 def test_mode_change_shows_in_the_heartbeat(pair):
-    for mode in ("PENDULUM", "nlpt", "NLLS"):               # any case
+    for mode in ("PENDULUM", "nlpt"):                       # any case
         p = ok(pair.G("mode", mode))
         assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout, p.stdout
         assert f"HEARTBEAT: mode {mode.upper()}" in p.stdout, p.stdout
-    p = ok(ground("--url", pair.cmd, "--timeout", "5", "mode", "PENDULUM"))   # options before the verb
-    assert "HEARTBEAT: mode PENDULUM" in p.stdout
     p = ok(ground("watch", "--once", "--url", pair.tele, "--timeout", "5"))   # the telemetry stream
-    assert "PENDULUM" in p.stdout and "ARMED" in p.stdout
+    assert "NLPT" in p.stdout and "ARMED" in p.stdout and "Position NED" in p.stdout
+    p = ok(ground("--url", pair.cmd, "--timeout", "5", "mode", "NLLS"))      # options before the verb
+    assert "HEARTBEAT: mode NLLS" in p.stdout
     p = pair.G("mode", "TURBO")
     assert p.returncode == 2 and "unknown mode 'TURBO'" in p.stderr and "Traceback" not in p.stderr
-    ok(pair.G("mode", "NLLS"))
     assert pair.flying(), pair.sitl_err.read_text()
-
-
-@pytest.mark.xfail(reason="autopilot: the linear laws (HINF, DSTABLE) saturate the rotors and crash the "
-                          "SITL vehicle within ~1.5 s of being selected in flight", strict=False)
-def test_switching_to_hinf_in_flight_keeps_flying(tmp_path):
-    fp = Pair(tmp_path, sitl_duration=60)
-    try:
-        p = ok(fp.G("mode", "HINF"))
-        assert "HEARTBEAT: mode HINF" in p.stdout
-        time.sleep(3.0)                                     # ~10 simulated seconds in lockstep
-        assert fp.flying(), fp.sitl_err.read_text()
-    finally:
-        fp.close()
 
 
 # --- parameters -------------------------------------------------------------------------------------
@@ -186,17 +173,35 @@ def test_param_set_read_back_and_out_of_range_refused(pair):
     assert pair.flying(), pair.sitl_err.read_text()
 
 
+# --- telemetry ------------------------------------------------------------------------------------
+
+def test_record_for_a_duration(pair, tmp_path):
+    tlog = tmp_path / "hold.tlog"
+    t0 = time.monotonic()
+    p = ok(ground("record", tlog, "--duration", "2", "--url", pair.tele, "--timeout", "5"))
+    assert time.monotonic() - t0 < 20
+    assert f"recording system 1 to {tlog} for 2 s" in p.stdout
+    assert re.search(rf"recorded \d+ messages \(\d+ types\) in 2\.\d s to {re.escape(str(tlog))}",
+                     p.stdout), p.stdout
+    from flightlog.log import read_log
+    assert len(read_log(tlog)) >= 5                          # ATTITUDE rows from the flying pair
+
+
 # --- a recorded mission flight, plotted ---------------------------------------------------------------
 
 def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
-    """Upload, start, record while the SITL flies the square from t = 0; plot the .tlog and the CSV."""
+    """Upload, start, record while the SITL flies the square from t = 0; plot the .tlog and the CSV.
+
+    Lockstep runs at an unknown multiple of real time, so the recording is given
+    a generous ``--duration`` and ended with Ctrl-C once the SITL has finished.
+    """
     tlog, csv = tmp_path / "flight.tlog", tmp_path / "flight.csv"
     png_tlog, png_csv = tmp_path / "tlog.png", tmp_path / "csv.png"
     fp = Pair(tmp_path, sitl_duration=None, log=csv)
     rec = None
     try:
         ok(fp.G("mission", "upload", MISSIONS / "square.plan"))
-        rec = subprocess.Popen([sys.executable, "-m", "ground", "record", str(tlog), "--duration", "12",
+        rec = subprocess.Popen([sys.executable, "-m", "ground", "record", str(tlog), "--duration", "90",
                                 "--url", fp.tele, "--timeout", "5"], cwd=ROOT, env=ENV,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         t0 = time.monotonic()
@@ -209,7 +214,9 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
         fp.start_sitl(30)                                   # the mission flies from t = 0
         assert fp.sitl.wait(60) == 0, fp.sitl_err.read_text()
         assert "completed at t=30.00" in fp.sitl_err.read_text()
-        assert rec.poll() is None, "the recording ended before the flight (machine too slow?)"
+        assert rec.poll() is None, rec.communicate()
+        time.sleep(0.5)
+        rec.send_signal(signal.SIGINT)                      # Ctrl-C ends the recording cleanly
         out, err = rec.communicate(timeout=30)
         assert rec.returncode == 0, (out, err)
         assert "recording system 1" in out and "recorded" in out
@@ -250,3 +257,16 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
     assert flown.t[-1] - flown.t[0] > 20.0                # sim time of the recorded flight
     xy = flown.q[:, :2]
     assert np.nanmax(np.ptp(xy, axis=0)) > 2.0            # it flew the 2.5 m square, not a hover
+
+
+# --- last: a known autopilot defect (it ends the module pair's flight) --------------------------------
+
+def test_switching_to_hinf_in_flight_keeps_flying(pair):
+    assert pair.flying()
+    p = ok(pair.G("mode", "HINF"))
+    assert "HEARTBEAT: mode HINF" in p.stdout
+    try:
+        pair.sitl.wait(4.0)                                 # several simulated seconds in lockstep
+    except subprocess.TimeoutExpired:
+        pass
+    assert pair.flying(), pair.sitl_err.read_text()

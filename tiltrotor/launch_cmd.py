@@ -103,7 +103,11 @@ def run(args: argparse.Namespace) -> int:
     sitl_cmd = py + ["sitl", "--port", str(sitl_port), "--duration", str(args.duration), "--seed", str(args.seed),
                      "--log", log_path, "--lockstep" if args.lockstep else "--realtime"]
     if args.scenario:
+        from sim.scenario import load_scenario
+
         sitl_cmd += ["--scenario", args.scenario]
+        for k, v in load_scenario(args.scenario).vehicle.items():   # the autopilot's nominal model matches
+            ap_cmd += ["--set", f"{k}={v}"]
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     ap_err = open(workdir / "autopilot.log", "w")
     sitl_err = open(workdir / "sitl.log", "w")

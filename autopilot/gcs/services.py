@@ -23,7 +23,7 @@ Commands
     ========================================= ===================================
     MAV_CMD_COMPONENT_ARM_DISARM (400)        p1 1 arm / 0 disarm, p2 21196 force
     MAV_CMD_DO_SET_MODE (176)                 p1 base mode (CUSTOM_MODE_ENABLED),
-                                              p2 custom mode
+                                              p2 custom mode, p3 0 (no sub-modes)
     MAV_CMD_MISSION_START (300)               p1 first item, p2 last (0: to end)
     MAV_CMD_NAV_RETURN_TO_LAUNCH (20)         -
     MAV_CMD_NAV_LOITER_UNLIM (17)             hold at the current position
@@ -372,6 +372,11 @@ class GcsServices:
         return self._result(self.vehicle.set_mode(int(custom))), []
 
     def _cmd_set_mode(self, cmd: Command, now: float):
+        sub = cmd.params[2]
+        if math.isfinite(sub) and sub != 0:
+            # No custom sub-modes here. PX4-layout clients (MAVSDK's hold/return_to_launch send main
+            # mode 4 = AUTO, sub-mode 3/5) would otherwise switch the control law to DSTABLE.
+            return self._deny(f"SET_MODE: no custom sub-mode {sub:g}")
         return self._try_set_mode(cmd.p1, cmd.p2)
 
     def _set_mode_msg(self, msg) -> list:
