@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from dynamics.config import ParamError, as_float, load_yaml_mapping, params_path, parse_overrides
+from dynamics.config import ParamError, as_float, check_keys, load_yaml_mapping, params_path, parse_overrides
 from mavlink_contract.modes import CustomMode
 
 _FLOATS_POS = ("rate_hz", "spawn_altitude_m", "gps_hold_s", "gps_descend_s", "descend_rate_m_s", "sitl_silent_s",
@@ -57,13 +57,7 @@ def _gain_file(src, key, v) -> str:
 
 
 def _validate(raw: Mapping[str, Any], src: str) -> AutopilotConfig:
-    keys = set(AutopilotConfig.__dataclass_fields__)
-    for k in raw:
-        if k not in keys:
-            raise ParamError(src, k, f"unknown key (known: {', '.join(sorted(keys))})")
-    for k in keys:
-        if k not in raw:
-            raise ParamError(src, k, "missing key")
+    check_keys(raw, AutopilotConfig.__dataclass_fields__, src)
     mode = str(raw["mode"]).upper()
     if mode not in CustomMode.__members__:
         raise ParamError(src, "mode", f"unknown mode {raw['mode']!r} (known: {', '.join(CustomMode.__members__)})")

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.control.cascade import MODES as CASCADE_MODES
 from autopilot.control.cascade import CascadeController
-from autopilot.control.gains import PID, GainSet, load_controllers
+from autopilot.control.gains import GainSet, load_controllers
 from autopilot.control.linear import LINEAR_MODES, LinearController
 from autopilot.control.reference import from_waypoints
 from autopilot.estimation.state_estimate import Fix, StateEstimator

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import time
 
-import numpy as np
 
 from autopilot.control.cascade import CascadeController, RefPoint
 from autopilot.control.gains import load_controllers

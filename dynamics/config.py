@@ -103,3 +103,30 @@ def as_vector(source: str | Path, key: str, value: Any, length: int, *, positive
         raise ParamError(source, key, f"expected {length} numbers, got {len(value)}")
     return tuple(as_float(source, f"{key}[{i}]", v, positive=positive, nonnegative=nonnegative)
                  for i, v in enumerate(value))
+
+
+def check_keys(data: Mapping[str, Any], keys: Iterable[str], source: str | Path) -> None:
+    """Refuse unknown keys, then missing ones, each with a message naming the file and the key."""
+    keys = list(keys)
+    for k in data:
+        if k not in keys:
+            raise ParamError(source, k, f"unknown key (known: {', '.join(keys)})")
+    for k in keys:
+        if k not in data:
+            raise ParamError(source, k, "missing key")
+
+
+def merge_overrides(current: Mapping[str, Any], overrides: Iterable[str] | Mapping[str, Any] | None,
+                    keys: Iterable[str], what: str, source: str = "--set") -> dict[str, Any] | None:
+    """``current`` with ``overrides`` applied, or None when there are none; unknown names are refused.
+
+    The caller validates the merged mapping exactly as it validates its file.
+    """
+    ov = parse_overrides(overrides)
+    if not ov:
+        return None
+    keys = list(keys)
+    for key in ov:
+        if key not in keys:
+            raise ParamError(source, key, f"unknown {what} parameter (known: {', '.join(keys)})")
+    return {**current, **ov}

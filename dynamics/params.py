@@ -11,7 +11,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .config import ParamError, as_float, as_vector, load_yaml_mapping, params_path, parse_overrides
+from .config import (ParamError, as_float, as_vector, check_keys, load_yaml_mapping, merge_overrides,
+                     params_path)
 
 # key -> (kind, constraint); kinds: "scalar", "vec3", "vec10"
 _SCHEMA: dict[str, tuple[str, str]] = {
@@ -115,15 +116,8 @@ class VehicleParams:
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
                        source: str = "--set") -> "VehicleParams":
         """A copy with some keys replaced, validated like the file."""
-        ov = parse_overrides(overrides)
-        if not ov:
-            return self
-        data = self.as_dict()
-        for key, value in ov.items():
-            if key not in _SCHEMA:
-                raise ParamError(source, key, f"unknown vehicle parameter (known: {', '.join(_SCHEMA)})")
-            data[key] = value
-        return _validate(data, f"{self.source} + {source}")
+        data = merge_overrides(self.as_dict(), overrides, _SCHEMA, "vehicle", source)
+        return self if data is None else _validate(data, f"{self.source} + {source}")
 
     def perturbed(self, fraction: float, rng: np.random.Generator) -> "VehicleParams":
         """Masses and inertias each scaled by an independent factor in [1-fraction, 1+fraction].
@@ -141,12 +135,7 @@ class VehicleParams:
 
 
 def _validate(data: Mapping[str, Any], source: str) -> VehicleParams:
-    unknown = [k for k in data if k not in _SCHEMA]
-    if unknown:
-        raise ParamError(source, unknown[0], f"unknown key (known: {', '.join(_SCHEMA)})")
-    missing = [k for k in _SCHEMA if k not in data]
-    if missing:
-        raise ParamError(source, missing[0], "missing key")
+    check_keys(data, _SCHEMA, source)
     values: dict[str, Any] = {}
     for key, (kind, constraint) in _SCHEMA.items():
         kw = {"positive": constraint == "positive", "nonnegative": constraint == "nonnegative"}

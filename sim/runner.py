@@ -7,7 +7,6 @@ The loop ends in an :class:`ExitStatus`; a diverging run is detected and reporte
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import Callable
 

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from dynamics.config import ParamError, as_float, load_yaml_mapping, params_path, parse_overrides
+from dynamics.config import ParamError, as_float, check_keys, load_yaml_mapping, params_path, parse_overrides
 
 _NOISE = ("attitude_sigma_rad", "gyro_sigma_rad_s", "servo_sigma_rad", "servo_rate_sigma_rad_s",
           "load_sigma_rad", "load_rate_sigma_rad_s")
@@ -34,13 +34,7 @@ class SitlConfig:
 
 
 def _validate(raw: Mapping[str, Any], src: str) -> SitlConfig:
-    keys = {f for f in SitlConfig.__dataclass_fields__}
-    for k in raw:
-        if k not in keys:
-            raise ParamError(src, k, f"unknown key (known: {', '.join(sorted(keys))})")
-    for k in keys:
-        if k not in raw:
-            raise ParamError(src, k, "missing key")
+    check_keys(raw, SitlConfig.__dataclass_fields__, src)
     port = raw["port"]
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise ParamError(src, "port", f"expected a UDP port 0..65535, got {port!r}")

@@ -29,7 +29,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from dynamics.config import ParamError, as_float, load_yaml_mapping, params_path, parse_overrides
+from dynamics.config import ParamError, as_float, check_keys, load_yaml_mapping, merge_overrides, params_path
 from mavlink_contract import frames
 from mavlink_contract.geodesy import Home, deg_to_e7, enu_to_geodetic, m_to_mm
 
@@ -123,24 +123,12 @@ class SensorParams:
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
                        source: str = "--set") -> "SensorParams":
         """A copy with some keys replaced, validated like the file."""
-        ov = parse_overrides(overrides)
-        if not ov:
-            return self
-        data = self.as_dict()
-        for key, value in ov.items():
-            if key not in _KEYS:
-                raise ParamError(source, key, f"unknown sensor parameter (known: {', '.join(_KEYS)})")
-            data[key] = value
-        return _validate(data, f"{self.source} + {source}")
+        data = merge_overrides(self.as_dict(), overrides, _KEYS, "sensor", source)
+        return self if data is None else _validate(data, f"{self.source} + {source}")
 
 
 def _validate(data: Mapping[str, Any], source: str) -> SensorParams:
-    unknown = [k for k in data if k not in _KEYS]
-    if unknown:
-        raise ParamError(source, unknown[0], f"unknown key (known: {', '.join(_KEYS)})")
-    missing = [k for k in _KEYS if k not in data]
-    if missing:
-        raise ParamError(source, missing[0], "missing key")
+    check_keys(data, _KEYS, source)
     v: dict[str, Any] = {}
     for key, constraint in _SCALARS.items():
         v[key] = as_float(source, key, data[key], positive=constraint == "positive",

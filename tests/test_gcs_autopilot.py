@@ -29,7 +29,7 @@ from pymavlink.dialects.v20 import all as mavlink  # noqa: E402
 # PROTOCOL_VERSION (300) is absent from pymavlink 2.4.50: importing the link registers it for decoding.
 from autopilot.gcs.link import MAVLINK_MSG_ID_PROTOCOL_VERSION  # noqa: E402
 from ground.missionfile import load_mission  # noqa: E402
-from mavlink_contract.geodesy import Home, enu_to_geodetic, field_home  # noqa: E402
+from mavlink_contract.geodesy import enu_to_geodetic, field_home  # noqa: E402
 from mavlink_contract.mission import MissionItem, items_equal  # noqa: E402
 from pair_helpers import ROOT, free_port, stop, tiltrotor, wait_for_text  # noqa: E402
 

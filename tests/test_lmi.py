@@ -10,7 +10,6 @@ from autopilot.control import lmi
 from autopilot.control.linear_gains import gains_path, load_gains, save_gains
 from dynamics.config import ParamError
 from dynamics.linearize import extend_with_integrals, linearize
-from dynamics.model import TiltrotorModel
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,5 @@
 """Mission items -> reference (no sockets): waypoints, holds, loiter, speed, mode, RTL."""
 
-import math
 
 import numpy as np
 import pytest

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from pair_helpers import ROOT, free_port, run_tiltrotor, stop, tiltrotor, wait_for_text
+from pair_helpers import free_port, run_tiltrotor, stop, tiltrotor, wait_for_text
 
 
 @pytest.fixture(scope="module")

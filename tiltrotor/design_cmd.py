@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         if design.hinf is not None:
             print(f"  ||H||_inf verified {design.hinf:.4g} (LMI bound gamma~ {design.gamma_tilde:.4g}; "
                   f"thesis < 34.11)")
-        print(f"  max |K| per input: " + ", ".join(f"{v:.3g}" for v in abs(design.K).max(axis=1)))
+        print("  max |K| per input: " + ", ".join(f"{v:.3g}" for v in abs(design.K).max(axis=1)))
         print(f"  written: {out}" if out else "  not written" + ("" if design.in_region else
                                                                   " (poles outside the region)"))
     if design.status != "optimal":

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-import numpy as np
 
 # The thesis's closed loop with Table 4.2 (NLPT), eq. (4.81).
 THESIS_4_81 = [-96.34, -30.01 - 105.16j, -30.01 + 105.16j, -25.528, -19.87, -11.46 - 14.33j, -11.46 + 14.33j,

@@ -13,7 +13,7 @@ Both views linearise *through the controller code* (central differences of
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import expm

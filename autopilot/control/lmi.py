@@ -46,7 +46,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -618,7 +618,6 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray | None 
     A = A * (1 / s)[:, None] * s[None, :]
     B = B / s[:, None]
     C = C * s[None, :]
-    n = A.shape[0]
     poles = np.linalg.eigvals(A)
     cand = np.concatenate([[0.0], np.abs(poles), np.abs(poles.imag)])
     cand = np.unique(cand[np.isfinite(cand)])

@@ -92,7 +92,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from dynamics.config import ParamError, as_float, as_vector, load_yaml_mapping, params_path, parse_overrides
+from dynamics.config import (ParamError, as_float, as_vector, check_keys, load_yaml_mapping, merge_overrides,
+                            params_path)
 from dynamics.kinematics import rotation_rotor_left, rotation_rotor_right
 
 FILTERS = ("lkfui", "lkf")
@@ -145,24 +146,12 @@ class LkfuiParams:
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
                        source: str = "--set") -> "LkfuiParams":
         """A copy with some keys replaced, validated like the file."""
-        ov = parse_overrides(overrides)
-        if not ov:
-            return self
-        data = self.as_dict()
-        for key, value in ov.items():
-            if key not in _KEYS:
-                raise ParamError(source, key, f"unknown estimator parameter (known: {', '.join(_KEYS)})")
-            data[key] = value
-        return _validate(data, f"{self.source} + {source}")
+        data = merge_overrides(self.as_dict(), overrides, _KEYS, "estimator", source)
+        return self if data is None else _validate(data, f"{self.source} + {source}")
 
 
 def _validate(data: Mapping[str, Any], source: str) -> LkfuiParams:
-    unknown = [k for k in data if k not in _KEYS]
-    if unknown:
-        raise ParamError(source, unknown[0], f"unknown key (known: {', '.join(_KEYS)})")
-    missing = [k for k in _KEYS if k not in data]
-    if missing:
-        raise ParamError(source, missing[0], "missing key")
+    check_keys(data, _KEYS, source)
     v: dict[str, Any] = {}
     for key, choices in (("filter", FILTERS), ("g_matrix", G_MATRICES)):
         if data[key] not in choices:
