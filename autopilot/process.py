@@ -31,11 +31,15 @@ from runtime.udp import MavUdp
 from .core import Autopilot
 
 
+MAX_FIX_RANGE_M = 100_000.0   # a fix farther than this from home is refused as implausible
+
+
 class GpsPairer:
     """Pairs GPS_RAW_INT (position, accuracy) with HIL_GPS (NED velocity) of the same fix time."""
 
     def __init__(self, home):
         self.home = home
+        self.rejected = 0
         self._raw: dict[int, object] = {}
         self._vel: dict[int, object] = {}
 
@@ -57,6 +61,10 @@ class GpsPairer:
                 return None
             e, n, u = geodetic_to_enu(raw.lat * 1e-7, raw.lon * 1e-7, raw.alt * 1e-3, self.home)
             v = ned_to_enu(np.array([vel.vn, vel.ve, vel.vd], dtype=float) * 0.01)
+            if not (abs(raw.lat) <= 900_000_000 and abs(raw.lon) <= 1_800_000_000) \
+                    or np.hypot(float(e), float(n)) > MAX_FIX_RANGE_M:
+                self.rejected += 1           # implausible fix: not fed to the estimator
+                return None
             fix = Fix(t_validity=key * 1e-6, p_enu=np.array([float(e), float(n), float(u)]), v_enu=v)
             fields = {f: getattr(raw, f) for f in raw.get_fieldnames()}
             return fix, fields
@@ -81,6 +89,7 @@ class AutopilotProcess:
         self.last_answer = None
         self.last_frame_wall = None
         self.steps = 0
+        self.bad_messages = 0
         self.step_wall: list[float] = []
         self._hb = -1.0
         self._tgt = -1.0
@@ -126,17 +135,17 @@ class AutopilotProcess:
     def _drain_sitl(self, timeout: float):
         newest = None
         for msg in self.sitl.recv(timeout=timeout):
-            paired = self.gps.feed(msg)
-            if paired is not None:
-                self.ap.add_fix(*paired)
-                continue
-            kind = msg.get_type()
-            if kind == "STATUSTEXT":
-                self._statustext(msg.severity, "SITL: " + str(msg.text))
-                continue
             try:
+                paired = self.gps.feed(msg)
+                if paired is not None:
+                    self.ap.add_fix(*paired)
+                    continue
+                if msg.get_type() == "STATUSTEXT":
+                    self._statustext(msg.severity, "SITL: " + str(msg.text))
+                    continue
                 frame = self.frames.feed(msg)
-            except (AttributeError, TypeError, ValueError):
+            except (AttributeError, TypeError, ValueError, ArithmeticError):
+                self.bad_messages += 1      # a malformed field: dropped, the loop goes on
                 frame = None
             if frame is None:
                 continue

@@ -49,6 +49,12 @@ SERVO_LOAD_ID, TRUTH_ID = 1, 2
 SERVO_LOAD_NAME, TRUTH_NAME = b"servo_load", b"truth"
 
 
+def is_autopilot_heartbeat(msg) -> bool:
+    """The SITL's peer is whoever sends the autopilot's HEARTBEAT (tilt-rotor, generic autopilot)."""
+    return (msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_VTOL_TILTROTOR
+            and msg.autopilot == mavlink.MAV_AUTOPILOT_GENERIC)
+
+
 def usec(t: float) -> int:
     """Sim time in microseconds (exact for multiples of 10 ms up to years)."""
     return int(round(t * 1e6))

@@ -21,22 +21,30 @@ def _reset(parser) -> None:
 
 
 class MavUdp:
-    """``bind`` to listen (answering the last sender) or ``remote`` to send to a fixed address."""
+    """``bind`` to listen or ``remote`` to send to a fixed address.
+
+    A listening endpoint locks onto the first address that sends it a message
+    ``accept_peer(msg)`` accepts (default: any valid message) and from then on
+    ignores every other sender (counted in ``foreign``), so stray traffic cannot
+    take the link over.
+    """
 
     def __init__(self, sysid: int, compid: int, bind: tuple[str, int] | None = None,
-                 remote: tuple[str, int] | None = None):
+                 remote: tuple[str, int] | None = None, accept_peer=None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(bind if bind is not None else ("127.0.0.1", 0))
         self.sock.setblocking(False)
         self.remote = remote
-        self._learn = remote is None   # a listening endpoint answers whoever talked last
+        self._learn = remote is None   # a listening endpoint locks onto its peer
+        self._accept_peer = accept_peer or (lambda msg: True)
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
         self.rx_packets = 0
         self.rx_errors = 0
+        self.foreign = 0
         self.last_rx = 0.0
 
     @property
@@ -58,6 +66,9 @@ class MavUdp:
             except OSError:
                 self.rx_errors += 1
                 break
+            if self.remote is not None and addr[:2] != tuple(self.remote[:2]):
+                self.foreign += 1
+                continue
             try:
                 msgs = self._parser.parse_buffer(bytearray(data)) or []
             except Exception:   # pymavlink raises MAVError and others on garbage
@@ -66,11 +77,15 @@ class MavUdp:
             _reset(self._parser)
             good = [m for m in msgs if m.get_type() != "BAD_DATA"]
             self.rx_errors += len(msgs) - len(good)
+            if self._learn:
+                if not any(self._accept_peer(m) for m in good):
+                    self.foreign += len(good)
+                    continue
+                self.remote = addr[:2]
+                self._learn = False
             if good:
                 self.rx_packets += len(good)
                 self.last_rx = time.monotonic()
-                if self._learn:
-                    self.remote = addr
                 out.extend(good)
         return out
 

@@ -57,7 +57,8 @@ class SitlProcess:
                  log_path: str | None = None, log_meta: dict | None = None, say=print):
         self.v = vehicle
         self.cfg = vehicle.config
-        self.link = MavUdp(sim_link.SITL_SYSID, sim_link.SITL_COMPID, bind=("127.0.0.1", port))
+        self.link = MavUdp(sim_link.SITL_SYSID, sim_link.SITL_COMPID, bind=("127.0.0.1", port),
+                           accept_peer=sim_link.is_autopilot_heartbeat)
         self.lockstep = lockstep
         self.duration = duration
         self.say = say
