@@ -31,6 +31,7 @@ from runtime.udp import MavUdp
 from .core import Autopilot
 
 
+SERVICES_PERIOD_S = 0.002     # the ground-station services run at most this often (lockstep runs fast)
 MAX_FIX_RANGE_M = 100_000.0   # a fix farther than this from home is refused as implausible
 
 
@@ -94,6 +95,7 @@ class AutopilotProcess:
         self._hb = -1.0
         self._tgt = -1.0
         self._silent_warned = False
+        self._svc_t = -1.0
 
     def _statustext(self, severity: int, text: str) -> None:
         self.say(f"autopilot: {text}")
@@ -193,8 +195,11 @@ class AutopilotProcess:
                     if frame is not None:
                         self._answer(frame)
                 self._events()
-                self.services.update(time.monotonic())
-                self._check_sitl(time.monotonic())
+                now = time.monotonic()
+                if now - self._svc_t >= SERVICES_PERIOD_S:     # ground stations: at most every 2 ms
+                    self._svc_t = now
+                    self.services.update(now)
+                self._check_sitl(now)
                 if exit_on_sitl_loss is not None and self.last_frame_wall is not None \
                         and time.monotonic() - self.last_frame_wall > exit_on_sitl_loss:
                     self.say(f"autopilot: SITL gone for {exit_on_sitl_loss:g} s, exiting")

@@ -53,9 +53,12 @@ def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
     return np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
 
 
-def euler_rates_from_body_rates(phi: float, theta: float, omega_body: np.ndarray) -> np.ndarray:
-    """Invert (2.39): eta_dot = W_eta^-1 omega_B (singular at theta = +-pi/2)."""
-    return np.linalg.solve(euler_rate_matrix(phi, theta), omega_body)
+def euler_rates(phi: float, theta: float, omega_body: np.ndarray) -> np.ndarray:
+    """Invert (2.39) in closed form: eta_dot = W_eta^-1 omega_B (singular at theta = +-pi/2)."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, tt = np.cos(theta), np.tan(theta)
+    p, q, r = omega_body
+    return np.array([p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct])
 
 
 def rotation_rotor_right(alpha_r: float, beta: float) -> np.ndarray:

@@ -295,3 +295,13 @@ def test_state_views():
     s.position[0] = 5.0
     assert s.x[0] == 5.0
     assert s.as_dict()["gamma_2_dot"] == 19.0
+
+
+def test_closed_form_euler_rates_invert_w_eta(rng):
+    from dynamics.kinematics import euler_rates
+
+    for _ in range(100):
+        phi, theta = rng.uniform(-1.2, 1.2, 2)
+        omega = rng.normal(size=3)
+        np.testing.assert_allclose(euler_rate_matrix(phi, theta) @ euler_rates(phi, theta, omega), omega,
+                                   atol=1e-12)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.kinematics import euler_rate_matrix, rotation_body_to_world
+from dynamics.kinematics import euler_rates, rotation_body_to_world
 
 from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator
 
@@ -80,7 +80,7 @@ class StateEstimator:
         (a callable returning a 3-vector) perturbs T^I as in section 5.5.
         """
         eta = np.asarray(eta, float)
-        eta_dot = np.linalg.solve(euler_rate_matrix(eta[0], eta[1]), np.asarray(omega_body, float))
+        eta_dot = euler_rates(eta[0], eta[1], np.asarray(omega_body, float))
         if self.kind == "truth":
             if truth is None:
                 raise ValueError("truth estimator needs the true state")
