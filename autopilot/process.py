@@ -74,12 +74,12 @@ class GpsPairer:
 
 class AutopilotProcess:
     def __init__(self, ap: Autopilot, sitl_port: int, gcs_endpoints, lockstep: bool, sysid: int, compid: int,
-                 say=None):
+                 say=None, signing_key: bytes | None = None):
         self.ap = ap
         self.lockstep = lockstep
         self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))
         self.sitl = MavUdp(sysid, compid, remote=("127.0.0.1", sitl_port))
-        self.gcs = GcsLink(gcs_endpoints or None, sysid=sysid, compid=compid)
+        self.gcs = GcsLink(gcs_endpoints or None, sysid=sysid, compid=compid, signing_key=signing_key)
         self.params = ParamRegistry()
         ap.register_parameters(self.params)
         self.services = GcsServices(self.gcs, ap, params=self.params, sysid=sysid, compid=compid)

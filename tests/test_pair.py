@@ -182,3 +182,24 @@ def test_crash_below_ground_is_reported_by_both(tmp_path):
     finally:
         stop(ap)
     assert "CRASH: z below ground" in sitl_err.read_text()
+
+
+def test_signed_ground_station_link(tmp_path):
+    """--signing-key signs every packet to the ground station; a bad key is a clear error."""
+    from pymavlink import mavutil
+
+    key = bytes(range(32))
+    gcs_port = free_port()
+    err = tmp_path / "ap.log"
+    ap = tiltrotor("autopilot", "--sitl-port", str(free_port()), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+                   "--signing-key", key.hex(), stderr=open(err, "w"))
+    try:
+        os.environ["MAVLINK20"] = "1"
+        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", dialect="all")
+        conn.setup_signing(key, sign_outgoing=True)
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
+        assert hb is not None and hb.get_signed()
+    finally:
+        stop(ap)
+    bad = run_tiltrotor("autopilot", "--signing-key", "abc", timeout=60)
+    assert bad.returncode == 2 and "64 hexadecimal digits" in bad.stderr and "Traceback" not in bad.stderr

@@ -17,6 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimator", choices=("lkfui", "kf", "truth"))
     parser.add_argument("--sysid", type=int)
     parser.add_argument("--compid", type=int)
+    parser.add_argument("--signing-key", metavar="HEX64",
+                        help="sign the ground-station link with this 32-byte key (64 hex digits); off by default")
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     parser.add_argument("--exit-on-sitl-loss", type=float, metavar="S",
                         help="exit when the SITL has been silent this long (default: keep serving ground stations)")
@@ -28,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from autopilot.config import AutopilotConfig, load_autopilot_config
     from autopilot.core import Autopilot
     from autopilot.process import AutopilotProcess, install_sigterm
-    from dynamics.config import parse_overrides
+    from dynamics.config import ParamError, parse_overrides
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle
     from mavlink_contract.geodesy import field_home
@@ -40,9 +42,17 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_autopilot_config(overrides={**{k: v for k, v in ov.items() if k in keys}, **cli})
     model = TiltrotorModel(load_vehicle(overrides={k: v for k, v in ov.items() if k not in keys}))
     home = field_home()
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = bytes.fromhex(args.signing_key)
+        except ValueError:
+            key = b""
+        if len(key) != 32:
+            raise ParamError("--signing-key", None, "expected 64 hexadecimal digits (a 32-byte key)")
     install_sigterm()
     ap = Autopilot(cfg, model, home)
-    proc = AutopilotProcess(ap, cfg.sitl_port, args.gcs, args.lockstep, cfg.sysid, cfg.compid)
+    proc = AutopilotProcess(ap, cfg.sitl_port, args.gcs, args.lockstep, cfg.sysid, cfg.compid, signing_key=key)
     proc.say(f"autopilot: {cfg.mode} on {cfg.estimator}, SITL at 127.0.0.1:{cfg.sitl_port}, "
              f"ground stations {', '.join(args.gcs) or 'udpout:127.0.0.1:14550'}")
     return proc.run(args.duration, args.exit_on_sitl_loss)
