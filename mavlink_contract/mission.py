@@ -49,6 +49,7 @@ command, frame, lat, lon, alt, parameters).
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
@@ -334,6 +335,20 @@ def _same(a: float, b: float) -> bool:
 def items_equal(a: MissionItem, b: MissionItem) -> bool:
     """Field-by-field equality with NaN == NaN (dataclass ``==`` treats NaN != NaN)."""
     return all(_same(getattr(a, f), getattr(b, f)) for f in MissionItem.__dataclass_fields__)
+
+
+def items_equal_on_wire(a: MissionItem, b: MissionItem) -> bool:
+    """Equality at MISSION_ITEM_INT's precision: params and altitude as float32, NaN == NaN."""
+    f32 = lambda v: struct.unpack("<f", struct.pack("<f", v))[0]
+    for f in MissionItem.__dataclass_fields__:
+        x, y = getattr(a, f), getattr(b, f)
+        if isinstance(x, float):
+            x, y = f32(x), f32(y)
+            if not (x == y or (math.isnan(x) and math.isnan(y))):
+                return False
+        elif x != y:
+            return False
+    return True
 
 
 # --- validation ------------------------------------------------------------------

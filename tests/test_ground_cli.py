@@ -17,11 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from ground.missionfile import load_mission, save_mission
-from mavlink_contract.mission import items_equal
+from mavlink_contract.mission import items_equal, items_equal_on_wire
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
@@ -45,18 +44,6 @@ def ground(*argv, timeout_s: float = 20.0) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout_s)
 
 
-def same_on_wire(a, b) -> bool:
-    """Item equality at the wire's precision (float32 params and altitude, NaN == NaN)."""
-    import dataclasses
-    for f in dataclasses.fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, float):
-            x, y = np.float32(x), np.float32(y)
-            if not (x == y or (np.isnan(x) and np.isnan(y))):
-                return False
-        elif x != y:
-            return False
-    return True
 
 
 def assert_clean_error(p, code: int, *words):
@@ -112,7 +99,7 @@ def test_upload_download_every_format(ap, tmp_path, name):
         got = load_mission(out)
         assert len(got.items) == len(want.items)
         for a, b in zip(want.items, got.items):
-            assert same_on_wire(a, b), (src, a, b)
+            assert items_equal_on_wire(a, b), (src, a, b)
         assert got.home is not None          # from HOME_POSITION
 
 

@@ -14,7 +14,7 @@ Every wait is bounded (process time-outs, ``--timeout`` of the CLI).
 
 from __future__ import annotations
 
-import dataclasses
+from mavlink_contract.mission import items_equal_on_wire
 import os
 import re
 import signal
@@ -50,17 +50,6 @@ def ok(p: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
     return p
 
 
-def same_on_wire(a, b) -> bool:
-    """Item equality at the wire's precision (float32 params and altitude, NaN == NaN)."""
-    for f in dataclasses.fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, float):
-            x, y = np.float32(x), np.float32(y)
-            if not (x == y or (np.isnan(x) and np.isnan(y))):
-                return False
-        elif x != y:
-            return False
-    return True
 
 
 class Pair:
@@ -130,7 +119,7 @@ def test_upload_download_every_shipped_mission_in_every_format(pair, tmp_path, n
         got = load_mission(out)
         assert len(got.items) == n, (src, out)
         for a, b in zip(want.items, got.items):
-            assert same_on_wire(a, b), (src, out, a, b)
+            assert items_equal_on_wire(a, b), (src, out, a, b)
         assert got.home is not None and abs(got.home.lat - want.home.lat) < 1e-6 \
             and abs(got.home.lon - want.home.lon) < 1e-6          # HOME_POSITION of the autopilot
     p = ok(pair.G("mission", "download"))                    # no FILE: a table
