@@ -64,8 +64,7 @@ class Autopilot:
         self.t = 0.0
         self.x_hat = np.zeros(20)
         self.x_hat[2] = cfg.spawn_altitude_m
-        self.u = self.cascade.state.thrust.tolist() + [0.0, 0.0]
-        self.u = np.array(self.u)
+        self.u = np.concatenate([self.cascade.state.thrust, [0.0, 0.0]])
         self.ref = None
         self._traj = from_waypoints([[0.0, 0.0, cfg.spawn_altitude_m]], yaw="fixed", psi0=0.0)
         self.last_fix_t: float | None = None

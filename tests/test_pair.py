@@ -203,3 +203,11 @@ def test_signed_ground_station_link(tmp_path):
         stop(ap)
     bad = run_tiltrotor("autopilot", "--signing-key", "abc", timeout=60)
     assert bad.returncode == 2 and "64 hexadecimal digits" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_launch_refuses_a_malformed_mission_before_starting_anything(tmp_path):
+    bad = tmp_path / "bad.plan"
+    bad.write_text("{ not json")
+    out = run_tiltrotor("launch", "--mission", str(bad), timeout=60)
+    assert out.returncode == 2
+    assert str(bad) in out.stderr and "line 1" in out.stderr and "Traceback" not in out.stderr

@@ -42,11 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from dynamics.config import ParamError
 
+    from ground.missionfile import MissionFileError
+
     args = build_parser().parse_args(argv)
     module = importlib.import_module(args._module)
     try:
         return int(module.run(args) or 0)
-    except ParamError as exc:
+    except (ParamError, MissionFileError) as exc:
         print(f"tiltrotor {args.command}: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -114,7 +114,16 @@ def run(args: argparse.Namespace) -> int:
     ap = sitl = None
     client = Client(f"udpin:127.0.0.1:{gcs_port}", timeout=args.timeout)
     reached: list[int] = []
-    client.on_message = lambda m: reached.append(m.seq) if m.get_type() == "MISSION_ITEM_REACHED" else None
+    sim_time = [0.0]                      # the autopilot's time_boot_ms is the simulated time
+
+    def on_message(m) -> None:
+        if m.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        ms = getattr(m, "time_boot_ms", None)
+        if isinstance(ms, int):
+            sim_time[0] = max(sim_time[0], ms * 1e-3)
+
+    client.on_message = on_message
     status = 0
     try:
         ap = subprocess.Popen(ap_cmd, stdout=subprocess.DEVNULL, stderr=ap_err, env=env)
@@ -131,10 +140,10 @@ def run(args: argparse.Namespace) -> int:
                     raise GroundError(f"{out.words}")
         wall0 = time.perf_counter()
         sitl = subprocess.Popen(sitl_cmd, stdout=subprocess.DEVNULL, stderr=sitl_err, env=env)
-        with progress_bar("flying", args.duration, enabled=not args.json and args.lockstep) as advance:
+        with progress_bar("flying (simulated s)", args.duration, enabled=not args.json) as advance:
             while sitl.poll() is None:
                 client.pump(0.1)
-                advance(min(args.duration, (time.perf_counter() - wall0) * (1 if not args.lockstep else 8)))
+                advance(min(args.duration, sim_time[0]))
                 if ap.poll() is not None:
                     say("autopilot exited during the flight")
                     status = 1
