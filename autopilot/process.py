@@ -31,6 +31,7 @@ from runtime.udp import MavUdp
 from .core import Autopilot
 
 
+LOCKSTEP_SPIN_S = 0.002       # s of polling for the next frame while frames flow, before sleeping
 SERVICES_PERIOD_S = 0.002     # the ground-station services run at most this often (lockstep runs fast)
 MAX_FIX_RANGE_M = 100_000.0   # a fix farther than this from home is refused as implausible
 
@@ -134,9 +135,9 @@ class AutopilotProcess:
             self._tgt = time.monotonic()
             self.gcs.send(msgs[0])
 
-    def _drain_sitl(self, timeout: float):
+    def _drain_sitl(self, timeout: float, spin_s: float = 0.0):
         newest = None
-        for msg in self.sitl.recv(timeout=timeout):
+        for msg in self.sitl.recv(timeout=timeout, spin_s=spin_s):
             try:
                 paired = self.gps.feed(msg)
                 if paired is not None:
@@ -189,7 +190,8 @@ class AutopilotProcess:
                 now = time.monotonic()
                 self._heartbeat_to_sitl(now)
                 if self.lockstep:
-                    self._drain_sitl(timeout=0.002)
+                    flowing = self.last_frame_wall is not None and now - self.last_frame_wall < 0.5
+                    self._drain_sitl(timeout=0.002, spin_s=LOCKSTEP_SPIN_S if flowing else 0.0)
                 else:
                     frame = self._drain_sitl(timeout=0.0)
                     if frame is not None:

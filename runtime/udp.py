@@ -51,11 +51,21 @@ class MavUdp:
     def port(self) -> int:
         return self.sock.getsockname()[1]
 
-    def recv(self, timeout: float = 0.0, max_datagrams: int = 2000) -> list:
-        """Messages from the datagrams waiting (waiting up to ``timeout`` for the first)."""
+    def recv(self, timeout: float = 0.0, max_datagrams: int = 2000, spin_s: float = 0.0) -> list:
+        """Messages from the datagrams waiting (waiting up to ``timeout`` for the first).
+
+        ``spin_s`` polls the socket without sleeping for that long before blocking in
+        ``select``: in lockstep the peer answers within a fraction of a millisecond,
+        and a sleeping process takes longer than that to be woken.
+        """
         out = []
         if timeout > 0:
-            ready, _, _ = select.select([self.sock], [], [], timeout)
+            end = time.perf_counter() + min(spin_s, timeout)
+            ready = select.select([self.sock], [], [], 0)[0]
+            while not ready and time.perf_counter() < end:
+                ready = select.select([self.sock], [], [], 0)[0]
+            if not ready:
+                ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout - spin_s))
             if not ready:
                 return out
         for _ in range(max_datagrams):

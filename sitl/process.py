@@ -29,6 +29,9 @@ from runtime.udp import MavUdp
 from .vehicle import SitlVehicle
 
 
+LOCKSTEP_SPIN_S = 0.002   # s of polling for the autopilot's answer before sleeping in select
+
+
 class SitlExit(enum.Enum):
     COMPLETED = 0
     AUTOPILOT_SILENT = 4
@@ -152,7 +155,7 @@ class SitlProcess:
             now = time.monotonic()
             self._heartbeat(now)
             answered = None
-            for msg in self.link.recv(timeout=0.05):
+            for msg in self.link.recv(timeout=0.05, spin_s=LOCKSTEP_SPIN_S):
                 last_rx = now
                 r = self._absorb(msg)
                 if r is not None and abs(r[0] - self.v.t) < 0.5e-6:
