@@ -224,7 +224,8 @@ class AutopilotProcess:
         if sched is not None:
             st = sched.stats.summary()
             line += (f"; loop lateness p50 {st['p50_ms']:.3f} ms, p99 {st['p99_ms']:.3f} ms, max {st['max_ms']:.3f} ms,"
-                     f" {st['overruns']} overruns, mean period {st['mean_period_ms']:.4f} ms")
+                     f" {st['overruns']} overruns, mean period {st['mean_period_ms']:.4f} ms"
+                     f" (mean wake interval {st['mean_wake_interval_ms']:.4f} ms)")
         est = self.ap.estimator.last
         if est is not None:
             st = est.status

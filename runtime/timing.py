@@ -21,21 +21,30 @@ class LoopStats:
     lateness: list = field(default_factory=list)
     overruns: int = 0
     periods: list = field(default_factory=list)
+    first: tuple | None = None     # (deadline index, wake time) of the first wake-up
+    last: tuple | None = None      # and of the last
 
     def summary(self) -> dict:
+        """Lateness quantiles, overruns, and two periods: ``mean_period_ms`` is the wall time
+        between the first and last wake-ups divided by the deadlines between them (drift
+        shows here, skipped deadlines do not); ``mean_wake_interval_ms`` averages the gaps
+        between consecutive wake-ups (a skipped deadline lengthens one gap)."""
         late = np.array(self.lateness) * 1e3 if self.lateness else np.zeros(1)
         per = np.array(self.periods) * 1e3 if self.periods else np.zeros(1)
+        span = float("nan")
+        if self.first is not None and self.last is not None and self.last[0] > self.first[0]:
+            span = (self.last[1] - self.first[1]) / (self.last[0] - self.first[0]) * 1e3
         return {"p50_ms": float(np.percentile(late, 50)), "p99_ms": float(np.percentile(late, 99)),
-                "max_ms": float(late.max()), "overruns": int(self.overruns),
-                "mean_period_ms": float(per.mean()), "samples": len(self.lateness)}
+                "max_ms": float(late.max()), "overruns": int(self.overruns), "mean_period_ms": span,
+                "mean_wake_interval_ms": float(per.mean()), "samples": len(self.lateness)}
 
 
 class PeriodicSchedule:
     """Wake-ups at t0 + k * period (time.perf_counter clock).
 
     ``wait()`` returns when deadline k has come and advances k. If the loop is
-    already past the next deadline by a whole period it counts an overrun and
-    skips the missed deadlines instead of bursting to catch up.
+    already past the next deadline by more than a period it counts an overrun
+    and skips to the first deadline still ahead instead of bursting to catch up.
     """
 
     def __init__(self, period: float, spin_s: float = 0.0015, keep: int = 200000):
@@ -58,9 +67,9 @@ class PeriodicSchedule:
         target = self.deadline()
         now = time.perf_counter()
         if now - target > self.period:
-            skipped = int((now - target) // self.period)
+            # more than a period behind: skip to the first deadline still ahead
             self.stats.overruns += 1
-            self.k += skipped
+            self.k += int((now - target) // self.period) + 1
             target = self.deadline()
         remaining = target - time.perf_counter()
         if remaining > self.spin_s:
@@ -69,6 +78,9 @@ class PeriodicSchedule:
             pass
         wake = time.perf_counter()
         late = wake - target
+        if self.stats.first is None:
+            self.stats.first = (self.k, wake)
+        self.stats.last = (self.k, wake)
         if len(self.stats.lateness) < self._keep:
             self.stats.lateness.append(late)
             if self._last_wake is not None:
