@@ -59,26 +59,21 @@ def _stop(proc: subprocess.Popen | None, timeout: float = 5.0) -> None:
 def score(log_path: str, swing_after: float = 5.0) -> dict:
     """Tracking MSE (where the autopilot published a reference), load swing and estimator quantiles."""
     from flightlog.log import read_log
+    from sim import metrics
 
     log = read_log(log_path)
     t, x = log.t, log.x
     have_ref = np.all(np.isfinite(log.ref_pos), axis=1)
     e = x[have_ref, :3] - log.ref_pos[have_ref]
-    psi_e = (x[have_ref, 5] - log.ref_psi[have_ref] + np.pi) % (2 * np.pi) - np.pi
-    mse = {k: float(np.mean(e[:, i] ** 2)) if len(e) else float("nan") for i, k in enumerate("xyz")}
-    mse["psi"] = float(np.nanmean(psi_e ** 2)) if len(e) else float("nan")
+    nan4 = {k: float("nan") for k in ("x", "y", "z", "psi")}
+    mse = metrics.mse(t[have_ref], x[have_ref, :10], log.ref_pos[have_ref], log.ref_psi[have_ref]) \
+        if have_ref.any() else nan4
     sel = t >= swing_after
     g_eq = np.median(x[sel, 8:10], axis=0) if sel.any() else np.zeros(2)
-    swing = np.degrees(np.abs(x[sel, 8:10] - g_eq)).max(axis=0) if sel.any() else np.full(2, np.nan)
-    est = {}
-    if log.est_pos is not None:
-        ok = (t >= 2.0) & np.all(np.isfinite(log.est_pos), axis=1)
-        err = np.abs(log.est_pos[ok] - x[ok, :3])
-        for name, q in (("p95", 95.0), ("p998", 99.8)):
-            v = np.percentile(err, q, axis=0) if len(err) else np.full(3, np.nan)
-            est[name] = {k: float(vv) for k, vv in zip("xyz", v)}
+    swing = metrics.max_swing(t, x[:, :10], g_eq, swing_after)
+    est = metrics.estimation_quantiles(t, x[:, :3], log.est_pos, after=2.0) if log.est_pos is not None else {}
     stable = bool(np.all(np.isfinite(x)) and (len(e) == 0 or np.max(np.abs(e)) < 20.0) and np.all(x[:, 2] >= 0.0))
-    return {"mse": mse, "max_swing": {"g1": float(swing[0]), "g2": float(swing[1])}, "est_err": est,
+    return {"mse": mse, "max_swing": swing, "est_err": est,
             "t_end": float(t[-1]), "stable": stable}
 
 
