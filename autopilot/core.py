@@ -3,10 +3,11 @@
 :class:`Autopilot` implements the :class:`autopilot.gcs.vehicle.Vehicle` protocol
 the ground-station services call, and :meth:`Autopilot.control_step` maps one
 sensor frame (plus the DGPS fixes that arrived) to the actuator command.
-The control law is the custom mode (NLPT, NLLS, PENDULUM, DSTABLE, HINF); what it
+The control law is the custom mode (NLPT, NLLS, PENDULUM, DSTABLE, HINF, or a
+plug-in law following :class:`autopilot.control.law.ControlLaw`); what it
 tracks is the flight activity: HOLD (the point where the hold began), MISSION
 (:class:`autopilot.mission_follower.MissionFollower`), RTL (home at the RTL
-altitude) or REPOSITION (a commanded point).
+altitude), REPOSITION (a commanded point) or TRAJECTORY (a scripted reference).
 """
 
 from __future__ import annotations
@@ -17,43 +18,75 @@ from dataclasses import replace
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.control.cascade import MODES as CASCADE_MODES
-from autopilot.control.cascade import CascadeController
 from autopilot.control.gains import GainSet, load_controllers
-from autopilot.control.linear import LINEAR_MODES, LinearController
+from autopilot.control.law import ControlLaw, build_law
 from autopilot.control.reference import from_waypoints
-from autopilot.estimation.state_estimate import Fix, StateEstimator
+from autopilot.estimation.state_estimate import StateEstimator
 from autopilot.gcs.params import ParamRegistry
 from autopilot.gcs.vehicle import Telemetry
 from autopilot.mission_follower import MissionFollower
+from dynamics.config import ParamError
+from dynamics.equilibrium import hover_equilibrium
 from dynamics.model import TiltrotorModel
+from mavlink_contract import modes
 from mavlink_contract.geodesy import Home, geodetic_to_enu
 from mavlink_contract.mission import MissionItem
 from mavlink_contract.modes import CustomMode, FlightActivity
+from mavlink_contract.sim_link import SensorFrame
 
 from .config import AutopilotConfig
 
-LAW = {CustomMode.NLPT: "nlpt", CustomMode.NLLS: "nlls", CustomMode.PENDULUM: "pendulum",
-       CustomMode.DSTABLE: "dstable", CustomMode.HINF: "hinf"}
-
 
 class Autopilot:
-    """One vehicle's autopilot state; every call returns quickly and never raises on bad input."""
+    """One vehicle's autopilot state; every call returns quickly and never raises on bad input.
 
-    def __init__(self, cfg: AutopilotConfig, model: TiltrotorModel, home: Home, say=None):
+    Parameters
+    ----------
+    cfg : AutopilotConfig
+    model : TiltrotorModel
+        The nominal model the laws and the estimator use.
+    home : Home
+        What a real vehicle is told: the origin of its ENU frame.
+    say : callable (severity, text), optional
+        Where STATUSTEXT-worthy events go.
+    force_noise : callable () -> 3-vector, optional
+        Emulated noise on the estimator's known force (section 5.5), for research runs.
+    estimator_params : LkfuiParams, optional
+        Default ``params/estimator.yaml``.
+    controllers : ControllerParams, optional
+        The cascade gain sets (default ``params/controllers.yaml``); ``cfg.gains`` picks one.
+    law : str, optional
+        The law to start with instead of ``cfg.mode``: a built-in name or a plug-in
+        (``package.module:Class`` or ``file.py:Class``), which is then listed as a mode
+        after the built-in ones (:func:`mavlink_contract.modes.register_plugin_mode`).
+    """
+
+    def __init__(self, cfg: AutopilotConfig, model: TiltrotorModel, home: Home, say=None, force_noise=None, *,
+                 estimator_params=None, controllers=None, law: str | None = None):
         self.cfg = cfg
         self.model = model
         self.home = home
         self.say = say or (lambda severity, text: None)
         self.dt = 1.0 / cfg.rate_hz
-        self.gainset: GainSet = load_controllers().gains(cfg.gains)
-        start_law = LAW[CustomMode[cfg.mode]]
-        self.cascade = CascadeController(model, self.gainset, start_law if start_law in CASCADE_MODES else "nlls")
-        self.linear: dict[str, LinearController] = {}
-        self.mode = CustomMode[cfg.mode]
+        self.gainset: GainSet = (controllers or load_controllers()).gains(cfg.gains)
+        self._shared: dict = {}
+        self._laws: dict[int, ControlLaw] = {}
+        self._specs: dict[int, str] = {int(m): m.name.lower() for m in CustomMode}
+        start = cfg.mode
+        if law is not None and law.strip().lower() not in self._specs.values():
+            plugin = build_law(law, model)
+            number = int(modes.register_plugin_mode(plugin.name, f"plug-in law {law}").mode)
+            self._specs[number], self._laws[number] = law, plugin
+            start = modes.mode_name(number)
+        elif law is not None:
+            start = law
+        self.u = hover_equilibrium(model).u.copy()
+        self.x_hat = np.zeros(20)
+        self.ref = None
+        self.mode = self._mode_number(start)
         self._select_law(self.mode, initial=True)
-        self.estimator = StateEstimator(cfg.estimator, model.params.beta)
-        self.estimator.initialise(0.0, [0.0, 0.0, cfg.spawn_altitude_m], [0.0, 0.0, 0.0])
+        self.estimator = StateEstimator(cfg.estimator, model.params.beta, estimator_params)
+        self.force_noise = force_noise
         self.armed = True                 # the vehicle spawns airborne, motors running
         self.activity = FlightActivity.HOLD
         self.failsafe = ""
@@ -62,35 +95,47 @@ class Autopilot:
         self.follower: MissionFollower | None = None
         self._pending_activity: tuple | None = None
         self.t = 0.0
-        self.x_hat = np.zeros(20)
-        self.x_hat[2] = cfg.spawn_altitude_m
-        self.u = np.concatenate([self.cascade.state.thrust, [0.0, 0.0]])
-        self.ref = None
-        self._traj = from_waypoints([[0.0, 0.0, cfg.spawn_altitude_m]], yaw="fixed", psi0=0.0)
+        self._traj = None                 # until the first frame: then hold where the vehicle starts
         self.last_fix_t: float | None = None
         self.gps_raw: dict | None = None
         self.events: list = []            # (kind, value) for the services: current, reached, complete
         self.speed = cfg.mission_speed_m_s
         self.jitter_ms = 0.0
         self.load_pct = 0.0
-        self.pending_fixes: list[Fix] = []
         self._desc_t0 = 0.0
+        self.law_error = ""               # why the law failed at the last step ("" while it works)
 
     # ------------------------------------------------------------------ control law
-    def _controller(self):
-        law = LAW[self.mode]
-        return self.cascade if law in CASCADE_MODES else self.linear[law]
+    def _mode_number(self, name: str) -> int:
+        info = modes.MODE_BY_NAME.get(str(name).upper())
+        if info is None or int(info.mode) not in self._specs:
+            known = ", ".join(modes.mode_name(n) for n in self._specs)
+            raise ParamError("autopilot.mode", str(name), f"unknown mode (known: {known})")
+        return int(info.mode)
 
-    def _select_law(self, mode: CustomMode, initial: bool = False) -> None:
-        law = LAW[mode]
-        if law in LINEAR_MODES and law not in self.linear:
-            path = self.cfg.dstable_gains if law == "dstable" else self.cfg.hinf_gains
-            self.linear[law] = LinearController(self.model, law, path)
-        if law in LINEAR_MODES and not initial and self.ref is not None:
-            self.linear[law].bumpless_from(self.u, self.x_hat, self.ref)
-        if law in CASCADE_MODES and not initial and LAW[self.mode] in LINEAR_MODES:
-            self.cascade.state = replace(self.cascade.state, thrust=np.array(self.u[:2], float))
-        self.mode = mode
+    def law(self, mode: int | None = None) -> ControlLaw:
+        """The law of a mode (default: the current one), built on first use."""
+        mode = self.mode if mode is None else int(mode)
+        law = self._laws.get(mode)
+        if law is None:
+            spec = self._specs[mode]
+            law = self._laws[mode] = build_law(spec, self.model, gains=self.gainset, shared=self._shared,
+                                               gain_files={"dstable": self.cfg.dstable_gains,
+                                                           "hinf": self.cfg.hinf_gains})
+        return law
+
+    @property
+    def law_name(self) -> str:
+        return self.law().name
+
+    def _select_law(self, mode: int, initial: bool = False) -> None:
+        """Make ``mode``'s law the active one; it enters bumplessly from the command applied last."""
+        law = self.law(mode)
+        if initial:
+            law.reset(self.x_hat, self.ref, None)
+        elif self.ref is not None and mode != self.mode:
+            law.reset(self.x_hat, self.ref, self.u)
+        self.mode = int(mode)
 
     # ------------------------------------------------------------------ references
     def _hold_here(self, t: float) -> None:
@@ -104,6 +149,11 @@ class Autopilot:
             self._traj = from_waypoints([start], yaw="fixed", psi0=psi, start_time=t)
         else:
             self._traj = from_waypoints([start, target], speed=self.speed, yaw="fixed", psi0=psi, start_time=t)
+
+    def follow_trajectory(self, traj) -> None:
+        """Track a scripted reference (``traj.evaluate(t)``) from the next frame on, e.g. a scenario's."""
+        self._traj = traj
+        self.activity = FlightActivity.TRAJECTORY
 
     def _apply_pending(self, t: float) -> None:
         if self._pending_activity is None:
@@ -129,9 +179,9 @@ class Autopilot:
             self.activity = FlightActivity.MISSION
 
     def _handle_follower_events(self, ev) -> None:
-        if ev.set_mode is not None and ev.set_mode in CustomMode._value2member_map_:
-            self._select_law(CustomMode(ev.set_mode))
-            self.say(mavlink.MAV_SEVERITY_INFO, f"mission: mode {CustomMode(ev.set_mode).name}")
+        if ev.set_mode is not None and int(ev.set_mode) in self._specs:
+            self._select_law(int(ev.set_mode))
+            self.say(mavlink.MAV_SEVERITY_INFO, f"mission: mode {modes.mode_name(ev.set_mode)}")
         for seq in ev.reached:
             self.events.append(("reached", seq))
         if ev.current is not None:
@@ -156,21 +206,16 @@ class Autopilot:
         return self._traj.evaluate(t)
 
     # ------------------------------------------------------------------ one period
-    def add_fix(self, fix: Fix, raw_fields: dict | None) -> None:
-        """A DGPS fix arrived (used at the next control step); ``raw_fields`` feed GPS_RAW_INT telemetry."""
-        self.pending_fixes.append(fix)
-        if raw_fields is not None:
-            self.gps_raw = raw_fields
-
-    def control_step(self, frame) -> np.ndarray:
-        """Estimate, reference and control law for sensor frame ``frame`` (a SensorFrame)."""
+    def control_step(self, frame: SensorFrame) -> np.ndarray:
+        """Estimate, reference and control law for one sensor frame (with the fixes that arrived)."""
         t = frame.t
         self.t = t
-        fixes, self.pending_fixes = self.pending_fixes, []
-        if fixes:
+        if frame.fixes:
             self.last_fix_t = t
-        self.x_hat = self.estimator.update(t, frame.eta, frame.omega_body, frame.alpha, frame.alpha_dot,
-                                           frame.gamma, frame.gamma_dot, fixes, self.u[:2], truth=frame.truth)
+        self.x_hat = self.estimator.update(frame, self.u[:2], force_noise=self.force_noise)
+        if self._traj is None:          # the first frame: hold the surveyed spawn point if told, else the estimate
+            start = frame.truth if frame.truth is not None else self.x_hat
+            self._traj = from_waypoints([start[:3].copy()], yaw="fixed", psi0=float(start[5]), start_time=t)
         self._gps_failsafe(t)
         self._apply_pending(t)
         ref = self._reference(t)
@@ -182,16 +227,14 @@ class Autopilot:
             self.u = np.zeros(4)
             return self.u
         try:
-            ctl = self._controller()
-            # the cascade flies the law it is told (its state's mode only remembers the last one)
-            u = ctl.step(self.x_hat, ref, self.dt, LAW[self.mode]) if ctl is self.cascade else \
-                ctl.step(self.x_hat, ref, self.dt)
-        except (np.linalg.LinAlgError, ValueError, ZeroDivisionError) as exc:
-            self.say(mavlink.MAV_SEVERITY_CRITICAL, f"control law failed: {exc}"[:50])
+            u = np.asarray(self.law().step(self.x_hat, ref, self.model, self.dt), dtype=float).reshape(4)
+        except Exception as exc:          # a plug-in's bug too: hold the last command, say why
+            self.law_error = f"{type(exc).__name__}: {exc}"
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, f"law {self.law_name} failed: {exc}"[:50])
             u = self.u
         if not np.all(np.isfinite(u)):
             u = self.u
-        self.u = np.asarray(u, float)
+        self.u = self.model.params.saturate(u)
         return self.u
 
     def _gps_failsafe(self, t: float) -> None:
@@ -216,10 +259,12 @@ class Autopilot:
         return int(self.mode)
 
     def set_mode(self, custom_mode: int):
-        mode = CustomMode(int(custom_mode))
+        mode = int(custom_mode)
+        if mode not in self._specs:
+            return False
         if mode != self.mode:
             self._select_law(mode)
-            self.say(mavlink.MAV_SEVERITY_INFO, f"mode {mode.name}")
+            self.say(mavlink.MAV_SEVERITY_INFO, f"mode {modes.mode_name(mode)}")
         return True
 
     def arm(self, force: bool):
@@ -289,13 +334,14 @@ class Autopilot:
                  "est_sigma": sigma, "jitter_ms": float(self.jitter_ms)}
         if ref is not None:
             named.update(ref_x=float(ref.pos[0]), ref_y=float(ref.pos[1]), ref_z=float(ref.pos[2]))
-        pwm = [int(1000 + 1000 * min(max(u[i] / 17.0, 0.0), 1.0)) for i in (0, 1)] + \
-              [int(1500 + 500 * min(max(u[i], -1.0), 1.0)) for i in (2, 3)]
+        f_max = self.model.params.thrust_max
+        pwm = [int(1000 + 1000 * min(max(u[i] / f_max, 0.0), 1.0)) for i in (0, 1)] + \
+              [int(1500 + 500 * min(max(u[i] / self.model.params.servo_torque_max, -1.0), 1.0)) for i in (2, 3)]
         return Telemetry(time_boot_s=self.t, armed=self.armed, activity=self.activity, airborne=True,
                          failsafe=bool(self.failsafe), home=self.home, p_enu=tuple(map(float, x[:3])),
                          v_enu=tuple(map(float, x[10:13])), euler=tuple(map(float, x[3:6])),
                          rates_flu=tuple(map(float, x[13:16])), airspeed_m_s=float(np.linalg.norm(x[10:13])),
-                         throttle_pct=float(100 * (u[0] + u[1]) / 34.0), load_pct=self.load_pct,
+                         throttle_pct=float(100 * (u[0] + u[1]) / (2 * f_max)), load_pct=self.load_pct,
                          gps_raw=self.gps_raw, servo_pwm_us=pwm, named_values=named)
 
     # ------------------------------------------------------------------ parameters
@@ -372,4 +418,5 @@ class Autopilot:
                 o = replace(o, load=replace(o.load, **{k: float(v)}))
             g = replace(g, modes={**g.modes, mode: o})
         self.gainset = g
-        self.cascade.gains = g
+        if "cascade" in self._shared:
+            self._shared["cascade"].gains = g

@@ -17,60 +17,19 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.estimation.state_estimate import Fix
 from autopilot.gcs.link import GcsLink
 from autopilot.gcs.params import ParamRegistry
 from autopilot.gcs.services import GcsServices
-from mavlink_contract import sim_link
-from mavlink_contract.frames import enu_to_ned, ned_to_enu
-from mavlink_contract.geodesy import geodetic_to_enu
 from mavlink_contract.modes import MAV_AUTOPILOT, MAV_TYPE
 from runtime.timing import PeriodicSchedule
 from runtime.udp import MavUdp
 
 from .core import Autopilot
+from .endpoint import AutopilotEndpoint
 
 
 LOCKSTEP_SPIN_S = 0.002       # s of polling for the next frame while frames flow, before sleeping
 SERVICES_PERIOD_S = 0.002     # the ground-station services run at most this often (lockstep runs fast)
-MAX_FIX_RANGE_M = 100_000.0   # a fix farther than this from home is refused as implausible
-
-
-class GpsPairer:
-    """Pairs GPS_RAW_INT (position, accuracy) with HIL_GPS (NED velocity) of the same fix time."""
-
-    def __init__(self, home):
-        self.home = home
-        self.rejected = 0
-        self._raw: dict[int, object] = {}
-        self._vel: dict[int, object] = {}
-
-    def feed(self, msg):
-        kind = msg.get_type()
-        if kind == "GPS_RAW_INT":
-            self._raw[msg.time_usec] = msg
-        elif kind == "HIL_GPS":
-            self._vel[msg.time_usec] = msg
-        else:
-            return None
-        for store in (self._raw, self._vel):
-            while len(store) > 16:
-                store.pop(next(iter(store)))
-        key = msg.time_usec
-        if key in self._raw and key in self._vel:
-            raw, vel = self._raw.pop(key), self._vel.pop(key)
-            if raw.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
-                return None
-            e, n, u = geodetic_to_enu(raw.lat * 1e-7, raw.lon * 1e-7, raw.alt * 1e-3, self.home)
-            v = ned_to_enu(np.array([vel.vn, vel.ve, vel.vd], dtype=float) * 0.01)
-            if not (abs(raw.lat) <= 900_000_000 and abs(raw.lon) <= 1_800_000_000) \
-                    or np.hypot(float(e), float(n)) > MAX_FIX_RANGE_M:
-                self.rejected += 1           # implausible fix: not fed to the estimator
-                return None
-            fix = Fix(t_validity=key * 1e-6, p_enu=np.array([float(e), float(n), float(u)]), v_enu=v)
-            fields = {f: getattr(raw, f) for f in raw.get_fieldnames()}
-            return fix, fields
-        return None
 
 
 class AutopilotProcess:
@@ -85,14 +44,12 @@ class AutopilotProcess:
         ap.register_parameters(self.params)
         self.services = GcsServices(self.gcs, ap, params=self.params, sysid=sysid, compid=compid)
         ap.say = self._statustext
-        self.frames = sim_link.FrameAssembler()
-        self.gps = GpsPairer(ap.home)
+        self.end = AutopilotEndpoint(ap, self.sitl.mav)
         self.last_t = -1.0
         self.last_answer = None
         self.last_frame_wall = None
         self.steps = 0
         self.bad_messages = 0
-        self.step_wall: list[float] = []
         self._hb = -1.0
         self._tgt = -1.0
         self._silent_warned = False
@@ -108,30 +65,12 @@ class AutopilotProcess:
             self.sitl.send(self.sitl.mav.heartbeat_encode(MAV_TYPE, MAV_AUTOPILOT, 0, 0, mavlink.MAV_STATE_ACTIVE))
 
     def _answer(self, frame) -> None:
-        w0 = time.perf_counter()
-        u = self.ap.control_step(frame)
-        mav = self.sitl.mav
-        ref = self.ap.ref
-        ms = int(round(frame.t * 1e3)) & 0xFFFFFFFF
-        # reference and estimate first, the actuator message last: the SITL logs them with this period
-        msgs = []
-        if ref is not None:
-            p, v = enu_to_ned(ref.pos), enu_to_ned(ref.vel)
-            msgs.append(mav.position_target_local_ned_encode(
-                ms, mavlink.MAV_FRAME_LOCAL_NED, 0b0000110000111000, *p, *v, 0.0, 0.0, 0.0,
-                float(np.pi / 2 - ref.psi), 0.0))
-        pe, ve = enu_to_ned(self.ap.x_hat[:3]), enu_to_ned(self.ap.x_hat[10:13])
-        msgs.append(mav.local_position_ned_encode(ms, *pe, *ve))
-        msgs.append(sim_link.encode_actuators(mav, frame.t, u, self.ap.armed))
+        msgs = self.end.answer(frame)
         self.sitl.send_many(msgs)
         self.last_answer = msgs
         self.last_t = frame.t
         self.steps += 1
-        wall = time.perf_counter() - w0
-        if len(self.step_wall) < 200000:
-            self.step_wall.append(wall)
-        self.ap.load_pct = 100.0 * wall / self.ap.dt
-        if ref is not None and time.monotonic() - self._tgt > 0.2:
+        if self.ap.ref is not None and time.monotonic() - self._tgt > 0.2:
             self._tgt = time.monotonic()
             self.gcs.send(msgs[0])
 
@@ -139,14 +78,10 @@ class AutopilotProcess:
         newest = None
         for msg in self.sitl.recv(timeout=timeout, spin_s=spin_s):
             try:
-                paired = self.gps.feed(msg)
-                if paired is not None:
-                    self.ap.add_fix(*paired)
-                    continue
                 if msg.get_type() == "STATUSTEXT":
                     self._statustext(msg.severity, "SITL: " + str(msg.text))
                     continue
-                frame = self.frames.feed(msg)
+                frame = self.end.feed(msg)
             except (AttributeError, TypeError, ValueError, ArithmeticError):
                 self.bad_messages += 1      # a malformed field: dropped, the loop goes on
                 frame = None
@@ -218,24 +153,39 @@ class AutopilotProcess:
         return 0
 
     def _report(self, sched) -> None:
-        w = np.array(self.step_wall) * 1e3 if self.step_wall else np.zeros(1)
-        line = (f"autopilot: {self.steps} control steps to t={self.ap.t:.2f} s; step cost p50 {np.percentile(w, 50):.3f} "
-                f"ms, p99 {np.percentile(w, 99):.3f} ms, max {w.max():.3f} ms")
+        """Say the final figures on one line and keep them in :attr:`report` (a JSON-ready dict)."""
+        w = np.array(self.end.step_wall) * 1e3 if self.end.step_wall else np.zeros(1)
+        rep = {"process": "autopilot", "steps": self.steps, "t_end": float(self.ap.t),
+               "step_ms": {"p50": float(np.percentile(w, 50)), "p99": float(np.percentile(w, 99)),
+                           "max": float(w.max())},
+               "loop": None, "estimator": None,
+               "bad_packets": int(self.bad_messages + self.sitl.rx_errors), "frames_rejected": int(self.end.rejected)}
+        s = rep["step_ms"]
+        line = (f"autopilot: {self.steps} control steps to t={self.ap.t:.2f} s; step cost p50 {s['p50']:.3f} "
+                f"ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms")
         if sched is not None:
             st = sched.stats.summary()
+            rep["loop"] = {k: st[k] for k in ("p50_ms", "p99_ms", "max_ms", "overruns", "mean_period_ms",
+                                              "mean_wake_interval_ms")}
             line += (f"; loop lateness p50 {st['p50_ms']:.3f} ms, p99 {st['p99_ms']:.3f} ms, max {st['max_ms']:.3f} ms,"
                      f" {st['overruns']} overruns, mean period {st['mean_period_ms']:.4f} ms"
                      f" (mean wake interval {st['mean_wake_interval_ms']:.4f} ms)")
         est = self.ap.estimator.last
         if est is not None:
             st = est.status
+            rep["estimator"] = {"kind": self.ap.estimator.kind, "fixes_used": int(st.fixes_used),
+                                "fixes_rejected": int(st.fixes_rejected),
+                                "last_rejected_reason": st.last_fix_rejected_reason or None}
             line += (f"; estimator {self.ap.estimator.kind}: {st.fixes_used} fixes used, {st.fixes_rejected} rejected"
                      + (f" (last: {st.last_fix_rejected_reason})" if st.last_fix_rejected_reason else ""))
+        self.report = rep
         self.say(line)
 
 
 def install_sigterm() -> None:
-    """SIGTERM ends the loop like Ctrl-C (clean exit, report printed)."""
+    """SIGTERM and SIGHUP end the loop like Ctrl-C (clean exit, report printed)."""
     def handler(signum, frame):
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, handler)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, handler)

@@ -1,9 +1,10 @@
 """YAML parameter files: loading, per-run overrides and validation errors.
 
-Every parameter file in ``params/`` goes through :func:`load_yaml_mapping`, and
-every ``--set key=value`` through :func:`parse_overrides`, so a bad file or a bad
-override fails the same way: a :class:`ParamError` naming the file, the key and
-the problem.
+The low-level pieces under the one loader of :mod:`configuration`: the error
+type, the YAML reader (:func:`load_yaml_lines`), ``key=value`` parsing
+(:func:`parse_overrides`) and the scalar/vector checks. A bad file or a bad
+override fails the same way everywhere: a :class:`ParamError` naming the file,
+the key and the problem.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from typing import Any, Iterable, Mapping
 
 import yaml
 
+# The parameter files ship as package data (the ``params`` package) next to this
+# package, in the work tree and in an installed wheel alike.
 PARAMS_DIR = Path(__file__).resolve().parent.parent / "params"
 
 
@@ -32,8 +35,10 @@ def params_path(name: str) -> Path:
     return PARAMS_DIR / name
 
 
-def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file whose top level is a mapping.
+def load_yaml_lines(path: str | Path) -> tuple[dict[str, Any], dict[str, int]]:
+    """Read a YAML file whose top level is a mapping, with the 1-based line of each key.
+
+    Nested mapping keys are dotted (``gain_sets.default.inner``).
 
     Raises
     ------
@@ -46,6 +51,7 @@ def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
     except OSError as exc:
         raise ParamError(path, None, f"cannot read file ({exc.strerror or exc})") from None
     try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -53,7 +59,22 @@ def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
         raise ParamError(path, None, f"invalid YAML{line}: {getattr(exc, 'problem', exc)}") from None
     if not isinstance(data, dict):
         raise ParamError(path, None, "top level must be a mapping of key: value")
-    return data
+    lines: dict[str, int] = {}
+
+    def walk(n, prefix: str) -> None:
+        if isinstance(n, yaml.MappingNode):
+            for k, v in n.value:
+                dotted = f"{prefix}{k.value}"
+                lines[dotted] = k.start_mark.line + 1
+                walk(v, dotted + ".")
+
+    walk(node, "")
+    return data, lines
+
+
+def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping (see :func:`load_yaml_lines`)."""
+    return load_yaml_lines(path)[0]
 
 
 def parse_overrides(items: Iterable[str] | Mapping[str, Any] | None) -> dict[str, Any]:
@@ -103,30 +124,3 @@ def as_vector(source: str | Path, key: str, value: Any, length: int, *, positive
         raise ParamError(source, key, f"expected {length} numbers, got {len(value)}")
     return tuple(as_float(source, f"{key}[{i}]", v, positive=positive, nonnegative=nonnegative)
                  for i, v in enumerate(value))
-
-
-def check_keys(data: Mapping[str, Any], keys: Iterable[str], source: str | Path) -> None:
-    """Refuse unknown keys, then missing ones, each with a message naming the file and the key."""
-    keys = list(keys)
-    for k in data:
-        if k not in keys:
-            raise ParamError(source, k, f"unknown key (known: {', '.join(keys)})")
-    for k in keys:
-        if k not in data:
-            raise ParamError(source, k, "missing key")
-
-
-def merge_overrides(current: Mapping[str, Any], overrides: Iterable[str] | Mapping[str, Any] | None,
-                    keys: Iterable[str], what: str, source: str = "--set") -> dict[str, Any] | None:
-    """``current`` with ``overrides`` applied, or None when there are none; unknown names are refused.
-
-    The caller validates the merged mapping exactly as it validates its file.
-    """
-    ov = parse_overrides(overrides)
-    if not ov:
-        return None
-    keys = list(keys)
-    for key in ov:
-        if key not in keys:
-            raise ParamError(source, key, f"unknown {what} parameter (known: {', '.join(keys)})")
-    return {**current, **ov}

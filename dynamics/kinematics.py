@@ -2,10 +2,14 @@
 
 Frames: world I is ENU (z up), body B is FLU (x forward, y left, z up).
 Generalized coordinates q = [x, y, z, phi, theta, psi, alpha_R, alpha_L, gamma_1, gamma_2]
-(eq. 2.2). All functions take plain floats or numpy arrays and return numpy arrays.
+(eq. 2.2). The functions take plain floats or numpy arrays and return numpy arrays
+(scalars for :func:`wrap_angle` of a scalar and :func:`drag_torque_ratio`). This module is
+the one home of R_IB, W_eta, the Euler rates, f^B, k_tau/b and angle wrapping.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -38,27 +42,152 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def rotation_body_to_world(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R_IB = Rz(psi) Ry(theta) Rx(phi), roll-pitch-yaw (A.7).
+def _trig(*args):
+    """(cos, sin) of :mod:`math` when every argument is a float or int, else of numpy.
 
-    Eq. (2.4) has a typo in element (1, 2); the product itself is used.
+    The two give identical float64 results here; ``math`` is ten times faster on
+    scalars, numpy takes arrays and the complex steps of the model's derivatives.
     """
-    return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
+    if all(isinstance(a, (float, int)) for a in args):
+        return math.cos, math.sin
+    return np.cos, np.sin
+
+
+def wrap_angle(a, *, include_pi: bool = False):
+    """Wrap an angle (rad) to [-pi, pi), or to (-pi, pi] with ``include_pi=True``.
+
+    The single home of angle wrapping (yaw errors of 4.43 and 3.32, the wire's
+    yaw of mavlink_contract/frames.py). The two intervals differ only at the
+    odd multiples of pi; each is evaluated as ``(a + pi) mod 2 pi - pi`` and
+    ``pi - (pi - a) mod 2 pi`` respectively, so a caller keeps its bits.
+
+    Parameters
+    ----------
+    a : float or array_like
+        Angle(s), rad.
+    include_pi : bool, optional
+        False (default): result in [-pi, pi), pi maps to -pi.
+        True: result in (-pi, pi], -pi maps to pi (the MAVLink yaw convention).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        A float for a scalar input, an array of the input's shape otherwise.
+    """
+    if isinstance(a, (float, int)):
+        if include_pi:
+            return float(math.pi - (math.pi - a) % (2.0 * math.pi))
+        return float((a + math.pi) % (2.0 * math.pi) - math.pi)
+    a = np.asarray(a, dtype=float)
+    w = np.pi - np.mod(np.pi - a, 2.0 * np.pi) if include_pi else (a + np.pi) % (2.0 * np.pi) - np.pi
+    return float(w) if w.ndim == 0 else w
+
+
+def rotation_body_to_world(phi: float, theta: float, psi: float) -> np.ndarray:
+    """R_IB = Rz(psi) Ry(theta) Rx(phi), roll-pitch-yaw (A.7), body FLU to world ENU.
+
+    Eq. (2.4) has a typo in element (1, 2); this is the product (A.7) written
+    out, equal to ``rot_z(psi) @ rot_y(theta) @ rot_x(phi)`` to rounding.
+
+    Parameters
+    ----------
+    phi, theta, psi : float or complex
+        Roll, pitch, yaw, rad (complex for complex-step derivatives).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+    """
+    cos, sin = _trig(phi, theta, psi)
+    cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi)
+    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+                     [-st, ct * sf, ct * cf]])
 
 
 def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
-    """W_eta with omega_B = W_eta * [phidot, thetadot, psidot] (2.39), body rates in B."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
+    """W_eta with omega_B = W_eta [phi_dot, theta_dot, psi_dot] (2.39), body rates in B.
+
+    Its transpose maps body torques to the generalized Euler torques (2.57).
+
+    Parameters
+    ----------
+    phi, theta : float or complex
+        Roll and pitch, rad.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+    """
+    cos, sin = _trig(phi, theta)
+    cf, sf = cos(phi), sin(phi)
+    ct, st = cos(theta), sin(theta)
     return np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
 
 
-def euler_rates(phi: float, theta: float, omega_body: np.ndarray) -> np.ndarray:
-    """Invert (2.39) in closed form: eta_dot = W_eta^-1 omega_B (singular at theta = +-pi/2)."""
+def euler_rates(phi: float, theta: float, omega_body) -> np.ndarray:
+    """eta_dot = W_eta^-1 omega_B, the closed-form inverse of (2.39) (singular at theta = +-pi/2).
+
+    Parameters
+    ----------
+    phi, theta : float or array_like
+        Roll and pitch, rad.
+    omega_body : array_like, shape (3,) or (3, N)
+        Body rates [p, q, r] (FLU), rad/s; rows of arrays give a vectorised result.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,) or (3, N)
+        [phi_dot, theta_dot, psi_dot], rad/s.
+    """
     cf, sf = np.cos(phi), np.sin(phi)
     ct, tt = np.cos(theta), np.tan(theta)
     p, q, r = omega_body
     return np.array([p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct])
+
+
+def body_thrust(alpha_R: float, alpha_L: float, f_R: float, f_L: float, beta: float) -> np.ndarray:
+    """Total rotor thrust in the body frame, f^B = F_R^B + F_L^B = r_R f_R + r_L f_L (2.53)-(2.55).
+
+    r_R = Rx(-beta) Ry(alpha_R) e_z = [s_aR, c_aR s_b, c_aR c_b] (2.53) and
+    r_L = Rx(+beta) Ry(alpha_L) e_z = [s_aL, -c_aL s_b, c_aL c_b] (2.54); the
+    world thrust T^I of (2.55) is ``rotation_body_to_world(...) @ body_thrust(...)``.
+
+    Parameters
+    ----------
+    alpha_R, alpha_L : float or array_like
+        Rotor tilt angles, rad.
+    f_R, f_L : float or array_like
+        Rotor thrusts, N.
+    beta : float
+        Fixed rotor cant, rad.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,) (or (3, N) for arrays)
+        [f_x, f_y, f_z] in N, body FLU.
+    """
+    cos, sin = _trig(alpha_R, alpha_L, f_R, f_L, beta)
+    car, cal = cos(alpha_R), cos(alpha_L)
+    return np.array([sin(alpha_R) * f_R + sin(alpha_L) * f_L,
+                     (car * f_R - cal * f_L) * sin(beta),
+                     (car * f_R + cal * f_L) * cos(beta)])
+
+
+def drag_torque_ratio(params) -> float:
+    """k_tau / b, the rotor drag torque per newton of thrust, tau_drag = (k_tau / b) f (2.56).
+
+    Parameters
+    ----------
+    params : VehicleParams
+        Needs ``k_tau`` (N m s^2) and ``b`` (N s^2).
+
+    Returns
+    -------
+    float
+        Metres (N m per N).
+    """
+    return params.k_tau / params.b
 
 
 def rotation_rotor_right(alpha_r: float, beta: float) -> np.ndarray:
@@ -109,7 +238,3 @@ def body_velocities(q: np.ndarray, qd: np.ndarray, params) -> np.ndarray:
         out.append(qd[:3] + R @ (np.cross(omega, np.asarray(d)) + dd))
     return np.array(out)
 
-
-def load_position_relative(q: np.ndarray, l: float) -> np.ndarray:
-    """Load CoM relative to the B origin in the world frame, R_IB d4^B (used by NLLS, 4.82)."""
-    return rotation_body_to_world(q[PHI], q[THETA], q[PSI]) @ load_offset(q[GAMMA_1], q[GAMMA_2], l)

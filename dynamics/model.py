@@ -29,7 +29,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .kinematics import rot_x
+from .kinematics import drag_torque_ratio, euler_rate_matrix, rot_x, rotation_body_to_world
 from .params import VehicleParams
 
 # q_pin = q[_PERM] and q = q_pin[_PERM] (the permutation is its own inverse).
@@ -85,7 +85,7 @@ class TiltrotorModel:
         self._model0 = _build_pinocchio_model(params, 0.0)  # gravity-free copy for dM/dq terms
         self._data0 = self._model0.createData()
         self._mu = np.array(params.mu, dtype=float)
-        self._kb = params.k_tau / params.b
+        self._kb = drag_torque_ratio(params)
         self._dy = params.d_y
         self._dz = params.d_z
         self._sb = math.sin(params.beta)
@@ -143,13 +143,10 @@ class TiltrotorModel:
         """Columns of B for f_R and f_L: [R_IB r_R; W_eta^T tau_R] (2.53)-(2.59)."""
         cos, sin = np.cos, np.sin
         phi, th, psi, ar, al = q[3], q[4], q[5], q[6], q[7]
-        cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(th), sin(th), cos(psi), sin(psi)
         car, sar, cal, sal = cos(ar), sin(ar), cos(al), sin(al)
         sb, cb, kb, dy, dz = self._sb, self._cb, self._kb, self._dy, self._dz
-        R = np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-                      [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-                      [-st, ct * sf, ct * cf]])
-        WT = np.array([[1.0, 0.0, 0.0], [0.0, cf, -sf], [-st, sf * ct, cf * ct]])
+        R = rotation_body_to_world(phi, th, psi)
+        WT = np.ascontiguousarray(euler_rate_matrix(phi, th).T)   # C order: the same BLAS path, same bits
         r_r = np.array([sar, car * sb, car * cb])
         r_l = np.array([sal, -cal * sb, cal * cb])
         tau_r = np.array([-car * cb * dy - kb * sar, sar * dz + kb * car * sb, sar * dy + kb * car * cb])
@@ -170,7 +167,8 @@ class TiltrotorModel:
         cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(th), sin(th), cos(psi), sin(psi)
         car, sar, cal, sal = cos(ar), sin(ar), cos(al), sin(al)
         sb, cb, kb, dy, dz = self._sb, self._cb, self._kb, self._dy, self._dz
-        # body-frame thrust (2.53)-(2.54) and torque (2.57)
+        # f^B of (2.53)-(2.55) fused with the torques of (2.59) (sharing the sines): the
+        # same expressions as kinematics.body_thrust, bit for bit (tests/test_dynamics.py)
         fx = sar * fr + sal * fl
         fy = (car * fr - cal * fl) * sb
         fz = (car * fr + cal * fl) * cb

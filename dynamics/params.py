@@ -1,4 +1,7 @@
-"""Vehicle parameters (Table 2.1, eq. 2.68) loaded from ``params/vehicle.yaml``."""
+"""Vehicle parameters (Table 2.1, eq. 2.68) loaded from ``params/vehicle.yaml``.
+
+The keys, units and ranges are declared in :data:`configuration.schema.VEHICLE`.
+"""
 
 from __future__ import annotations
 
@@ -11,23 +14,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .config import (ParamError, as_float, as_vector, check_keys, load_yaml_mapping, merge_overrides,
-                     params_path)
-
-# key -> (kind, constraint); kinds: "scalar", "vec3", "vec10"
-_SCHEMA: dict[str, tuple[str, str]] = {
-    "m1": ("scalar", "positive"), "m2": ("scalar", "positive"),
-    "m3": ("scalar", "positive"), "m4": ("scalar", "positive"),
-    "d1": ("vec3", ""), "d2": ("vec3", ""), "d3": ("vec3", ""),
-    "I1": ("vec3", "positive"), "I2": ("vec3", "positive"),
-    "I3": ("vec3", "positive"), "I4": ("vec3", "positive"),
-    "l": ("scalar", "positive"), "g": ("scalar", "positive"),
-    "k_tau": ("scalar", "nonnegative"), "b": ("scalar", "positive"),
-    "beta": ("scalar", ""),
-    "mu": ("vec10", "nonnegative"),
-    "thrust_min": ("scalar", "nonnegative"), "thrust_max": ("scalar", "positive"),
-    "servo_torque_max": ("scalar", "positive"),
-}
+from .config import ParamError
 
 
 @dataclass(frozen=True)
@@ -115,9 +102,11 @@ class VehicleParams:
 
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
                        source: str = "--set") -> "VehicleParams":
-        """A copy with some keys replaced, validated like the file."""
-        data = merge_overrides(self.as_dict(), overrides, _SCHEMA, "vehicle", source)
-        return self if data is None else _validate(data, f"{self.source} + {source}")
+        """A copy with some keys replaced, validated like the file (:func:`configuration.loader.revalidate`)."""
+        from configuration.loader import revalidate
+
+        data = revalidate("vehicle", self.as_dict(), overrides, self.source, source)
+        return self if data is None else VehicleParams(**data, source=f"{self.source} + {source}")
 
     def perturbed(self, fraction: float, rng: np.random.Generator) -> "VehicleParams":
         """Masses and inertias each scaled by an independent factor in [1-fraction, 1+fraction].
@@ -131,21 +120,10 @@ class VehicleParams:
             data[key] = data[key] * float(rng.uniform(1 - fraction, 1 + fraction))
         for key in ("I1", "I2", "I3", "I4"):
             data[key] = [v * float(rng.uniform(1 - fraction, 1 + fraction)) for v in data[key]]
-        return _validate(data, f"{self.source} (perturbed +-{fraction:.0%})")
+        from configuration.loader import spec, validate
 
-
-def _validate(data: Mapping[str, Any], source: str) -> VehicleParams:
-    check_keys(data, _SCHEMA, source)
-    values: dict[str, Any] = {}
-    for key, (kind, constraint) in _SCHEMA.items():
-        kw = {"positive": constraint == "positive", "nonnegative": constraint == "nonnegative"}
-        if kind == "scalar":
-            values[key] = as_float(source, key, data[key], **kw)
-        else:
-            values[key] = as_vector(source, key, data[key], 3 if kind == "vec3" else 10, **kw)
-    if values["thrust_max"] <= values["thrust_min"]:
-        raise ParamError(source, "thrust_max", "must exceed thrust_min")
-    return VehicleParams(**values, source=source)
+        src = f"{self.source} (perturbed +-{fraction:.0%})"
+        return VehicleParams(**validate(spec("vehicle"), data, src), source=src)
 
 
 def load_vehicle(path: str | Path | None = None,
@@ -158,6 +136,7 @@ def load_vehicle(path: str | Path | None = None,
         Naming the file, the key and the problem (missing key, wrong type or
         shape, non-positive mass or inertia, unknown key).
     """
-    path = Path(path) if path is not None else params_path("vehicle.yaml")
-    params = _validate(load_yaml_mapping(path), str(path))
-    return params.with_overrides(overrides) if overrides else params
+    from configuration.loader import load_file
+
+    ld = load_file("vehicle", path, overrides)
+    return VehicleParams(**ld.values, source=ld.source)

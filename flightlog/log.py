@@ -15,14 +15,18 @@ CSV
     ``sim.runner.RunResult.write_csv``), optionally followed by
     ``x_est,y_est,z_est`` and/or ``dx_est,dy_est,dz_est``. Readers skip every
     ``#`` line, so the runner's comment-free CSV reads too. Values are printed
-    with ``%.9g``; NaN prints as ``nan``.
+    with ``%.9g``; NaN prints as ``nan``. :class:`CsvLogWriter` hands rows to
+    the OS every 0.5 s of log time, so a killed writer leaves all but its last
+    half second; a file cut mid-row reads without its partial last row and
+    with ``meta["warning"]`` saying so.
 NPZ
     One array per field (``t``, ``x``, ``u``, ``ref_pos``, ``ref_psi``,
     ``dist``, optionally ``est_pos``, ``est_dist``) and ``meta`` as a JSON
     string; no pickles.
 TLOG
     A MAVLink telemetry log (8-byte big-endian microsecond timestamp before
-    each packet), read by :func:`from_tlog`.
+    each packet), read by :func:`from_tlog`; a record cut at the end of the
+    file is dropped with ``meta["warning"]``.
 
 Every reader raises :class:`FlightLogError` (a ``ValueError``) with a one-line
 message naming the file and the problem.
@@ -34,7 +38,7 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -197,25 +201,6 @@ class FlightLog:
                    est_dist=take(EST_DIST_COLUMNS) if has_dist else None,
                    meta=dict(meta or {}))
 
-    @classmethod
-    def from_result(cls, result: Any, **meta) -> "FlightLog":
-        """Build a log from any object with the attributes of ``sim.runner.RunResult``.
-
-        ``t, x, u, ref_pos, ref_psi, dist`` are required; ``est_pos``,
-        ``est_dist`` are used when present. Meta is taken from ``scenario``,
-        ``controller``, ``seed``, ``rate_hz``, ``status`` (enum value),
-        ``reason`` and ``scores`` when present, then updated with ``meta``.
-        """
-        m: dict = {}
-        for key in ("scenario", "controller", "seed", "rate_hz", "status", "reason", "scores"):
-            if hasattr(result, key):
-                v = getattr(result, key)
-                m[key] = getattr(v, "value", v)
-        m.update(meta)
-        return cls(t=result.t, x=result.x, u=result.u, ref_pos=result.ref_pos, ref_psi=result.ref_psi,
-                   dist=result.dist, est_pos=getattr(result, "est_pos", None),
-                   est_dist=getattr(result, "est_dist", None), meta=m)
-
     # --- files -------------------------------------------------------------------
 
     def write_csv(self, path, fmt: str = _FMT) -> None:
@@ -272,6 +257,12 @@ def _meta_json(meta: Mapping) -> str:
 class CsvLogWriter:
     """Stream a CSV flight log row by row (e.g. once per SITL control period).
 
+    Rows are buffered and handed to the operating system (``write`` +
+    ``flush``) whenever ``flush_s`` seconds of log time have accumulated, so a
+    process killed with SIGKILL leaves a readable log that lacks at most the
+    last ``flush_s`` seconds (plus, possibly, one row cut in the middle, which
+    :func:`read_csv` drops with a warning).
+
     Parameters
     ----------
     path : str or path-like
@@ -283,7 +274,11 @@ class CsvLogWriter:
     fmt : str
         printf format of every value.
     flush : bool
-        Flush after every row, so a killed process leaves a readable log.
+        Hand rows to the OS every ``flush_s`` of log time (False: only on
+        :meth:`close`, for a log written in one go).
+    flush_s : float
+        Log time (the ``t`` column, s) between two flushes; 0.5 s by default,
+        half the one second a crash may cost.
 
     Examples
     --------
@@ -292,15 +287,19 @@ class CsvLogWriter:
     """
 
     def __init__(self, path, meta: Mapping | None = None, *, est_pos: bool = False, est_dist: bool = False,
-                 fmt: str = _FMT, flush: bool = True):
+                 fmt: str = _FMT, flush: bool = True, flush_s: float = 0.5):
         self.path = os.fspath(path)
         self.columns = CSV_COLUMNS + (EST_POS_COLUMNS if est_pos else ()) + (EST_DIST_COLUMNS if est_dist else ())
         self._est_pos, self._est_dist = est_pos, est_dist
         self._fmt = fmt
         self._flush = flush
+        self.flush_s = float(flush_s)
+        self._rows: list[np.ndarray] = []
+        self._flushed_t = -math.inf          # log time of the last flush
         self._f = open(self.path, "w", encoding="utf-8", newline="\n")
         self._f.write("# " + _meta_json(meta or {}) + "\n")
         self._f.write(",".join(self.columns) + "\n")
+        self._f.flush()
 
     def write(self, t: float, x, u, ref_pos, ref_psi: float, dist, est_pos=None, est_dist=None) -> None:
         """Append one sample (est_pos / est_dist required iff the columns were requested)."""
@@ -318,14 +317,25 @@ class CsvLogWriter:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != len(self.columns):
             raise FlightLogError(f"{self.path}: rows of {len(self.columns)} values expected, got shape {rows.shape}")
-        if rows.shape[0]:
-            np.savetxt(self._f, rows, delimiter=",", fmt=self._fmt)
-        if self._flush:
-            self._f.flush()
+        if not rows.shape[0]:
+            return
+        self._rows.append(rows)
+        t_last = float(rows[-1, 0])
+        if self._flush and not t_last < self._flushed_t + self.flush_s:    # NaN time: flush too
+            self.flush()
+            self._flushed_t = t_last
+
+    def flush(self) -> None:
+        """Format the buffered rows and hand them to the operating system."""
+        if self._rows and not self._f.closed:
+            np.savetxt(self._f, np.vstack(self._rows), delimiter=",", fmt=self._fmt)
+            self._rows.clear()
+        self._f.flush()
 
     def close(self) -> None:
-        """Close the file (idempotent)."""
+        """Write what is buffered and close the file (idempotent)."""
         if not self._f.closed:
+            self.flush()
             self._f.close()
 
     def __enter__(self) -> "CsvLogWriter":
@@ -377,6 +387,9 @@ def read_csv(path) -> FlightLog:
     Returns
     -------
     FlightLog
+        A file that does not end with a newline was cut while being written
+        (the writers end every row with one): its last row is dropped and
+        ``meta["warning"]`` says so.
 
     Raises
     ------
@@ -388,41 +401,65 @@ def read_csv(path) -> FlightLog:
     p = _check_file(path)
     try:
         with open(p, encoding="utf-8") as f:
-            lines = f.read().splitlines()
+            text = f.read()
     except UnicodeDecodeError as e:
         raise FlightLogError(f"{p}: not a text CSV file ({e.reason} at byte {e.start})") from None
+    meta, header, rows = _split_csv(p, text.splitlines())
+    warning = None
+    if rows and not text.endswith("\n"):
+        ln, cut = rows.pop()
+        warning = (f"truncated: line {ln} was cut mid-row ({len(cut.split(','))} of {len(header)} values) "
+                   f"and dropped")
+    data = _parse_rows(p, header, rows)
+    if warning is not None:
+        meta = {**meta, "warning": warning}
+    try:
+        return FlightLog.from_array(header, data, meta)
+    except FlightLogError as e:
+        raise FlightLogError(f"{p}: {e}") from None
+
+
+def _split_csv(p: str, lines: list[str]) -> tuple[dict, list[str], list[tuple[int, str]]]:
+    """(meta, header, [(line number, data line)]) of a CSV log; checks the meta line and the header."""
     meta: dict = {}
     header = None
-    data_lines: list[str] = []
-    line_nos: list[int] = []
+    header_line = 0
+    rows: list[tuple[int, str]] = []
     for i, line in enumerate(lines, start=1):
         s = line.strip()
         if not s:
             continue
         if s.startswith("#"):
-            body = s[1:].strip()
-            if i == 1 and body.startswith("{"):
-                try:
-                    meta = json.loads(body)
-                except json.JSONDecodeError as e:
-                    raise FlightLogError(f"{p}: line 1: meta comment is not valid JSON ({e.msg})") from None
-                if not isinstance(meta, dict):
-                    raise FlightLogError(f"{p}: line 1: meta comment is not a JSON object")
+            if i == 1 and s[1:].strip().startswith("{"):
+                meta = _meta_comment(p, s[1:].strip(), last=(len(lines) == 1))
             continue
         if header is None:
-            header = [c.strip() for c in s.split(",")]
-            header_line = i
+            header, header_line = [c.strip() for c in s.split(",")], i
             continue
-        data_lines.append(s)
-        line_nos.append(i)
+        rows.append((i, s))
     if header is None:
         raise FlightLogError(f"{p}: no header line")
     if all(_is_float(c) for c in header):
         raise FlightLogError(f"{p}: line {header_line}: header expected, found numbers")
     _check_columns(p, header)
+    return meta, header, rows
+
+
+def _meta_comment(p: str, body: str, last: bool) -> dict:
+    try:
+        meta = json.loads(body)
+    except json.JSONDecodeError as e:
+        cut = " (the file ends inside it: cut before the header)" if last else ""
+        raise FlightLogError(f"{p}: line 1: meta comment is not valid JSON ({e.msg}){cut}") from None
+    if not isinstance(meta, dict):
+        raise FlightLogError(f"{p}: line 1: meta comment is not a JSON object")
+    return meta
+
+
+def _parse_rows(p: str, header: list[str], rows: list[tuple[int, str]]) -> np.ndarray:
     k = len(header)
-    data = np.empty((len(data_lines), k))
-    for j, (s, ln) in enumerate(zip(data_lines, line_nos)):
+    data = np.empty((len(rows), k))
+    for j, (ln, s) in enumerate(rows):
         fields = s.split(",")
         if len(fields) != k:
             raise FlightLogError(f"{p}: line {ln}: {len(fields)} values, expected {k}")
@@ -431,10 +468,7 @@ def read_csv(path) -> FlightLog:
         except ValueError:
             bad = next(c for c, v in zip(header, fields) if not _is_float(v))
             raise FlightLogError(f"{p}: line {ln}: column {bad}: not a number") from None
-    try:
-        return FlightLog.from_array(header, data, meta)
-    except FlightLogError as e:
-        raise FlightLogError(f"{p}: {e}") from None
+    return data
 
 
 def _is_float(v: str) -> bool:
@@ -607,7 +641,8 @@ def from_tlog(path, *, sysid: int | None = None,
         ``dist`` (the true disturbance) is not on the wire and is NaN. The
         position is what the vehicle reports (its estimate). ``meta`` holds
         ``source``, ``file``, ``sysid``, ``rate_hz``, ``custom_mode`` (last
-        HEARTBEAT) and per-type message counts.
+        HEARTBEAT), per-type message counts and, when the file ends inside a
+        record (a recording cut short), ``warning``.
 
     Raises
     ------
@@ -621,59 +656,88 @@ def from_tlog(path, *, sysid: int | None = None,
     sorted by ``time_boot_ms``, which mixes the two flights.
     """
     p = _check_file(path)
+    streams = _read_tlog_streams(p, sysid)
+    ta, a = _series(streams.att)
+    n = ta.size
+    qv = np.full((n, 10), np.nan)
+    qd = np.full((n, 10), np.nan)
+    u = np.full((n, 4), np.nan)
+    est_dist = np.full((n, 3), np.nan)
+    _attitude_columns(a, qv, qd)
+    if streams.lpos:
+        _position_columns(streams.lpos, ta, qv, qd)
+    if streams.servo:
+        u[:] = _servo_inputs(streams.servo, ta, servo_ranges)
+    _named_value_columns(streams.nvf, ta, {"q": qv, "qd": qd, "u": u, "est_dist": est_dist})
+    ref_pos, ref_psi = _reference(streams.target, ta)
+    has_est = any(name in streams.nvf for name in ("dx_est", "dy_est", "dz_est"))
+    return FlightLog(t=ta, x=np.hstack([qv, qd]), u=u, ref_pos=ref_pos, ref_psi=ref_psi,
+                     dist=np.full((n, 3), np.nan), est_dist=est_dist if has_est else None,
+                     meta=_tlog_meta(p, streams, ta))
+
+
+@dataclass
+class _TlogStreams:
+    """The vehicle's messages of a .tlog, as (time, fields...) rows per stream."""
+
+    sysid: int | None
+    att: list = field(default_factory=list)
+    lpos: list = field(default_factory=list)
+    servo: list = field(default_factory=list)
+    target: list = field(default_factory=list)
+    nvf: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    custom_mode: int | None = None
+    warning: str | None = None
+
+    def take(self, m) -> None:
+        """File one message of the vehicle under its stream."""
+        kind = m.get_type()
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        if kind == "ATTITUDE":
+            self.att.append((m.time_boot_ms * 1e-3, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed,
+                             m.yawspeed))
+        elif kind == "LOCAL_POSITION_NED":
+            self.lpos.append((m.time_boot_ms * 1e-3, m.x, m.y, m.z, m.vx, m.vy, m.vz))
+        elif kind == "NAMED_VALUE_FLOAT":
+            self.nvf.setdefault(_nvf_name(m.name), []).append((m.time_boot_ms * 1e-3, m.value))
+        elif kind == "SERVO_OUTPUT_RAW":
+            if getattr(m, "port", 0) == 0:
+                self.servo.append((m.time_usec * 1e-6, m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw))
+        elif kind == "POSITION_TARGET_LOCAL_NED":
+            mask, nan = int(m.type_mask), math.nan
+            self.target.append((m.time_boot_ms * 1e-3,
+                                nan if mask & _MASK_X else m.x, nan if mask & _MASK_Y else m.y,
+                                nan if mask & _MASK_Z else m.z, nan if mask & _MASK_YAW else m.yaw))
+        elif kind == "HEARTBEAT":
+            self.custom_mode = int(m.custom_mode)
+
+
+def _read_tlog_streams(p: str, sysid: int | None) -> _TlogStreams:
+    """Parse the .tlog ``p``; the vehicle is ``sysid`` or the sender of the first ATTITUDE."""
     try:
         from pymavlink import mavutil
     except ImportError as e:  # pragma: no cover - pymavlink is a project dependency
         raise FlightLogError(f"{p}: reading a .tlog needs pymavlink ({e})") from None
-
-    att, lpos, servo, target = [], [], [], []
-    nvf: dict[str, list] = {}
-    counts: dict[str, int] = {}
-    custom_mode = None
-    pending: list = []  # messages seen before the vehicle's sysid is known
     try:
         conn = mavutil.mavlink_connection(p, robust_parsing=True)
     except Exception as e:
         raise FlightLogError(f"{p}: cannot open as a MAVLink log ({e})".splitlines()[0]) from None
-
-    def take(m) -> None:
-        nonlocal custom_mode
-        kind = m.get_type()
-        counts[kind] = counts.get(kind, 0) + 1
-        if kind == "ATTITUDE":
-            att.append((m.time_boot_ms * 1e-3, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed))
-        elif kind == "LOCAL_POSITION_NED":
-            lpos.append((m.time_boot_ms * 1e-3, m.x, m.y, m.z, m.vx, m.vy, m.vz))
-        elif kind == "NAMED_VALUE_FLOAT":
-            nvf.setdefault(_nvf_name(m.name), []).append((m.time_boot_ms * 1e-3, m.value))
-        elif kind == "SERVO_OUTPUT_RAW":
-            if getattr(m, "port", 0) == 0:
-                servo.append((m.time_usec * 1e-6, m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw))
-        elif kind == "POSITION_TARGET_LOCAL_NED":
-            mask = int(m.type_mask)
-            nan = math.nan
-            target.append((m.time_boot_ms * 1e-3,
-                           nan if mask & _MASK_X else m.x, nan if mask & _MASK_Y else m.y,
-                           nan if mask & _MASK_Z else m.z, nan if mask & _MASK_YAW else m.yaw))
-        elif kind == "HEARTBEAT":
-            custom_mode = int(m.custom_mode)
-
+    streams = _TlogStreams(sysid)
+    pending: list = []  # messages seen before the vehicle's sysid is known
     try:
-        while True:
-            m = conn.recv_match(type=_TLOG_TYPES)
-            if m is None:
-                break
-            if sysid is None:
+        while (m := conn.recv_match(type=_TLOG_TYPES)) is not None:
+            if streams.sysid is None:
                 if m.get_type() != "ATTITUDE":
                     pending.append(m)
                     continue
-                sysid = m.get_srcSystem()
+                streams.sysid = m.get_srcSystem()
                 for old in pending:
-                    if old.get_srcSystem() == sysid:
-                        take(old)
+                    if old.get_srcSystem() == streams.sysid:
+                        streams.take(old)
                 pending.clear()
-            if m.get_srcSystem() == sysid:
-                take(m)
+            if m.get_srcSystem() == streams.sysid:
+                streams.take(m)
     except Exception as e:
         raise FlightLogError(f"{p}: cannot parse MAVLink log ({type(e).__name__}: {e})".splitlines()[0]) from None
     finally:
@@ -681,56 +745,90 @@ def from_tlog(path, *, sysid: int | None = None,
             conn.close()
         except Exception:
             pass
-    if not att:
-        who = "" if sysid is None else f" from system {sysid}"
+    streams.warning = _tlog_tail(p)
+    if not streams.att:
+        who = "" if streams.sysid is None else f" from system {streams.sysid}"
         raise FlightLogError(f"{p}: no ATTITUDE messages{who}; not a vehicle telemetry log")
+    return streams
 
-    ta, a = _series(att)
-    n = ta.size
+
+def _tlog_tail(p: str) -> str | None:
+    """A warning when the file ends inside a record (a recording cut mid-packet), else None.
+
+    Walks the records (8-byte time stamp, then a MAVLink 1 or 2 packet whose
+    length its header gives); a byte that starts no packet ends the walk
+    without an opinion (robust parsing resynchronises on such files).
+    """
+    with open(p, "rb") as f:
+        data = f.read()
+    i, n = 0, len(data)
+    while i < n:
+        head = data[i + 8:i + 11]
+        if len(head) >= 1 and head[0] not in (0xFD, 0xFE):
+            return None
+        if len(head) < 3:
+            break
+        size = 12 + head[1] + (13 if head[2] & 1 else 0) if head[0] == 0xFD else 8 + head[1]
+        if i + 8 + size > n:
+            break
+        i += 8 + size
+    if i < n:
+        return f"truncated: the last {n - i} bytes are a cut record and were dropped"
+    return None
+
+
+def _attitude_columns(a: np.ndarray, qv: np.ndarray, qd: np.ndarray) -> None:
+    """ATTITUDE (NED/FRD) -> phi = roll, theta = -pitch, psi = pi/2 - yaw (unwrapped), Euler rates."""
     roll, pitch, yaw, rs, ps, ys = a.T
-    qv = np.full((n, 10), np.nan)
-    qd = np.full((n, 10), np.nan)
-    u = np.full((n, 4), np.nan)
-    est_dist = np.full((n, 3), np.nan)
-
-    # Attitude: phi = roll, theta = -pitch, psi = pi/2 - yaw; body rates FRD -> FLU.
     qv[:, 3], qv[:, 4], qv[:, 5] = roll, -pitch, _unwrap_nan(math.pi / 2 - yaw)
     qd[:, 3], qd[:, 4], qd[:, 5] = _euler_rates(qv[:, 3], qv[:, 4], rs, -ps, -ys)
 
-    if lpos:
-        tl, l = _series(lpos)
-        r = _resample(tl, l, ta, hold=False)
-        qv[:, 0], qv[:, 1], qv[:, 2] = r[:, 1], r[:, 0], -r[:, 2]
-        qd[:, 0], qd[:, 1], qd[:, 2] = r[:, 4], r[:, 3], -r[:, 5]
 
-    if servo:
-        tsv, sv = _series(servo)
-        sv = np.where((sv <= 0) | (sv >= 65535), np.nan, sv)
-        r = _resample(tsv, sv, ta, hold=True)
-        for j, (lo, hi) in enumerate(servo_ranges):
-            u[:, j] = lo + (r[:, j] - 1000.0) / 1000.0 * (hi - lo)
+def _position_columns(lpos: list, ta: np.ndarray, qv: np.ndarray, qd: np.ndarray) -> None:
+    """LOCAL_POSITION_NED -> x = y_ned, y = x_ned, z = -z_ned (and rates), interpolated onto ``ta``."""
+    tl, l = _series(lpos)
+    r = _resample(tl, l, ta, hold=False)
+    qv[:, 0], qv[:, 1], qv[:, 2] = r[:, 1], r[:, 0], -r[:, 2]
+    qd[:, 0], qd[:, 1], qd[:, 2] = r[:, 4], r[:, 3], -r[:, 5]
 
-    targets = {"q": qv, "qd": qd, "u": u, "est_dist": est_dist}
+
+def _servo_inputs(servo: list, ta: np.ndarray, servo_ranges) -> np.ndarray:
+    """SERVO_OUTPUT_RAW channels 1..4 (1000..2000 us, 0 / 65535 unused) -> inputs, held onto ``ta``."""
+    tsv, sv = _series(servo)
+    sv = np.where((sv <= 0) | (sv >= 65535), np.nan, sv)
+    r = _resample(tsv, sv, ta, hold=True)
+    u = np.full((ta.size, 4), np.nan)
+    for j, (lo, hi) in enumerate(servo_ranges):
+        u[:, j] = lo + (r[:, j] - 1000.0) / 1000.0 * (hi - lo)
+    return u
+
+
+def _named_value_columns(nvf: dict, ta: np.ndarray, dest: dict) -> None:
+    """NAMED_VALUE_FLOAT series of :data:`TLOG_NAMED_VALUES` into their columns (inputs held)."""
     for name, rows in nvf.items():
         if name not in TLOG_NAMED_VALUES:
             continue
-        dest, j = TLOG_NAMED_VALUES[name]
+        field_name, j = TLOG_NAMED_VALUES[name]
         tn, vn = _series(rows)
-        targets[dest][:, j] = _resample(tn, vn, ta, hold=(dest == "u"))[:, 0]
+        dest[field_name][:, j] = _resample(tn, vn, ta, hold=(field_name == "u"))[:, 0]
 
-    ref_pos = np.full((n, 3), np.nan)
-    ref_psi = np.full(n, np.nan)
-    if target:
-        tt, tv = _series(target)
-        tv[:, 3] = _unwrap_nan(math.pi / 2 - tv[:, 3])
-        r = _resample(tt, tv, ta, hold=True)
-        ref_pos = np.column_stack([r[:, 1], r[:, 0], -r[:, 2]])
-        ref_psi = r[:, 3]
 
-    rate = 1.0 / float(np.median(np.diff(ta))) if n > 1 else None
-    meta = {"source": "tlog", "file": os.path.basename(p), "sysid": int(sysid),
-            "rate_hz": None if rate is None else round(rate, 6), "custom_mode": custom_mode,
-            "messages": dict(sorted(counts.items()))}
-    has_est = any(name in nvf for name in ("dx_est", "dy_est", "dz_est"))
-    return FlightLog(t=ta, x=np.hstack([qv, qd]), u=u, ref_pos=ref_pos, ref_psi=ref_psi,
-                     dist=np.full((n, 3), np.nan), est_dist=est_dist if has_est else None, meta=meta)
+def _reference(target: list, ta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """POSITION_TARGET_LOCAL_NED -> reference position (ENU) and heading, held onto ``ta``."""
+    n = ta.size
+    if not target:
+        return np.full((n, 3), np.nan), np.full(n, np.nan)
+    tt, tv = _series(target)
+    tv[:, 3] = _unwrap_nan(math.pi / 2 - tv[:, 3])
+    r = _resample(tt, tv, ta, hold=True)
+    return np.column_stack([r[:, 1], r[:, 0], -r[:, 2]]), r[:, 3]
+
+
+def _tlog_meta(p: str, streams: _TlogStreams, ta: np.ndarray) -> dict:
+    rate = 1.0 / float(np.median(np.diff(ta))) if ta.size > 1 else None
+    meta = {"source": "tlog", "file": os.path.basename(p), "sysid": int(streams.sysid),
+            "rate_hz": None if rate is None else round(rate, 6), "custom_mode": streams.custom_mode,
+            "messages": dict(sorted(streams.counts.items()))}
+    if streams.warning:
+        meta["warning"] = streams.warning
+    return meta

@@ -16,9 +16,11 @@ from matplotlib.gridspec import GridSpec
 from matplotlib.ticker import MaxNLocator
 import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
 
+from dynamics.kinematics import wrap_angle
+
 from .log import FlightLog, FlightLogError
 
-__all__ = ["plot_flight"]
+__all__ = ["plot_flight", "flight_figure", "load_swing", "PANELS", "OPTIONAL_PANELS"]
 
 _DEG = 180.0 / math.pi
 _C = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green", "psi": "tab:purple",
@@ -27,10 +29,6 @@ _C = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green", "psi": "tab:purple",
 
 def _finite(a: np.ndarray) -> bool:
     return bool(np.isfinite(a).any())
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 def _line(ax, t, y, n, **kw) -> bool:
@@ -104,63 +102,17 @@ def _summary(log: FlightLog) -> str:
         parts.append(f"position error RMS {np.sqrt(np.nanmean(en ** 2)):.3f} m, max {np.nanmax(en):.3f} m")
     if "status" in log.meta:
         parts.append(f"status {log.meta['status']}")
+    if log.meta.get("warning"):
+        parts.append(str(log.meta["warning"]))
     return "   ·   ".join(parts)
 
 
-def plot_flight(log: FlightLog, path, title: str | None = None) -> list[str]:
-    """Draw one flight to a PNG file.
+# --- panels: each draws one quantity of the log on its axes and titles them ---------------
 
-    Parameters
-    ----------
-    log : FlightLog
-        The flight (NaN columns are skipped; a single row is drawn as markers).
-    path : str or path-like
-        Output PNG.
-    title : str, optional
-        Figure title; default built from ``log.meta`` (scenario, controller,
-        seed, rate).
 
-    Returns
-    -------
-    list of str
-        Panel titles, in drawing order: path vs reference, tracking error,
-        body attitude, rotor tilt, load swing, inputs, then (when the log
-        has them) position-estimate error and disturbance.
-
-    Raises
-    ------
-    FlightLogError
-        The log has no samples.
-    """
-    n = len(log)
-    if n == 0:
-        raise FlightLogError(f"{os.fspath(path)}: nothing to plot, the log has no samples")
-    t = log.t
-    q, u = log.q, log.u
-
-    extras = []
-    if log.est_pos is not None and _finite(log.est_pos - q[:, :3]):
-        extras.append("est")
-    if bool(np.any(np.abs(log.dist) > 0)) or (log.est_dist is not None and _finite(log.est_dist)):
-        extras.append("dist")
-    n_small = 5 + len(extras)           # time-series panels
-    rows = 2 + math.ceil((n_small - 2) / 2)
-    fig = Figure(figsize=(16, 3.4 * rows + 0.8), dpi=100, layout="constrained")
-    FigureCanvasAgg(fig)
-    gs = GridSpec(rows, 2, figure=fig)
-    fig.suptitle((title or _default_title(log)) + "\n" + _summary(log), fontsize=13)
-
-    titles: list[str] = []
-    letters = iter("abcdefghij")
-
-    def name(s: str) -> str:
-        full = f"({next(letters)}) {s}"
-        titles.append(full)
-        return full
-
-    # (a) 3-D path vs reference, with its ground-track shadow.
-    ax3 = fig.add_subplot(gs[0:2, 0], projection="3d")
-    pos, ref = q[:, :3], log.ref_pos
+def _panel_path(ax3, log: FlightLog, title: str) -> None:
+    """3-D path vs reference, with its ground-track shadow on the lowest z of the flight."""
+    n, pos, ref = len(log), log.q[:, :3], log.ref_pos
     pts = np.vstack([pos, ref])
     fin = pts[np.isfinite(pts).all(axis=1)]
     zfloor = float(fin[:, 2].min()) if fin.size else 0.0
@@ -174,9 +126,8 @@ def plot_flight(log: FlightLog, path, title: str | None = None) -> list[str]:
         ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="tab:blue", lw=1.8, label="flown",
                  marker="o" if n == 1 else None)
         ok = np.isfinite(pos).all(axis=1)
-        first, last = pos[ok][0], pos[ok][-1]
-        ax3.scatter(*first, color="tab:green", s=40, depthshade=False, label="start")
-        ax3.scatter(*last, color="tab:red", marker="X", s=50, depthshade=False, label="end")
+        ax3.scatter(*pos[ok][0], color="tab:green", s=40, depthshade=False, label="start")
+        ax3.scatter(*pos[ok][-1], color="tab:red", marker="X", s=50, depthshade=False, label="end")
         drawn = True
     _equalish_limits(ax3, pts)
     ax3.set_xlabel("x east (m)")
@@ -184,73 +135,87 @@ def plot_flight(log: FlightLog, path, title: str | None = None) -> list[str]:
     ax3.set_zlabel("z up (m)")
     for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
         axis.set_major_locator(MaxNLocator(5))
-    ax3.set_title(name("Path: flown vs reference"), loc="left", fontsize=11, fontweight="bold")
+    ax3.set_title(title, loc="left", fontsize=11, fontweight="bold")
     if drawn:
         ax3.legend(loc="upper left", fontsize=8)
     else:
         ax3.text2D(0.5, 0.5, "no position in this log", transform=ax3.transAxes, ha="center", color="0.5")
 
-    slots = [gs[0, 1], gs[1, 1]]
-    for k in range(n_small - 2):
-        r, c = 2 + k // 2, k % 2
-        last_odd = (k == n_small - 3) and (n_small - 2) % 2 == 1
-        slots.append(gs[r, :] if last_odd else gs[r, c])
-    axes = []
-    for s in slots:
-        axes.append(fig.add_subplot(s, sharex=axes[0] if axes else None))
-    ax_it = iter(axes)
 
-    # (b) tracking error: position (m) left, heading (deg) right.
-    ax = next(ax_it)
+def _twin_finish(ax, ax2, drawn: bool, drawn2: bool) -> None:
+    """Hide an unused right axis; one legend for both axes."""
+    if not drawn2:
+        ax2.set_axis_off()
+    if drawn and drawn2:
+        _twin_legend(ax, ax2)
+    elif drawn2:
+        ax2.legend(loc="best", fontsize=8)
+
+
+def _panel_tracking(ax, log: FlightLog, title: str) -> None:
+    """Tracking error: position (m) on the left axis, heading (deg, wrapped) on the right."""
+    t, q, ref, n = log.t, log.q, log.ref_pos, len(log)
     ax2 = ax.twinx()
     drawn = False
     for j, k in enumerate("xyz"):
         drawn |= _line(ax, t, q[:, j] - ref[:, j], n, color=_C[k], lw=1.2, label=f"$e_{k}$ (m)")
-    epsi = _wrap(q[:, 5] - log.ref_psi) * _DEG
-    drawn_psi = _line(ax2, t, epsi, n, color=_C["psi"], lw=1.0, ls="--", label=r"$e_\psi$ (deg)")
+    e_psi = wrap_angle(q[:, 5] - log.ref_psi, include_pi=True) * _DEG
+    drawn_psi = _line(ax2, t, e_psi, n, color=_C["psi"], lw=1.0, ls="--", label=r"$e_\psi$ (deg)")
     ax.axhline(0.0, color="k", lw=0.6)
-    _finish(ax, name("Tracking error (flown − reference)"), "position error (m)", drawn or drawn_psi)
+    _finish(ax, title, "position error (m)", drawn or drawn_psi)
     ax2.set_ylabel("heading error (deg)", color=_C["psi"])
     ax2.tick_params(axis="y", colors=_C["psi"])
-    if not drawn_psi:
-        ax2.set_axis_off()
-    if drawn and drawn_psi:
-        _twin_legend(ax, ax2)
-    elif drawn_psi:
-        ax2.legend(loc="best", fontsize=8)
+    _twin_finish(ax, ax2, drawn, drawn_psi)
 
-    # (c) body attitude.
-    ax = next(ax_it)
+
+def _panel_attitude(ax, log: FlightLog, title: str) -> None:
+    """Body attitude phi, theta, psi (deg) and the reference heading."""
+    t, q, n = log.t, log.q, len(log)
     drawn = False
     for j, (lab, col) in enumerate(((r"$\phi$ roll", "tab:blue"), (r"$\theta$ pitch", "tab:orange"),
                                     (r"$\psi$ yaw", "tab:purple"))):
         drawn |= _line(ax, t, q[:, 3 + j] * _DEG, n, color=col, lw=1.2, label=lab)
     if _finite(log.ref_psi):
         _line(ax, t, log.ref_psi * _DEG, n, color="tab:purple", lw=0.9, ls=":", label=r"$\psi_{ref}$")
-    _finish(ax, name("Body attitude"), "angle (deg)", drawn)
+    _finish(ax, title, "angle (deg)", drawn)
 
-    # (d) rotor tilt.
-    ax = next(ax_it)
+
+def _panel_tilt(ax, log: FlightLog, title: str) -> None:
+    """Rotor tilt alpha_R, alpha_L (deg)."""
+    t, q, n = log.t, log.q, len(log)
     drawn = _line(ax, t, q[:, 6] * _DEG, n, color=_C["R"], lw=1.2, label=r"$\alpha_R$ right")
     drawn |= _line(ax, t, q[:, 7] * _DEG, n, color=_C["L"], lw=1.2, label=r"$\alpha_L$ left")
-    _finish(ax, name("Rotor tilt"), "tilt angle (deg)", drawn)
+    _finish(ax, title, "tilt angle (deg)", drawn)
 
-    # (e) load swing about the final resting angle (hanging ~0, inverted ~180 deg both read as swing).
-    ax = next(ax_it)
-    tail = q[-max(1, n // 5):, 8:10]
+
+def load_swing(gamma: np.ndarray) -> tuple[np.ndarray, float]:
+    """Swing of a load angle about its resting angle, both wrapped to (-pi, pi] (rad).
+
+    The rest is the median of the last 20 % of the samples, so a hanging load
+    (rest ~0) and an inverted one (rest ~pi) both read as a swing about zero.
+    """
+    tail = gamma[-max(1, gamma.size // 5):]
+    med = float(np.nanmedian(tail))
+    return wrap_angle(gamma - med, include_pi=True), float(wrap_angle(med, include_pi=True))
+
+
+def _panel_swing(ax, log: FlightLog, title: str) -> None:
+    """Load swing gamma_1, gamma_2 about the final resting angle (deg), see :func:`load_swing`."""
+    t, q, n = log.t, log.q, len(log)
     drawn = False
     for j, (lab, col) in enumerate(((r"$\gamma_1$", "tab:brown"), (r"$\gamma_2$", "tab:olive"))):
         g = q[:, 8 + j]
-        if not _finite(tail[:, j]):
+        if not _finite(g[-max(1, n // 5):]):
             continue
-        med = float(np.nanmedian(tail[:, j]))
-        drawn |= _line(ax, t, _wrap(g - med) * _DEG, n, color=col, lw=1.2,
-                       label=f"{lab} (rest {_wrap(med) * _DEG:+.2f}°)")
+        swing, rest = load_swing(g)
+        drawn |= _line(ax, t, swing * _DEG, n, color=col, lw=1.2, label=f"{lab} (rest {rest * _DEG:+.2f}°)")
     ax.axhline(0.0, color="k", lw=0.6)
-    _finish(ax, name("Load swing"), "angle − median of last 20 % (deg)", drawn)
+    _finish(ax, title, "angle − median of last 20 % (deg)", drawn)
 
-    # (f) inputs: thrusts (N) left, servo torques (N m) right.
-    ax = next(ax_it)
+
+def _panel_inputs(ax, log: FlightLog, title: str) -> None:
+    """Inputs (2.60): thrusts f_R, f_L (N) on the left axis, servo torques (N m) on the right."""
+    t, u, n = log.t, log.u, len(log)
     ax2 = ax.twinx()
     drawn = _line(ax, t, u[:, 0], n, color=_C["R"], lw=1.2, label=r"$f_R$ (N)", drawstyle="steps-post")
     drawn |= _line(ax, t, u[:, 1], n, color=_C["L"], lw=1.2, label=r"$f_L$ (N)", drawstyle="steps-post")
@@ -258,37 +223,123 @@ def plot_flight(log: FlightLog, path, title: str | None = None) -> list[str]:
                drawstyle="steps-post")
     d2 |= _line(ax2, t, u[:, 3], n, color="lightskyblue", lw=0.9, ls="--", label=r"$\tau_{\alpha L}$ (N·m)",
                 drawstyle="steps-post")
-    _finish(ax, name("Inputs"), "rotor thrust (N)", drawn or d2)
+    _finish(ax, title, "rotor thrust (N)", drawn or d2)
     ax2.set_ylabel("tilt-servo torque (N·m)")
-    if not d2:
-        ax2.set_axis_off()
-    if drawn and d2:
-        _twin_legend(ax, ax2)
-    elif d2:
-        ax2.legend(loc="best", fontsize=8)
+    _twin_finish(ax, ax2, drawn, d2)
 
-    # (g) position estimate error.
-    if "est" in extras:
-        ax = next(ax_it)
-        e = log.est_pos - q[:, :3]
-        drawn = False
-        for j, k in enumerate("xyz"):
-            drawn |= _line(ax, t, e[:, j], n, color=_C[k], lw=1.1, label=f"$\\hat{{{k}}} - {k}$")
-        en = np.linalg.norm(e, axis=1)
-        _line(ax, t, en, n, color="k", lw=0.8, alpha=0.6, label="norm")
-        ax.axhline(0.0, color="k", lw=0.6)
-        _finish(ax, name("Position estimate error (estimated − true)"), "error (m)", drawn)
 
-    # (h) disturbance force, true and estimated.
-    if "dist" in extras:
-        ax = next(ax_it)
-        drawn = False
-        for j, k in enumerate("xyz"):
-            drawn |= _line(ax, t, log.dist[:, j], n, color=_C[k], lw=1.4, label=f"$d_{k}$ true")
-            if log.est_dist is not None:
-                drawn |= _line(ax, t, log.est_dist[:, j], n, color=_C[k], lw=1.0, ls="--",
-                               label=f"$\\hat d_{k}$ estimated")
-        _finish(ax, name("Disturbance force"), "force (N)", drawn)
+def _panel_estimate(ax, log: FlightLog, title: str) -> None:
+    """Position estimate error (estimated - true) per axis and its norm (m)."""
+    t, n = log.t, len(log)
+    e = log.est_pos - log.q[:, :3]
+    drawn = False
+    for j, k in enumerate("xyz"):
+        drawn |= _line(ax, t, e[:, j], n, color=_C[k], lw=1.1, label=f"$\\hat{{{k}}} - {k}$")
+    _line(ax, t, np.linalg.norm(e, axis=1), n, color="k", lw=0.8, alpha=0.6, label="norm")
+    ax.axhline(0.0, color="k", lw=0.6)
+    _finish(ax, title, "error (m)", drawn)
 
+
+def _panel_disturbance(ax, log: FlightLog, title: str) -> None:
+    """Disturbance force, true (solid) and estimated (dashed), N."""
+    t, n = log.t, len(log)
+    drawn = False
+    for j, k in enumerate("xyz"):
+        drawn |= _line(ax, t, log.dist[:, j], n, color=_C[k], lw=1.4, label=f"$d_{k}$ true")
+        if log.est_dist is not None:
+            drawn |= _line(ax, t, log.est_dist[:, j], n, color=_C[k], lw=1.0, ls="--",
+                           label=f"$\\hat d_{k}$ estimated")
+    _finish(ax, title, "force (N)", drawn)
+
+
+#: (title, draw function) of the panels every log gets, in drawing order.
+PANELS = (("Path: flown vs reference", _panel_path),
+          ("Tracking error (flown − reference)", _panel_tracking),
+          ("Body attitude", _panel_attitude),
+          ("Rotor tilt", _panel_tilt),
+          ("Load swing", _panel_swing),
+          ("Inputs", _panel_inputs))
+#: Panels drawn only when the log has the data.
+OPTIONAL_PANELS = (("Position estimate error (estimated − true)", _panel_estimate),
+                   ("Disturbance force", _panel_disturbance))
+
+
+def _optional_panels(log: FlightLog) -> list:
+    out = []
+    if log.est_pos is not None and _finite(log.est_pos - log.q[:, :3]):
+        out.append(OPTIONAL_PANELS[0])
+    if bool(np.any(np.abs(log.dist) > 0)) or (log.est_dist is not None and _finite(log.est_dist)):
+        out.append(OPTIONAL_PANELS[1])
+    return out
+
+
+def _layout(n_panels: int) -> tuple[Figure, list]:
+    """A figure with the 3-D path over two rows on the left and the time-series panels around it.
+
+    Returns the figure and its axes in drawing order (3-D first; the
+    time-series axes share their time axis; an odd last panel spans the width).
+    """
+    n_small = n_panels - 1
+    rows = 2 + math.ceil((n_small - 2) / 2)
+    fig = Figure(figsize=(16, 3.4 * rows + 0.8), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    gs = GridSpec(rows, 2, figure=fig)
+    slots = [gs[0, 1], gs[1, 1]]
+    for k in range(n_small - 2):
+        last_odd = (k == n_small - 3) and (n_small - 2) % 2 == 1
+        slots.append(gs[2 + k // 2, :] if last_odd else gs[2 + k // 2, k % 2])
+    axes = [fig.add_subplot(gs[0:2, 0], projection="3d")]
+    for s in slots:
+        axes.append(fig.add_subplot(s, sharex=axes[1] if len(axes) > 1 else None))
+    return fig, axes
+
+
+def flight_figure(log: FlightLog, title: str | None = None, source="log") -> tuple[Figure, list[str]]:
+    """The figure of one flight, not saved; see :func:`plot_flight`.
+
+    Returns
+    -------
+    (Figure, list of str)
+        The figure (Agg canvas) and its panel titles, ``"(a) Path: ..."`` first.
+    """
+    if len(log) == 0:
+        raise FlightLogError(f"{os.fspath(source)}: nothing to plot, the log has no samples")
+    panels = list(PANELS) + _optional_panels(log)
+    fig, axes = _layout(len(panels))
+    fig.suptitle((title or _default_title(log)) + "\n" + _summary(log), fontsize=13)
+    titles = []
+    for letter, (name, draw), ax in zip("abcdefghij", panels, axes):
+        titles.append(f"({letter}) {name}")
+        draw(ax, log, titles[-1])
+    return fig, titles
+
+
+def plot_flight(log: FlightLog, path, title: str | None = None) -> list[str]:
+    """Draw one flight to a PNG file.
+
+    Parameters
+    ----------
+    log : FlightLog
+        The flight (NaN columns are skipped; a single row is drawn as markers).
+    path : str or path-like
+        Output PNG.
+    title : str, optional
+        Figure title; default built from ``log.meta`` (scenario, controller,
+        seed, rate). A ``meta["warning"]`` (a truncated log) joins the
+        summary line under it.
+
+    Returns
+    -------
+    list of str
+        Panel titles, in drawing order: path vs reference, tracking error,
+        body attitude, rotor tilt, load swing, inputs, then (when the log
+        has them) position-estimate error and disturbance.
+
+    Raises
+    ------
+    FlightLogError
+        The log has no samples.
+    """
+    fig, titles = flight_figure(log, title, source=path)
     fig.savefig(os.fspath(path), format="png")
     return titles

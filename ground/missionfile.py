@@ -175,10 +175,6 @@ class Mission:
     hover_speed: float | None = None    # m/s, QGC plan hoverSpeed
     description: str | None = None
 
-    def renumbered(self, start: int = 0) -> list[MissionItem]:
-        """Items with consecutive ``seq`` from ``start`` (e.g. 1 for ArduPilot-style upload)."""
-        return [it.with_seq(start + i) for i, it in enumerate(self.items)]
-
 
 # --- the 7-parameter form shared by all formats ------------------------------------
 

@@ -5,7 +5,10 @@ The format is the one QGroundControl and MAVProxy write and that
 flight.tlog``), ``mavlogdump.py`` and :func:`flightlog.from_tlog` read: each
 packet exactly as received (sequence numbers and signatures kept), preceded by
 its reception time as an 8-byte big-endian count of microseconds since the
-Unix epoch.
+Unix epoch. Packets reach the operating system at least every ``flush_s``
+(0.5 s) of wall time, so a recorder killed with SIGKILL loses at most that
+much; a file cut mid-packet still reads (:func:`flightlog.from_tlog` drops the
+cut record and says so in ``meta["warning"]``).
 """
 
 from __future__ import annotations
@@ -23,13 +26,21 @@ class TlogWriter:
     ----------
     path : str or path-like
         Output file (created or truncated).
+    flush_s : float
+        Wall-clock seconds between two hand-overs of the buffered packets to
+        the operating system.
+    clock : callable
+        Monotonic clock for ``flush_s`` (seconds).
     """
 
-    def __init__(self, path):
+    def __init__(self, path, flush_s: float = 0.5, clock=time.monotonic):
         self.path = str(path)
         self._f = open(path, "wb")
         self.count = 0
         self.types: dict[str, int] = {}
+        self.flush_s = float(flush_s)
+        self._clock = clock
+        self._flushed_at = clock()
 
     def write(self, msg, t: float | None = None) -> None:
         """Write one received pymavlink message (BAD_DATA and unknown ids are skipped)."""
@@ -43,6 +54,14 @@ class TlogWriter:
         self._f.write(struct.pack(">Q", usec) + bytes(buf))
         self.count += 1
         self.types[kind] = self.types.get(kind, 0) + 1
+        self.flush_if_due()
+
+    def flush_if_due(self) -> None:
+        """Hand the buffered packets to the OS if ``flush_s`` has passed since the last time."""
+        now = self._clock()
+        if self._f is not None and now - self._flushed_at >= self.flush_s:
+            self._f.flush()
+            self._flushed_at = now
 
     def close(self) -> None:
         """Flush and close (idempotent)."""
@@ -70,6 +89,7 @@ def record(client, writer: TlogWriter, duration: float | None = None,
         while duration is None or time.monotonic() - t0 < duration:
             left = tick_s if duration is None else min(tick_s, duration - (time.monotonic() - t0))
             client.pump(max(left, 0.0))
+            writer.flush_if_due()          # also when the stream has stopped
             if on_tick is not None:
                 on_tick()
     except KeyboardInterrupt:

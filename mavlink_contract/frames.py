@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 
+from dynamics.kinematics import wrap_angle
+
 # v_ned = T_NED_ENU @ v_enu; symmetric and involutory.
 T_NED_ENU = np.array([[0.0, 1.0, 0.0],
                       [1.0, 0.0, 0.0],
@@ -41,10 +43,11 @@ T_FLU_FRD = T_FRD_FLU
 
 
 def wrap_pi(angle):
-    """Wrap an angle (rad, float or array) to the half-open interval (-pi, pi]."""
-    a = np.asarray(angle, dtype=float)
-    w = np.pi - np.mod(np.pi - a, 2.0 * np.pi)  # in (-pi, pi]
-    return float(w) if w.ndim == 0 else w
+    """Wrap an angle (rad, float or array) to the half-open interval (-pi, pi], the wire's yaw.
+
+    :func:`dynamics.kinematics.wrap_angle` with ``include_pi=True``.
+    """
+    return wrap_angle(angle, include_pi=True)
 
 
 # --- vectors -------------------------------------------------------------------
@@ -53,6 +56,12 @@ def enu_to_ned(v_enu) -> np.ndarray:
     """World vector ENU -> NED: ``[n, e, d] = [y, x, -z]`` (position, velocity, acceleration, force)."""
     v = np.asarray(v_enu, dtype=float)
     return np.stack((v[..., 1], v[..., 0], -v[..., 2]), axis=-1)
+
+
+def enu_to_ned_floats(v_enu) -> tuple[float, float, float]:
+    """:func:`enu_to_ned` of one 3-vector as plain floats (for message fields, without numpy)."""
+    x, y, z = v_enu
+    return float(y), float(x), -float(z)
 
 
 def ned_to_enu(v_ned) -> np.ndarray:
@@ -103,7 +112,7 @@ def euler_enu_to_ned(phi: float, theta: float, psi: float) -> tuple[float, float
         (-pi, pi] (yaw = 0 nose north, positive clockwise seen from above;
         positive pitch is nose up).
     """
-    return float(phi), -float(theta), wrap_pi(math.pi / 2.0 - psi)
+    return float(phi), -float(theta), yaw_enu_to_ned(psi)
 
 
 def euler_ned_to_enu(roll: float, pitch: float, yaw: float,
@@ -123,10 +132,7 @@ def euler_ned_to_enu(roll: float, pitch: float, yaw: float,
     phi, theta, psi : float
         ``phi = roll``, ``theta = -pitch``, ``psi = pi/2 - yaw``, rad.
     """
-    psi = wrap_pi(math.pi / 2.0 - yaw)
-    if psi_near is not None:
-        psi = psi_near + wrap_pi(psi - psi_near)
-    return float(roll), -float(pitch), psi
+    return float(roll), -float(pitch), yaw_ned_to_enu(yaw, psi_near)
 
 
 def yaw_rate_enu_to_ned(psi_dot: float) -> float:
@@ -159,3 +165,16 @@ def quaternion_ned_frd(roll: float, pitch: float, yaw: float) -> np.ndarray:
                   cr * sp * cy + sr * cp * sy,
                   cr * cp * sy - sr * sp * cy])
     return -q if q[0] < 0 else q
+
+
+def yaw_enu_to_ned(psi: float) -> float:
+    """MAVLink yaw (NED, clockwise from north) of the ENU yaw psi: ``wrap(pi/2 - psi)`` in (-pi, pi]."""
+    return wrap_pi(math.pi / 2.0 - psi)
+
+
+def yaw_ned_to_enu(yaw: float, psi_near: float | None = None) -> float:
+    """ENU yaw psi of a MAVLink yaw, wrapped to (-pi, pi] or, with ``psi_near``, the 2*pi-equivalent closest to it."""
+    psi = wrap_pi(math.pi / 2.0 - yaw)
+    if psi_near is not None and math.isfinite(psi_near):
+        psi = psi_near + wrap_pi(psi - psi_near)
+    return psi

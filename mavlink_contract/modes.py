@@ -22,6 +22,7 @@ Two independent things describe what the vehicle is doing:
   3  PENDULUM   load carried as an inverted pendulum (4.85)-(4.90)
   4  DSTABLE    linear law with D-stability pole placement
   5  HINF       linear H-infinity law
+ 6.. (plug-in)  a user's law (``--controller package.module:Class``), in order
 ==== ========== ==============================================================
 
 None of these is a MAVLink *standard* mode (``MAV_STANDARD_MODE``): they are
@@ -83,7 +84,7 @@ class CustomMode(IntEnum):
 class ModeInfo(NamedTuple):
     """One row of the mode table."""
 
-    mode: CustomMode
+    mode: int          # CustomMode for the built-in laws, FIRST_PLUGIN_MODE.. for plug-ins
     name: str          # AVAILABLE_MODES mode_name (<= 34 characters)
     description: str
     standard_mode: int = mavlink.MAV_STANDARD_MODE_NON_STANDARD
@@ -101,6 +102,28 @@ MODES: tuple[ModeInfo, ...] = (
 MODE_BY_NUMBER: dict[int, ModeInfo] = {int(m.mode): m for m in MODES}
 MODE_BY_NAME: dict[str, ModeInfo] = {m.name: m for m in MODES}
 DEFAULT_MODE = CustomMode.NLPT
+FIRST_PLUGIN_MODE = 6       # plug-in laws are numbered from here, in the order a process registers them
+
+
+def register_plugin_mode(name: str, description: str) -> ModeInfo:
+    """Add a plug-in law to the mode table (once per name) and return its row.
+
+    The row is listed in AVAILABLE_MODES after the built-in ones and selected with
+    DO_SET_MODE like them; its number is the next free one from ``FIRST_PLUGIN_MODE``.
+    """
+    global MODES
+    key = str(name).upper()[:34]
+    if key in MODE_BY_NAME:
+        info = MODE_BY_NAME[key]
+        if int(info.mode) < FIRST_PLUGIN_MODE:
+            raise ValueError(f"plug-in law name {name!r} is a built-in mode's")
+        return info
+    number = max(FIRST_PLUGIN_MODE - 1, *MODE_BY_NUMBER) + 1
+    info = ModeInfo(number, key, description[:100])
+    MODES = MODES + (info,)
+    MODE_BY_NUMBER[number] = info
+    MODE_BY_NAME[key] = info
+    return info
 
 
 def mode_name(custom_mode: int) -> str:
@@ -125,6 +148,7 @@ class FlightActivity(IntEnum):
     REPOSITION = 2
     MISSION = 3
     RTL = 4
+    TRAJECTORY = 5     # a scripted reference (the offline runner's scenarios), like an offboard setpoint stream
 
 
 _GUIDED = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
@@ -135,6 +159,7 @@ _ACTIVITY_FLAGS = {
     FlightActivity.REPOSITION: _GUIDED,
     FlightActivity.MISSION: _GUIDED | _AUTO,
     FlightActivity.RTL: _GUIDED | _AUTO,
+    FlightActivity.TRAJECTORY: _GUIDED,
 }
 
 

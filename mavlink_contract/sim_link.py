@@ -6,8 +6,9 @@ parse every packet.
 =================  ==========  ==========================  =========================================
 message            direction   rate                        carries
 =================  ==========  ==========================  =========================================
-HIL_ACTUATOR_...   AP -> SITL  every control period        controls[0..3] = f_R/17 N, f_L/17 N (0..1),
-CONTROLS                                                   tau_aR/1 N m, tau_aL/1 N m (-1..1);
+HIL_ACTUATOR_...   AP -> SITL  every control period        controls[0..3] = f_R/f_max, f_L/f_max (0..1),
+CONTROLS                                                   tau_aR/tau_max, tau_aL/tau_max (-1..1), the
+                                                           limits of params/vehicle.yaml (ActuatorScale);
                                                            time_usec = sim time of the frame answered
 ATTITUDE           SITL -> AP  every control period        roll, pitch, yaw (NED) and body rates (FRD)
 GPS_RAW_INT        SITL -> AP  10 Hz (each DGPS fix)       lat/lon degE7, alt mm, fix DGPS, h/v/vel_acc
@@ -17,7 +18,11 @@ DEBUG_FLOAT_ARRAY  SITL -> AP  every control period,       "servo_load" (id 1): 
                                last of each frame          rates, gamma_1, gamma_2 and rates, sim time;
                                                            its arrival completes a sensor frame
 DEBUG_FLOAT_ARRAY  SITL -> AP  every control period        "truth" (id 2): the true 20-state (ENU),
-                                                           for the truth-passthrough estimator
+                   (sitl.send_truth)                       for the truth-passthrough estimator; with the
+                                                           first frame, the surveyed spawn state
+POSITION_TARGET_   AP -> SITL  every control period        the reference (NED position, velocity, yaw),
+LOCAL_NED                                                  logged by the SITL
+LOCAL_POSITION_NED AP -> SITL  every control period        the position/velocity estimate, logged
 HEARTBEAT          both        1 Hz                        liveness (SITL: MAV_TYPE_GENERIC,
                                                            MAV_AUTOPILOT_INVALID, component 25)
 STATUSTEXT         SITL -> AP  on events                   crash, autopilot silent, failsafe thrust
@@ -37,16 +42,20 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .frames import body_rates_flu_to_frd, body_rates_frd_to_flu, euler_enu_to_ned, euler_ned_to_enu
+from .frames import (body_rates_flu_to_frd, body_rates_frd_to_flu, enu_to_ned_floats, euler_enu_to_ned,
+                     euler_ned_to_enu, ned_to_enu, yaw_enu_to_ned, yaw_ned_to_enu)
+from .geodesy import Home
+from .gps import GpsFix, GpsFixDecoder, encode_fix
+from .wire import FastDecoder, FastEncoder
 
-SITL_PORT = 14560                 # UDP port the SITL listens on (127.0.0.1)
+SITL_PORT = 14560                 # default UDP port the SITL listens on (127.0.0.1)
 SITL_SYSID = 1
 SITL_COMPID = mavlink.MAV_COMP_ID_USER1
-THRUST_SCALE_N = 17.0             # controls[0..1] = f / 17 N
-TORQUE_SCALE_NM = 1.0             # controls[2..3] = tau / 1 N m
 LOCKSTEP_RESEND_S = 0.2           # s without an answer before the SITL re-sends a frame
 SERVO_LOAD_ID, TRUTH_ID = 1, 2
 SERVO_LOAD_NAME, TRUTH_NAME = b"servo_load", b"truth"
+_FLOAT_ARRAY_LEN = 58             # DEBUG_FLOAT_ARRAY.data
+_TARGET_MASK = 0b0000110000111000  # POSITION_TARGET_LOCAL_NED: position, velocity and yaw used
 
 
 def is_autopilot_heartbeat(msg) -> bool:
@@ -60,77 +69,79 @@ def usec(t: float) -> int:
     return int(round(t * 1e6))
 
 
-def encode_actuators(mav: mavlink.MAVLink, t: float, u: np.ndarray, armed: bool = True):
-    """HIL_ACTUATOR_CONTROLS for input u = [f_R, f_L, tau_aR, tau_aL] answering frame ``t``."""
-    controls = [0.0] * 16
-    controls[0] = float(np.clip(u[0] / THRUST_SCALE_N, 0.0, 1.0))
-    controls[1] = float(np.clip(u[1] / THRUST_SCALE_N, 0.0, 1.0))
-    controls[2] = float(np.clip(u[2] / TORQUE_SCALE_NM, -1.0, 1.0))
-    controls[3] = float(np.clip(u[3] / TORQUE_SCALE_NM, -1.0, 1.0))
-    mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-    return mav.hil_actuator_controls_encode(usec(t), controls, mode, 0)
+def msec(t: float) -> int:
+    """Sim time in milliseconds, wrapped to uint32 (``time_boot_ms``)."""
+    return int(round(t * 1e3)) & 0xFFFFFFFF
 
 
-def decode_actuators(msg) -> tuple[float, np.ndarray]:
-    """(frame time, u) from HIL_ACTUATOR_CONTROLS; non-finite entries become 0."""
-    c = np.array(msg.controls[:4], dtype=float)
-    c = np.where(np.isfinite(c), c, 0.0)
-    u = np.array([np.clip(c[0], 0, 1) * THRUST_SCALE_N, np.clip(c[1], 0, 1) * THRUST_SCALE_N,
-                  np.clip(c[2], -1, 1) * TORQUE_SCALE_NM, np.clip(c[3], -1, 1) * TORQUE_SCALE_NM])
-    return msg.time_usec * 1e-6, u
-
+# ---------------------------------------------------------------------------- the sensor frame
 
 @dataclass(frozen=True)
 class SensorFrame:
-    """What the autopilot knows at sim time t (ENU/FLU, already converted from the wire)."""
+    """One control period's readings at sim time t (ENU/FLU), the one type that crosses the link.
+
+    The SITL builds it from the plant (``sitl.vehicle.SitlVehicle.sensors``) and
+    encodes it with :func:`encode_sensor_frame`; the autopilot gets the same
+    fields back from :class:`SensorFrameDecoder`, at wire precision.
+    """
 
     t: float
-    eta: np.ndarray            # phi, theta, psi (rad)
-    omega_body: np.ndarray     # body rates FLU (rad/s)
+    eta: np.ndarray            # phi, theta, psi (rad), (2.2)
+    omega_body: np.ndarray     # body rates FLU (rad/s), omega_B = W_eta eta_dot (2.39)
     alpha: np.ndarray          # alpha_R, alpha_L (rad)
     alpha_dot: np.ndarray
     gamma: np.ndarray          # gamma_1, gamma_2 (rad)
     gamma_dot: np.ndarray
+    fixes: tuple[GpsFix, ...] = ()     # DGPS fixes delivered in this period
     truth: np.ndarray | None = None   # true 20-state when the SITL sends it
 
 
-def encode_frame(mav: mavlink.MAVLink, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot,
-                 truth: np.ndarray | None = None) -> list:
-    """The per-period sensor messages of frame t (GPS is sent separately at 10 Hz)."""
-    roll, pitch, yaw = euler_enu_to_ned(*eta)
-    p, q, r = body_rates_flu_to_frd(*omega_body)
-    ms = int(round(t * 1e3)) & 0xFFFFFFFF
-    msgs = [mav.attitude_encode(ms, roll, pitch, yaw, p, q, r)]
-    if truth is not None:
-        data = list(np.asarray(truth, float)) + [0.0] * (58 - 20)
-        msgs.append(mav.debug_float_array_encode(usec(t), TRUTH_NAME, TRUTH_ID, data))
-    data = [*alpha, *alpha_dot, *gamma, *gamma_dot, t] + [0.0] * (58 - 9)
-    msgs.append(mav.debug_float_array_encode(usec(t), SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
+def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list:
+    """The messages of one frame: its fixes, ATTITUDE, "truth" (if any), then "servo_load" (closes it)."""
+    msgs = []
+    for fix in frame.fixes:
+        msgs += encode_fix(mav, fix)
+    roll, pitch, yaw = euler_enu_to_ned(*frame.eta)
+    p, q, r = body_rates_flu_to_frd(*frame.omega_body)
+    msgs.append(mav.attitude_encode(msec(frame.t), roll, pitch, yaw, p, q, r))
+    if frame.truth is not None:
+        data = list(np.asarray(frame.truth, float)) + [0.0] * (_FLOAT_ARRAY_LEN - 20)
+        msgs.append(mav.debug_float_array_encode(usec(frame.t), TRUTH_NAME, TRUTH_ID, data))
+    data = [*frame.alpha, *frame.alpha_dot, *frame.gamma, *frame.gamma_dot, frame.t] + [0.0] * (_FLOAT_ARRAY_LEN - 9)
+    msgs.append(mav.debug_float_array_encode(usec(frame.t), SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
     return msgs
 
 
-class FrameAssembler:
-    """Collects ATTITUDE, "truth" and "servo_load" messages into :class:`SensorFrame`s.
+class SensorFrameDecoder:
+    """Collects the SITL's messages into :class:`SensorFrame` s (the autopilot's side).
 
-    A frame completes when its "servo_load" array arrives; an ATTITUDE from another
-    time is not mixed in (the frame then waits for the matching one). Malformed or
-    non-finite data is dropped and counted in ``rejected``.
+    A frame completes when its "servo_load" array arrives; an ATTITUDE from
+    another time is not mixed in. Fixes decoded since the last frame ride on
+    the next one. Malformed or non-finite data is dropped and counted in
+    ``rejected`` (fixes: ``gps.rejected``).
     """
 
-    def __init__(self):
+    def __init__(self, home: Home):
+        self.gps = GpsFixDecoder(home)
         self._att: dict[int, tuple] = {}
         self._truth: dict[int, np.ndarray] = {}
+        self._fixes: list[GpsFix] = []
         self.rejected = 0
 
     def feed(self, msg) -> SensorFrame | None:
         kind = msg.get_type()
+        if kind in ("GPS_RAW_INT", "HIL_GPS"):
+            fix = self.gps.feed(msg)
+            if fix is not None:
+                self._fixes.append(fix)
+            return None
         if kind == "ATTITUDE":
             vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
             if not all(math.isfinite(v) for v in vals):
                 self.rejected += 1
                 return None
             self._att[msg.time_boot_ms] = vals
-            self._trim(self._att)
+            _trim(self._att)
             return None
         if kind != "DEBUG_FLOAT_ARRAY":
             return None
@@ -138,24 +149,118 @@ class FrameAssembler:
         if msg.array_id == TRUTH_ID:
             if np.all(np.isfinite(data[:20])):
                 self._truth[msg.time_usec] = data[:20].copy()
-                self._trim(self._truth)
+                _trim(self._truth)
             return None
         if msg.array_id != SERVO_LOAD_ID or not np.all(np.isfinite(data[:9])):
             self.rejected += int(msg.array_id == SERVO_LOAD_ID)
             return None
         t = msg.time_usec * 1e-6
-        ms = int(round(t * 1e3)) & 0xFFFFFFFF
-        att = self._att.pop(ms, None)
+        att = self._att.pop(msec(t), None)
         if att is None:
             self.rejected += 1
             return None
         phi, theta, psi = euler_ned_to_enu(*att[:3])
-        omega = np.array(body_rates_frd_to_flu(*att[3:]))
-        return SensorFrame(t=t, eta=np.array([phi, theta, psi]), omega_body=omega, alpha=data[0:2].copy(),
-                           alpha_dot=data[2:4].copy(), gamma=data[4:6].copy(), gamma_dot=data[6:8].copy(),
-                           truth=self._truth.pop(msg.time_usec, None))
+        fixes, self._fixes = tuple(self._fixes), []
+        return SensorFrame(t=t, eta=np.array([phi, theta, psi]), omega_body=np.array(body_rates_frd_to_flu(*att[3:])),
+                           alpha=data[0:2].copy(), alpha_dot=data[2:4].copy(), gamma=data[4:6].copy(),
+                           gamma_dot=data[6:8].copy(), fixes=fixes, truth=self._truth.pop(msg.time_usec, None))
 
-    @staticmethod
-    def _trim(d: dict, keep: int = 8) -> None:
-        while len(d) > keep:
-            d.pop(next(iter(d)))
+
+def _trim(d: dict, keep: int = 8) -> None:
+    while len(d) > keep:
+        d.pop(next(iter(d)))
+
+
+# ---------------------------------------------------------------------------- the command
+
+@dataclass(frozen=True)
+class ActuatorScale:
+    """Full scale of HIL_ACTUATOR_CONTROLS: controls[0..1] = f / thrust_n, controls[2..3] = tau / torque_nm.
+
+    Both ends take it from the vehicle's actuator limits (``params/vehicle.yaml``
+    ``thrust_max``, ``servo_torque_max``, section 2.6), so a changed limit is the
+    same on the wire, in the SITL and in the offline runner.
+    """
+
+    thrust_n: float = 17.0
+    torque_nm: float = 1.0
+
+    @classmethod
+    def of(cls, params) -> "ActuatorScale":
+        """The scale of a :class:`dynamics.params.VehicleParams`."""
+        return cls(float(params.thrust_max), float(params.servo_torque_max))
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+def encode_actuators(mav: mavlink.MAVLink, t: float, u: np.ndarray, scale: ActuatorScale, armed: bool = True):
+    """HIL_ACTUATOR_CONTROLS for input u = [f_R, f_L, tau_aR, tau_aL] (2.60) answering frame ``t``."""
+    f, tau = scale.thrust_n, scale.torque_nm
+    controls = [_clip(float(u[0]) / f, 0.0, 1.0), _clip(float(u[1]) / f, 0.0, 1.0),
+                _clip(float(u[2]) / tau, -1.0, 1.0), _clip(float(u[3]) / tau, -1.0, 1.0)] + [0.0] * 12
+    mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+    return mav.hil_actuator_controls_encode(usec(t), controls, mode, 0)
+
+
+def decode_actuators(msg, scale: ActuatorScale) -> tuple[float, np.ndarray]:
+    """(frame time, u) from HIL_ACTUATOR_CONTROLS; non-finite entries become 0."""
+    c = [v if math.isfinite(v) else 0.0 for v in msg.controls[:4]]
+    f, tau = scale.thrust_n, scale.torque_nm
+    u = np.array([_clip(c[0], 0.0, 1.0) * f, _clip(c[1], 0.0, 1.0) * f,
+                  _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
+    return msg.time_usec * 1e-6, u
+
+
+# ---------------------------------------------------------------------------- reference and estimate
+
+def encode_position_target(mav: mavlink.MAVLink, t: float, pos_enu, vel_enu, psi: float):
+    """POSITION_TARGET_LOCAL_NED of a reference (ENU position, velocity, yaw psi)."""
+    return mav.position_target_local_ned_encode(msec(t), mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK,
+                                                *enu_to_ned_floats(pos_enu), *enu_to_ned_floats(vel_enu),
+                                                0.0, 0.0, 0.0, yaw_enu_to_ned(psi), 0.0)
+
+
+def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarray, float] | None:
+    """(ENU position, psi) of POSITION_TARGET_LOCAL_NED; None if the position is not finite.
+
+    ``psi_near`` keeps a logged yaw continuous (the 2*pi-equivalent closest to it).
+    """
+    p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
+    if not np.all(np.isfinite(p)):
+        return None
+    return p, (yaw_ned_to_enu(msg.yaw, psi_near) if math.isfinite(msg.yaw) else float("nan"))
+
+
+def encode_local_position(mav: mavlink.MAVLink, t: float, pos_enu, vel_enu):
+    """LOCAL_POSITION_NED of an estimate (ENU position and velocity)."""
+    return mav.local_position_ned_encode(msec(t), *enu_to_ned_floats(pos_enu), *enu_to_ned_floats(vel_enu))
+
+
+def decode_local_position(msg) -> np.ndarray | None:
+    """ENU position of LOCAL_POSITION_NED; None if not finite."""
+    p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
+    return p if np.all(np.isfinite(p)) else None
+
+
+# ---------------------------------------------------------------------------- bytes
+
+class WireCodec:
+    """MAVLink 2 bytes of one end of the link: ``pack`` what it sends, ``unpack`` what it receives.
+
+    The offline runner passes every frame and command through a pair of these,
+    so it computes with exactly the values the UDP pair exchanges; the codec is
+    the one :class:`runtime.udp.MavUdp` uses (:mod:`mavlink_contract.wire`).
+    """
+
+    def __init__(self, sysid: int, compid: int):
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._encoder = FastEncoder(sysid, compid)
+        self._decoder = FastDecoder()
+
+    def pack(self, msgs) -> bytes:
+        return self._encoder.pack_many(msgs)
+
+    def unpack(self, data: bytes) -> list:
+        return self._decoder.parse(data)

@@ -1,6 +1,7 @@
 # The autopilot process (tiltrotor autopilot): link, estimator, failsafes, mission defaults.
-rate_hz: 100                   # Hz, control loop (real time: absolute deadlines; lockstep: one step per sensor frame)
-sitl_port: 14560               # UDP port of the SITL on 127.0.0.1
+rate_hz: 100                   # Hz, control loop (real time: absolute deadlines; lockstep: one step per sensor frame);
+                               # the one home of the control rate (the estimator's tau_s is 1 / rate_hz)
+# sitl_port: the SITL's UDP port on 127.0.0.1 defaults to mavlink_contract.sim_link.SITL_PORT
 sysid: 1                       # MAVLink system id
 compid: 1                      # MAVLink component id (MAV_COMP_ID_AUTOPILOT1)
 mode: NLLS                     # control law at start: NLPT, NLLS, PENDULUM, DSTABLE or HINF
@@ -13,7 +14,6 @@ hinf_gains: params/gains_hinf_a1_c40_r20.yaml     # HINF mode: the thesis-region
                                                   # 100 Hz hold (|z| = 1.66) and the r = 40 variant (574 N/m)
                                                   # crashes on the LKFUI noise; this one (alpha 1, cone 40 deg,
                                                   # disk 20, 109 N/m) flies the pair (docs/linear_results.md)
-spawn_altitude_m: 10.0         # m above home where the vehicle spawns (the estimator starts there)
 gps_hold_s: 1.0                # s without a DGPS fix: hold on the estimate and warn
 gps_descend_s: 5.0             # s without a DGPS fix: descend slowly
 descend_rate_m_s: 0.3          # m/s, failsafe descent rate

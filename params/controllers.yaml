@@ -1,7 +1,7 @@
 # Nonlinear cascade controllers (thesis chapter 4). Errors e = x - x_ref, so gains are negative.
 # Units: SI; kp in 1/s^2, kd in 1/s, ki in 1/s^3 for the acceleration-level laws (4.35)-(4.36).
 
-rate_hz: 100                 # Hz, control rate (zero-order hold on the actuators)
+# The control rate (zero-order hold on the actuators) is autopilot.rate_hz (params/autopilot.yaml).
 default_gain_set: default    # gain set used unless --gains names another
 
 defaults:

@@ -1,16 +1,15 @@
 # Position/velocity estimator: gain-constrained Kalman filter (LKFUI) of chapter 5.
 # Source: Almeida Neto (UFMG 2014), sections 5.3-5.5; Teixeira et al. (2008) gain (5.29)-(5.33).
 # State x = [x, y, z, xdot, ydot, zdot] in world ENU (z up), SI units. C = I_6 (5.7).
-# Any key can be overridden per run without editing this file: `--set filter=lkf`.
+# Any key can be overridden per run without editing this file: `--set estimator.filter=lkf`.
+# Derived, not restated here (docs/configuration.md): tau_s = 1 / autopilot.rate_hz (5.37, never set);
+# unless set here or by --set: gps_period_s = 1 / gps.rate_hz (T_s, section 5.2), r_diag = the squared
+# 1-sigma of the 3-sigma figures of sensors.yaml (5.26; 0.5 m, 0.0333 m/s in section 5.5),
+# mass_kg = m1 + .. + m4 and gravity_m_s2 = g of vehicle.yaml (G of 5.7).
 
 filter: lkfui            # lkfui: constrained gain (5.33) with E = C Gbar, F = Gbar; lkf: classic Kalman gain (5.32)
-tau_s: 0.01              # s, controller period, inter-sample prediction (5.37) (section 5.5)
-gps_period_s: 0.1        # s, GPS period T_s; h = T_s / tau_s must be an integer (section 5.2)
 g_matrix: Ts             # Ts: Gbar of (5.8) over the GPS interval in E_k, F_k, (5.36); tau_s: literal G of (5.7) (biased, for comparison only)
-mass_kg: null            # kg, mass in B, G of (5.7); null = total mass m1+..+m4 of vehicle.yaml
-gravity_m_s2: null       # m/s^2, removed from the known force (m xi_dd = T^I + d - m g e_z); null = g of vehicle.yaml
 q_diag: [1.0e-3, 1.0e-3, 1.0e-3, 2.0e-3, 2.0e-3, 2.0e-3]   # m^2, (m/s)^2, process noise Q added once per GPS period (5.25), (5.38)
-r_diag: [0.25, 0.25, 0.25, 1.1111111111111112e-3, 1.1111111111111112e-3, 1.1111111111111112e-3]  # m^2, (m/s)^2, GPS noise R (5.26): sigma 0.5 m, 0.0333 m/s (3-sigma 1.5 m, 0.1 m/s, section 5.5)
 p0_diag: [1.0, 1.0, 1.0, 0.1, 0.1, 0.1]                    # m^2, (m/s)^2, initial covariance P_0|0 (section 5.2, "initialization")
 d0: [0.0, 0.0, 0.0]      # N, initial disturbance estimate d_0|0 (section 5.2)
 gap_factor: 1.5          # 1, status.predicting_through_gap once the last fix is older than gap_factor * T_s

@@ -1,7 +1,7 @@
 # Emulated sensors: DGPS receiver and known-force noise of the LKFUI study.
 # Source: Almeida Neto (UFMG 2014), section 5.5 (Novatel OEMStar in DGPS mode, footnote 2).
 # Frames: world ENU (z up) around home. SI units. Noise is white Gaussian, independent per axis.
-# Any key can be overridden per run without editing this file: `--set latency_s=0.05`.
+# Any key can be overridden per run without editing this file: `--set gps.latency_s=0.05` (namespace gps).
 
 rate_hz: 10.0             # Hz, GPS fix rate (T_s = 0.1 s, section 5.5)
 pos_sigma3_m: 1.5         # m, position noise 3-sigma per ENU axis (section 5.5)

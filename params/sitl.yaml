@@ -1,8 +1,11 @@
 # The SITL process (tiltrotor sitl): link, pacing, spawn and sensor noise.
-port: 14560                  # UDP port on 127.0.0.1 where the SITL listens for the autopilot
-rate_hz: 100                 # Hz, control period advanced per actuator message (lockstep) or per tick (real time)
+# port: the UDP port on 127.0.0.1 defaults to mavlink_contract.sim_link.SITL_PORT (--set sitl.port=P)
+rate_hz: 100                 # Hz, frame rate: one frame per actuator message (lockstep) or per tick (real time);
+                             # must equal autopilot.rate_hz (the cross-file check refuses otherwise)
 substep: 0.01                # s, RK4 substep of the plant (capped at the control period)
 spawn_altitude_m: 10.0       # m above home: the vehicle spawns airborne in hover (ground contact is out of scope)
+uncertainty: 0.0             # 1, true masses and inertias drawn within +-this fraction of nominal (3.4, 4.4.2)
+seed: 0                      # seed of the parameter draw, the DGPS and the sensor noise (--seed)
 silent_hold_s: 0.5           # s, real time: hold the last command this long when the autopilot is silent, then zero thrust
 peer_timeout_s: 2.0          # s without any message from the autopilot: report it and stop
 send_truth: true             # also send the true state (DEBUG_FLOAT_ARRAY "truth") for the truth-passthrough estimator

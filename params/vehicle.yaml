@@ -1,7 +1,7 @@
 # Tilt-rotor UAV with suspended load: nominal physical parameters.
 # Source: Almeida Neto (UFMG 2014), Table 2.1 and eq. (2.68); actuator limits from section 2.6.
 # Frames: world ENU (z up), body FLU (x forward, y left, z up). SI units throughout.
-# Any key can be overridden per run without editing this file: `--set l=2.0`, `--set m4=0.1`.
+# Any key can be overridden per run without editing this file: `--set vehicle.l=2.0`, `--set vehicle.m4=0.1`.
 
 m1: 1.243                                   # kg, main body (Table 2.1)
 m2: 0.150                                   # kg, right rotor group (servo + rotor)

@@ -1,7 +1,9 @@
 """A small non-blocking MAVLink-over-UDP endpoint for the SITL <-> autopilot link.
 
 Every datagram is parsed on its own (a truncated packet cannot spoil the next
-one); bad CRCs, unknown ids and random bytes are counted, never raised.
+one); bad CRCs, unknown ids and random bytes are counted, never raised. The
+bytes are MAVLink 2 exactly as pymavlink packs them (with sequence numbers),
+through the precompiled codec of :mod:`mavlink_contract.wire`.
 """
 
 from __future__ import annotations
@@ -12,12 +14,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-
-def _reset(parser) -> None:
-    """Empty a pymavlink parser between datagrams (its initial expected length is 8 bytes)."""
-    parser.buf = bytearray()
-    parser.buf_index = 0
-    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+from mavlink_contract.wire import FastDecoder, FastEncoder
 
 
 class MavUdp:
@@ -38,10 +35,9 @@ class MavUdp:
         self.remote = remote
         self._learn = remote is None   # a listening endpoint locks onto its peer
         self._accept_peer = accept_peer or (lambda msg: True)
-        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
-        self._parser = mavlink.MAVLink(None)
-        self._parser.robust_parsing = True
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)   # builds the messages
+        self._encoder = FastEncoder(sysid, compid)
+        self._decoder = FastDecoder()
         self.rx_packets = 0
         self.rx_errors = 0
         self.foreign = 0
@@ -79,14 +75,9 @@ class MavUdp:
             if self.remote is not None and addr[:2] != tuple(self.remote[:2]):
                 self.foreign += 1
                 continue
-            try:
-                msgs = self._parser.parse_buffer(bytearray(data)) or []
-            except Exception:   # pymavlink raises MAVError and others on garbage
-                msgs = []
-                self.rx_errors += 1
-            _reset(self._parser)
-            good = [m for m in msgs if m.get_type() != "BAD_DATA"]
-            self.rx_errors += len(msgs) - len(good)
+            rejected = self._decoder.rejected
+            good = self._decoder.parse(data)        # never raises; garbage is counted
+            self.rx_errors += self._decoder.rejected - rejected
             if self._learn:
                 if not any(self._accept_peer(m) for m in good):
                     self.foreign += len(good)
@@ -104,7 +95,7 @@ class MavUdp:
         if self.remote is None:
             return
         try:
-            self.sock.sendto(msg.pack(self.mav), self.remote)
+            self.sock.sendto(self._encoder.pack(msg), self.remote)
         except (BlockingIOError, OSError):
             pass
 
@@ -114,7 +105,7 @@ class MavUdp:
             return
         buf = bytearray()
         for m in msgs:
-            packet = m.pack(self.mav)
+            packet = self._encoder.pack(m)
             if buf and len(buf) + len(packet) > max_datagram:
                 self._sendto(bytes(buf))
                 buf = bytearray()

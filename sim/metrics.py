@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
+from dynamics.kinematics import wrap_angle
 
 
 def mse(t: np.ndarray, q: np.ndarray, ref_pos: np.ndarray, ref_psi: np.ndarray) -> dict[str, float]:
     """Mean square tracking error of x, y, z (m^2) and psi (rad^2) over the samples of the run."""
-    e = np.column_stack([q[:, 0:3] - ref_pos, wrap(q[:, 5] - ref_psi)])
+    e = np.column_stack([q[:, 0:3] - ref_pos, wrap_angle(q[:, 5] - ref_psi)])
     return {k: float(np.mean(e[:, i] ** 2)) for i, k in enumerate(("x", "y", "z", "psi"))}
 
 
@@ -26,7 +24,7 @@ def max_swing(t: np.ndarray, q: np.ndarray, gamma_eq: np.ndarray, after: float) 
     sel = t >= after
     if not sel.any():
         return {"g1": float("nan"), "g2": float("nan")}
-    dev = np.degrees(np.abs(wrap(q[sel][:, 8:10] - gamma_eq)))
+    dev = np.degrees(np.abs(wrap_angle(q[sel][:, 8:10] - gamma_eq)))
     return {"g1": float(dev[:, 0].max()), "g2": float(dev[:, 1].max())}
 
 

@@ -1,36 +1,50 @@
-"""One explicit closed-loop simulate loop: plant at its substep, controller at its rate (ZOH).
+"""The offline runner: the SITL's vehicle and the autopilot's core in one process, frames through the codec.
 
-The loop ends in an :class:`ExitStatus`; a diverging run is detected and reported
-(time and reason), never a crash or a hang.
+One control period is exactly what the lockstep pair does, without sockets or
+threads (:func:`fly`): the SITL endpoint encodes its sensor frame, the bytes
+are parsed by the autopilot endpoint, whose answer (reference, estimate,
+HIL_ACTUATOR_CONTROLS) is encoded and parsed back by the SITL endpoint, which
+logs the row and advances the plant. So ``tiltrotor sim`` of a mission and
+``tiltrotor launch --lockstep`` of the same mission, seed and duration write
+the same flight log.
+
+A scenario (``params/scenarios``) sets up both ends: the plant's parameters,
+uncertainty draw, initial state, load equilibrium and disturbance profile on
+the vehicle; the law, gain set, estimator, rate and reference trajectory on
+the autopilot core. The runner stops a flight that diverges (position error,
+attitude, velocity bounds, non-finite state, a failing law, a crash) and
+reports why in an :class:`ExitStatus`, never a crash or a hang.
 """
 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from autopilot.control.cascade import MODES as CASCADE_MODES
-from autopilot.control.cascade import CascadeController
-from autopilot.control.gains import load_controllers
-from autopilot.control.linear import LINEAR_MODES, LinearController
-from dynamics.config import ParamError, parse_overrides
-from dynamics.equilibrium import hover_equilibrium
-from dynamics.integrate import Plant
-from dynamics.kinematics import COORDINATE_NAMES, euler_rate_matrix
+from autopilot.control.law import BUILTIN_LAWS, is_builtin
+from autopilot.control.linear import LINEAR_MODES
+from autopilot.core import Autopilot
+from autopilot.endpoint import AutopilotEndpoint
+from autopilot.estimation.force_noise import ForceNoise
+from configuration import Configuration, data_path, load_config, split_set
+from dynamics.config import ParamError, params_path
+from dynamics.kinematics import COORDINATE_NAMES
 from dynamics.model import TiltrotorModel
-from dynamics.params import VehicleParams, load_vehicle
-from dynamics.state import State
-
-from autopilot.estimation.state_estimate import StateEstimator
-from sitl.gps import DgpsEmulator, ForceNoise, load_sensors
+from dynamics.params import VehicleParams
+from flightlog.log import FlightLog
+from mavlink_contract.mission import MissionItem
+from mavlink_contract.sim_link import SITL_COMPID, SITL_SYSID, WireCodec
+from sitl.endpoint import SitlEndpoint
+from sitl.vehicle import SitlVehicle
 
 from . import metrics
 from .scenario import Scenario, build_reference, load_scenario
 
-CONTROLLERS = CASCADE_MODES + LINEAR_MODES
+CONTROLLERS = BUILTIN_LAWS
 POSITION_BOUND = 50.0     # m from the reference: beyond it the run has diverged
 TILT_BOUND = 1.5          # rad |phi| or |theta|: the vehicle has flipped
 RATE_BOUND = 1e3          # rad/s or m/s on any velocity
@@ -44,7 +58,7 @@ class ExitStatus(enum.Enum):
 
 @dataclass
 class RunResult:
-    """A flight: samples at the control rate and its scores."""
+    """A flight: its log (one row per control period, as the SITL writes it) and its scores."""
 
     scenario: str
     controller: str
@@ -52,192 +66,374 @@ class RunResult:
     rate_hz: float
     status: ExitStatus
     reason: str
-    t_end: float
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    ref_pos: np.ndarray
-    ref_psi: np.ndarray
-    dist: np.ndarray
+    log: FlightLog
     gamma_eq: np.ndarray
-    est_pos: np.ndarray | None = None
-    est_dist: np.ndarray | None = None
     estimator: str = "truth"
     scores: dict = field(default_factory=dict)
+    law: object = field(default=None, repr=False)     # the law the autopilot flew (for inspection)
 
     @property
     def stable(self) -> bool:
         return self.status is ExitStatus.COMPLETED
 
+    @property
+    def t_end(self) -> float:
+        return float(self.log.t[-1])
+
     def summary(self) -> dict:
         """The JSON object of ``tiltrotor sim --json``."""
         out = {"scenario": self.scenario, "controller": self.controller, "estimator": self.estimator,
-               "seed": self.seed,
-               "rate_hz": self.rate_hz, **self.scores, "stable": self.stable, "status": self.status.value,
-               "t_end": round(self.t_end, 6)}
+               "seed": self.seed, "rate_hz": self.rate_hz, **self.scores, "stable": self.stable,
+               "status": self.status.value, "t_end": round(self.t_end, 6)}
         if not self.stable:
             out["reason"] = self.reason
         return out
 
-    def to_flightlog(self):
-        """The flight as a :class:`flightlog.log.FlightLog` (CSV/NPZ, plots)."""
-        from flightlog.log import FlightLog
 
-        return FlightLog(t=self.t, x=self.x, u=self.u, ref_pos=self.ref_pos, ref_psi=self.ref_psi,
-                         dist=self.dist, est_pos=self.est_pos, est_dist=self.est_dist,
-                         meta={"scenario": self.scenario, "controller": self.controller, "estimator": self.estimator,
-                               "seed": self.seed, "rate_hz": self.rate_hz, "status": self.status.value})
+# ---------------------------------------------------------------------------- the loop
+
+class LogRecorder:
+    """Rows of the SITL's log kept in memory (and optionally written on through ``tee``)."""
+
+    def __init__(self, tee=None):
+        self.rows: list[tuple] = []
+        self.tee = tee
+
+    def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None) -> None:
+        self.rows.append((t, np.array(x, float), np.array(u, float), np.array(ref_pos, float), float(ref_psi),
+                          np.array(d, float), np.array(est_pos, float)))
+        if self.tee is not None:
+            self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos)
+
+    def close(self) -> None:
+        if self.tee is not None:
+            self.tee.close()
 
 
-def make_controller(name: str, model: TiltrotorModel, gains_name: str | None, controller_overrides=None):
-    """A controller for ``name`` built on the nominal model."""
-    if name in CASCADE_MODES:
-        cp = load_controllers(overrides=controller_overrides)
-        return CascadeController(model, cp.gains(gains_name), name)
-    if name in LINEAR_MODES:
-        # for a linear law, --gains names a gain file (default params/gains_<kind>.yaml)
-        return LinearController(model, name, gains_name)
-    raise ParamError("--controller", name, f"unknown controller (known: {', '.join(CONTROLLERS)})")
+@dataclass
+class Flight:
+    """The two ends of one in-process flight and what the runner records beside the SITL's log."""
+
+    sitl: SitlEndpoint
+    autopilot: AutopilotEndpoint
+    recorder: LogRecorder
+    sitl_codec: WireCodec
+    autopilot_codec: WireCodec
+    est_dist: list = field(default_factory=list)
+    est_dist_mean: list = field(default_factory=list)
 
 
-def split_overrides(items) -> tuple[dict, dict]:
-    """Split ``--set`` items into vehicle overrides and run options (``uncertainty``, ``rate``, ...)."""
-    ov = parse_overrides(items)
-    run_keys = {"uncertainty", "rate_hz", "substep", "gains"}
-    return {k: v for k, v in ov.items() if k not in run_keys}, {k: v for k, v in ov.items() if k in run_keys}
+def control_period(flight: Flight) -> np.ndarray | None:
+    """Frame k out, answer in, as the lockstep pair: returns the command for [t_k, t_k+1) (None: no answer)."""
+    ap_end, sitl_end = flight.autopilot, flight.sitl
+    answer = None
+    for msg in flight.autopilot_codec.unpack(flight.sitl_codec.pack(sitl_end.frame_messages())):
+        frame = ap_end.feed(msg)
+        if frame is not None:
+            answer = ap_end.answer(frame)
+    if answer is None:
+        return None
+    est = ap_end.ap.estimator.last
+    flight.est_dist.append(est.disturbance if est is not None else np.full(3, np.nan))
+    flight.est_dist_mean.append(est.disturbance_mean if est is not None else np.full(3, np.nan))
+    u = None
+    for msg in flight.sitl_codec.unpack(flight.autopilot_codec.pack(answer)):
+        r = sitl_end.absorb(msg)
+        if r is not None and abs(r[0] - sitl_end.v.t) < 0.5e-6:
+            u = r[1]
+    return u
+
+
+def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:
+    """Why the flight at state ``x`` (reference ``ref_pos``) must stop, or None."""
+    if not np.all(np.isfinite(x)):
+        return ExitStatus.NONFINITE, f"non-finite state at t = {t:.2f} s"
+    err = float(np.max(np.abs(x[:3] - ref_pos))) if np.all(np.isfinite(ref_pos)) else 0.0
+    if err > POSITION_BOUND:
+        return ExitStatus.DIVERGED, f"position error {err:.1f} m at t = {t:.2f} s"
+    if max(abs(x[3]), abs(x[4])) > TILT_BOUND:
+        return ExitStatus.DIVERGED, f"attitude beyond {TILT_BOUND:.1f} rad at t = {t:.2f} s"
+    if np.max(np.abs(x[10:])) > RATE_BOUND:
+        return ExitStatus.DIVERGED, f"velocity beyond {RATE_BOUND:.0f} at t = {t:.2f} s"
+    return None
+
+
+def fly(flight: Flight, duration: float, progress: Callable[[float], None] | None = None
+        ) -> tuple[ExitStatus, str]:
+    """Fly ``duration`` simulated seconds; the SITL's log gets one row per period and a final one."""
+    v, ap = flight.sitl.v, flight.autopilot.ap
+    n = int(round(duration / v.dt))
+    status = (ExitStatus.COMPLETED, "")
+    for k in range(n):
+        u = control_period(flight)
+        if ap.law_error:
+            status = (ExitStatus.NONFINITE, f"controller failed at t = {v.t:.2f} s: {ap.law_error}")
+            break
+        if u is None:
+            status = (ExitStatus.NONFINITE, f"no answer to the frame at t = {v.t:.2f} s")
+            break
+        stop = divergence(v.state.x, flight.sitl.ref_pos, v.t)
+        if stop is not None:
+            status = stop
+            break
+        flight.sitl.advance(u)
+        if v.crashed():
+            status = (ExitStatus.DIVERGED, f"crashed: z below the ground at t = {v.t:.2f} s")
+            break
+        if progress is not None and k % 50 == 0:
+            progress(v.t)
+    flight.sitl.log_row()
+    flight.recorder.close()
+    if progress is not None:
+        progress(duration)
+    return status
+
+
+# ---------------------------------------------------------------------------- setting up both ends
+
+def default_gain_file(law: str) -> str:
+    """The gain file a linear law flies offline by default: its thesis-region design."""
+    return str(params_path(f"gains_{law}.yaml"))
+
+
+@dataclass
+class FlightPlan:
+    """Everything both ends are built from (the inputs of one offline flight).
+
+    ``config`` is the effective configuration (``--set`` namespaced as everywhere);
+    the plant flies ``true_params``, the autopilot the nominal ``config.vehicle``.
+    """
+
+    config: Configuration
+    true_params: VehicleParams
+    seed: int = 0
+    law: str | None = None
+    disturbance: Callable | None = None
+    initial: dict[int, float] = field(default_factory=dict)
+    inverted: bool = False
+    force_noise: bool = False
+
+
+def plan_config(overrides, scenario=None, **settings) -> Configuration:
+    """The configuration of an offline flight: ``--set`` items plus the runner's own ``settings``.
+
+    ``settings`` are namespaced keys (``autopilot.mode``, ``sitl.rate_hz``, ...) that the
+    runner's arguments set; an explicit ``--set`` of the same key wins. The control rate
+    sets both ``autopilot.rate_hz`` and the SITL's frame rate.
+    """
+    per = split_set(overrides, command="sim")
+    for dotted, value in settings.items():
+        ns, key = dotted.split(".", 1)
+        if value is not None:
+            per[ns].setdefault(key, value)
+    if "rate_hz" in per["autopilot"]:
+        per["sitl"].setdefault("rate_hz", per["autopilot"]["rate_hz"])
+    return load_config(per, command="sim", scenario=scenario)
+
+
+def draw_plant(config: Configuration, seed: int) -> VehicleParams:
+    """The true parameters: nominal, or drawn within +-``sitl.uncertainty`` with the run's seed."""
+    u = config.sitl.uncertainty
+    return config.vehicle.perturbed(u, np.random.default_rng(seed)) if u > 0 else config.vehicle
+
+
+def build_flight(plan: FlightPlan) -> Flight:
+    """The SITL endpoint (true plant, sensors) and the autopilot endpoint (nominal model) of ``plan``."""
+    conf = plan.config
+    vehicle = SitlVehicle(plan.true_params, conf.sitl, conf.gps, seed=plan.seed, disturbance=plan.disturbance,
+                          initial=plan.initial, inverted=plan.inverted)
+    recorder = LogRecorder()
+    sitl_codec = WireCodec(SITL_SYSID, SITL_COMPID)
+    ap_codec = WireCodec(conf.autopilot.sysid, conf.autopilot.compid)
+    noise = ForceNoise(conf.gps.force_sigma3_n, seed=plan.seed).sample if plan.force_noise else None
+    ap = Autopilot(conf.autopilot, TiltrotorModel(conf.vehicle), conf.gps.home, force_noise=noise,
+                   estimator_params=conf.estimator, controllers=conf.controllers, law=plan.law)
+    return Flight(SitlEndpoint(vehicle, sitl_codec.mav, recorder), AutopilotEndpoint(ap, ap_codec.mav), recorder,
+                  sitl_codec, ap_codec)
+
+
+def flight_log(flight: Flight, meta: dict) -> FlightLog:
+    """The recorded rows as a :class:`FlightLog` (with the autopilot's disturbance estimate beside them)."""
+    rows = flight.recorder.rows
+    m = len(rows)
+    cols = list(zip(*rows))
+    d_est = np.full((m, 3), np.nan)
+    k = min(m, len(flight.est_dist))
+    if k:
+        d_est[:k] = np.array(flight.est_dist[:k])
+    filtered = flight.autopilot.ap.estimator.kind != "truth"
+    return FlightLog(t=np.array(cols[0]), x=np.array(cols[1]), u=np.array(cols[2]), ref_pos=np.array(cols[3]),
+                     ref_psi=np.array(cols[4]), dist=np.array(cols[5]), est_pos=np.array(cols[6]) if filtered else None,
+                     est_dist=d_est if filtered else None, meta=meta)
+
+
+def _initial_state(sc: Scenario) -> dict[int, float]:
+    out = {}
+    for k, v in sc.initial.items():
+        out[10 + COORDINATE_NAMES.index(k[:-4]) if k.endswith("_dot") else COORDINATE_NAMES.index(k)] = float(v)
+    return out
+
+
+def scenario_plan(sc: Scenario, law: str, *, seed: int, rate_hz: float | None, gains: str | None, overrides,
+                  uncertainty: float | None, substep: float | None, estimator: str | None) -> FlightPlan:
+    """Both ends set up for scenario ``sc``: plant draw, disturbances, initial state; law, gains, estimator."""
+    estimator = estimator or sc.estimator
+    builtin = is_builtin(law)
+    settings = {"autopilot.rate_hz": rate_hz, "autopilot.estimator": estimator,
+                "autopilot.mode": law.upper() if builtin else None, "sitl.uncertainty": uncertainty,
+                "sitl.substep": substep, "sitl.send_truth": estimator == "truth"}
+    if law.lower() in LINEAR_MODES:
+        settings[f"autopilot.{law.lower()}_gains"] = gains or default_gain_file(law.lower())
+    elif gains or sc.gains:
+        settings["autopilot.gains"] = gains or sc.gains
+    conf = plan_config(overrides, scenario=sc, **settings)
+    scale = sc.extra.get("disturbance_scale")
+    disturbance = (lambda t: sc.disturbance(t, scale)) if sc.disturbances else None
+    return FlightPlan(config=conf, true_params=draw_plant(conf, seed), seed=seed, law=None if builtin else law,
+                      disturbance=disturbance, initial=_initial_state(sc), inverted=sc.load == "upright",
+                      force_noise=conf.autopilot.estimator != "truth" and sc.force_noise)
 
 
 def run_scenario(scenario: Scenario | str, controller: str | None = None, *, seed: int = 0,
                  rate_hz: float | None = None, gains: str | None = None, overrides=None,
-                 uncertainty: float = 0.0, substep: float = 0.01, estimator: str | None = None,
-                 progress: Callable[[float], None] | None = None) -> RunResult:
-    """Fly ``scenario`` with ``controller`` against the plant and score it.
+                 uncertainty: float | None = None, substep: float | None = None, estimator: str | None = None,
+                 progress: Callable[[float], None] | None = None, log_path: str | None = None) -> RunResult:
+    """Fly ``scenario`` with ``controller`` through the SITL vehicle and the autopilot core, and score it.
 
     Parameters
     ----------
     scenario : Scenario or name
-    controller : {"nlpt", "nlls", "pendulum"}, optional
-        Default: the scenario's.
+    controller : str, optional
+        A built-in law (``nlpt``, ``nlls``, ``pendulum``, ``dstable``, ``hinf``) or a plug-in
+        (``package.module:Class``, ``file.py:Class``). Default: the scenario's.
     seed : int
-        Seeds the parameter perturbation (and any noise).
+        Seeds the parameter perturbation, the DGPS and every noise.
     rate_hz : float, optional
-        Controller rate (default: ``params/controllers.yaml``).
+        Control rate (default ``autopilot.rate_hz``); the SITL's frame rate follows it.
     gains : str, optional
-        Gain set name (``default`` or ``thesis``).
+        Cascade gain set (``default``, ``thesis``, ``gps``) or, for a linear law, a gain file
+        (default ``params/gains_<law>.yaml``, the thesis-region design).
     overrides : list of "key=value" or mapping
-        Vehicle overrides; ``uncertainty=0.3`` is accepted here too.
-    uncertainty : float
-        Fraction by which the *plant's* masses and inertias are drawn around nominal.
-    substep : float
-        Plant RK4 substep (capped at the control period).
+        ``--set`` items, namespaced as in every command (``vehicle.l=2``, ``uncertainty=0.3``).
+    uncertainty : float, optional
+        Fraction by which the *plant's* masses and inertias are drawn around nominal
+        (``sitl.uncertainty``).
+    substep : float, optional
+        Plant RK4 substep, capped at the control period (``sitl.substep``).
     estimator : {"truth", "lkfui", "kf"}, optional
-        Where the controller's position and velocity come from (default: the
-        scenario's). With a filter, the 10 Hz DGPS of :mod:`sitl.gps` and the
-        1 N (3 sigma) noise on the known force of section 5.5 are emulated.
+        Where the law's position and velocity come from (default: the scenario's). With a
+        filter, the SITL's 10 Hz DGPS feeds it, and the scenario's ``force_noise`` adds the
+        1 N (3 sigma) noise on the known force of section 5.5.
+    log_path : str, optional
+        Also write the SITL's CSV flight log here, as it is flown.
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    vehicle_ov, run_ov = split_overrides(overrides)
-    uncertainty = float(run_ov.get("uncertainty", uncertainty))
-    gains = run_ov.get("gains", gains)
-    rate_hz = float(run_ov.get("rate_hz", rate_hz or load_controllers().rate_hz))
-    substep = float(run_ov.get("substep", substep))
-    name = controller or sc.controller
-    nominal: VehicleParams = load_vehicle(overrides={**sc.vehicle, **vehicle_ov})
-    rng = np.random.default_rng(seed)
-    true_params = nominal.perturbed(uncertainty, rng) if uncertainty > 0 else nominal
-    model = TiltrotorModel(nominal)
-    true_model = model if true_params is nominal else TiltrotorModel(true_params)
+    law = controller or sc.controller
+    if is_builtin(law):
+        law = law.lower()
+    plan = scenario_plan(sc, law, seed=seed, rate_hz=rate_hz, gains=gains, overrides=overrides,
+                         uncertainty=uncertainty, substep=substep, estimator=estimator)
+    conf = plan.config
+    flight = build_flight(plan)
+    law_name = flight.autopilot.ap.law_name
+    meta = {"scenario": sc.name, "controller": law_name, "estimator": conf.autopilot.estimator, "seed": seed,
+            "rate_hz": conf.autopilot.rate_hz}
+    if log_path:
+        flight.recorder.tee = _csv_writer(log_path, {"source": "sim", **meta})
+    flight.autopilot.ap.follow_trajectory(build_reference(sc, flight.sitl.v.spawn_position))
+    status, reason = fly(flight, sc.duration, progress)
+    log = flight_log(flight, {**meta, "status": status.value})
+    res = RunResult(scenario=sc.name, controller=law_name, seed=seed, rate_hz=conf.autopilot.rate_hz, status=status,
+                    reason=reason, log=log, gamma_eq=flight.sitl.v.equilibrium.q[8:10].copy(),
+                    estimator=conf.autopilot.estimator, law=flight.autopilot.ap.law())
+    res.scores = score(log, flight, res.gamma_eq, sc.swing_after, plan.true_params, 1.0 / conf.autopilot.rate_hz)
+    return res
 
-    upright = sc.load == "upright"
-    eq_true = hover_equilibrium(true_model, inverted=upright)
-    x0 = eq_true.x.copy()
-    for k, v in sc.initial.items():
-        if k.endswith("_dot"):
-            x0[10 + COORDINATE_NAMES.index(k[:-4])] = v
-        else:
-            x0[COORDINATE_NAMES.index(k)] = v
-    origin = eq_true.q[:3].copy() if not any(k in sc.initial for k in ("x", "y", "z")) else np.zeros(3)
-    traj = build_reference(sc, origin)
-    ctl = make_controller(name, model, gains or sc.gains)
-    est_kind = estimator or sc.estimator
-    est = StateEstimator(est_kind, nominal.beta)
-    if est_kind != "truth":
-        sensors = load_sensors()
-        gps = DgpsEmulator(sensors, seed=seed)
-        force_noise = ForceNoise.from_params(sensors, seed=seed)
-        est.initialise(0.0, x0[:3], x0[10:13])     # the vehicle spawns at a known point
-    dt = 1.0 / rate_hz
-    plant = Plant(true_model, State(x0), substep=min(substep, dt))
-    n = int(round(sc.duration * rate_hz))
-    t = np.zeros(n + 1)
-    X = np.zeros((n + 1, 20))
-    U = np.zeros((n + 1, 4))
-    RP = np.zeros((n + 1, 3))
-    RPSI = np.zeros(n + 1)
-    D = np.zeros((n + 1, 3))
-    EST = np.full((n + 1, 3), np.nan)
-    DEST = np.full((n + 1, 3), np.nan)
-    DMEAN = np.full((n + 1, 3), np.nan)
-    status, reason = ExitStatus.COMPLETED, ""
-    k_end = n
-    dist_scale = sc.extra.get("disturbance_scale")
-    for k in range(n + 1):
-        tk = k * dt
-        ref = traj.evaluate(tk)
-        x = plant.state.x
-        t[k], X[k], RP[k], RPSI[k] = tk, x, ref.pos, ref.psi
-        if not np.all(np.isfinite(x)):
-            status, reason, k_end = ExitStatus.NONFINITE, f"non-finite state at t = {tk:.2f} s", k
-            break
-        err = float(np.max(np.abs(x[:3] - ref.pos)))
-        if err > POSITION_BOUND or abs(x[3]) > TILT_BOUND or abs(x[4]) > TILT_BOUND \
-                or np.max(np.abs(x[10:])) > RATE_BOUND:
-            what = ("position error %.1f m" % err if err > POSITION_BOUND else
-                    "attitude beyond %.1f rad" % TILT_BOUND if max(abs(x[3]), abs(x[4])) > TILT_BOUND else
-                    "velocity beyond %.0f" % RATE_BOUND)
-            status, reason, k_end = ExitStatus.DIVERGED, f"{what} at t = {tk:.2f} s", k
-            break
-        if k == n:
-            break
-        if est_kind == "truth":
-            x_hat = x
-        else:
-            omega = euler_rate_matrix(x[3], x[4]) @ x[13:16]
-            fixes = gps.sample(tk, x[:3], x[10:13])
-            thrust = U[k - 1, :2] if k > 0 else ctl.state.thrust
-            x_hat = est.update(tk, x[3:6], omega, x[6:8], x[16:18], x[8:10], x[18:20], fixes, thrust,
-                               force_noise=force_noise.sample if sc.force_noise else None)
-            EST[k], DEST[k], DMEAN[k] = x_hat[:3], est.last.disturbance, est.last.disturbance_mean
-        try:
-            u = ctl.step(x_hat, ref, dt)
-        except (np.linalg.LinAlgError, ValueError, ZeroDivisionError) as exc:
-            status, reason, k_end = ExitStatus.NONFINITE, f"controller failed at t = {tk:.2f} s: {exc}", k
-            break
-        U[k] = plant.model.params.saturate(u)
-        d = sc.disturbance(tk, dist_scale)
-        D[k] = d[:3]
-        plant.update(u, dt, d)
-        if progress is not None and k % 50 == 0:
-            progress(tk)
-    m = k_end + 1
-    t, X, U, RP, RPSI, D, EST, DEST = t[:m], X[:m], U[:m], RP[:m], RPSI[:m], D[:m], EST[:m], DEST[:m]
-    if m > 1:
-        U[-1] = U[-2]
-    res = RunResult(scenario=sc.name, controller=name, seed=seed, rate_hz=rate_hz, status=status, reason=reason,
-                    t_end=float(t[-1]), t=t, x=X, u=U, ref_pos=RP, ref_psi=RPSI, dist=D,
-                    gamma_eq=eq_true.q[8:10].copy(), est_pos=None if est_kind == "truth" else EST,
-                    est_dist=None if est_kind == "truth" else DEST, estimator=est_kind)
-    res.scores = {
-        "mse": metrics.mse(t, X[:, :10], RP, RPSI),
-        "iavu": metrics.iavu(U[:-1] if m > 1 else U),
-        "max_swing": metrics.max_swing(t, X[:, :10], res.gamma_eq, sc.swing_after),
-        "saturation_s": metrics.saturation_time(U[:-1] if m > 1 else U, true_params.u_min, true_params.u_max, dt),
+
+def _csv_writer(path: str, meta: dict):
+    from flightlog.log import CsvLogWriter
+
+    return CsvLogWriter(path, meta=meta, est_pos=True)
+
+
+def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: float, true_params: VehicleParams,
+          dt: float) -> dict:
+    """MSE, IAVU, swing and saturation time; with a filter, its error quantiles and disturbance RMS."""
+    t, x, u = log.t, log.x, log.u
+    u_run = u[:-1] if len(u) > 1 else u
+    out = {
+        "mse": metrics.mse(t, x[:, :10], log.ref_pos, log.ref_psi),
+        "iavu": metrics.iavu(u_run),
+        "max_swing": metrics.max_swing(t, x[:, :10], gamma_eq, swing_after),
+        "saturation_s": metrics.saturation_time(u_run, true_params.u_min, true_params.u_max, dt),
     }
-    if est_kind != "truth":
-        res.scores["est_err"] = metrics.estimation_quantiles(t, X[:, :3], EST, after=2.0)
-        res.scores["dist_rms"] = metrics.disturbance_rms(t, D, DEST, after=2.0)
-        res.scores["dist_rms_1s_mean"] = metrics.disturbance_rms(t, D, DMEAN[:m], after=2.0)
-        res.scores["track_within_30cm"] = metrics.fraction_within(t, X[:, :3], RP, 0.30, after=2.0)
-    if progress is not None:
-        progress(sc.duration)
+    if log.est_pos is not None:
+        d_mean = np.full((len(t), 3), np.nan)
+        k = min(len(t), len(flight.est_dist_mean))
+        if k:
+            d_mean[:k] = np.array(flight.est_dist_mean[:k])
+        out["est_err"] = metrics.estimation_quantiles(t, x[:, :3], log.est_pos, after=2.0)
+        out["dist_rms"] = metrics.disturbance_rms(t, log.dist, log.est_dist, after=2.0)
+        out["dist_rms_1s_mean"] = metrics.disturbance_rms(t, log.dist, d_mean, after=2.0)
+        out["track_within_30cm"] = metrics.fraction_within(t, x[:, :3], log.ref_pos, 0.30, after=2.0)
+    return out
+
+
+# ---------------------------------------------------------------------------- missions
+
+MISSION_EXTENSIONS = (".plan", ".waypoints", ".txt")
+
+
+def is_mission_file(name: str) -> bool:
+    """A mission file (QGC .plan, WPL 110, or a YAML with ``format: tiltrotor-mission``), not a scenario."""
+    path = Path(name)
+    if not path.is_file():
+        return False
+    if path.suffix.lower() in MISSION_EXTENSIONS:
+        return True
+    if path.suffix.lower() in (".yaml", ".yml"):
+        head = path.read_text(encoding="utf-8", errors="replace")[:4000]
+        return any(line.strip().startswith("format:") and "tiltrotor-mission" in line for line in head.splitlines())
+    return False
+
+
+def mission_items_on_wire(items, target: tuple[int, int]) -> tuple[MissionItem, ...]:
+    """The items as the autopilot receives them from a ground station (MISSION_ITEM_INT, wire precision)."""
+    gcs = WireCodec(255, 190)
+    return tuple(MissionItem.from_msg(m) for m in gcs.unpack(gcs.pack([it.to_msg(gcs.mav, *target) for it in items])))
+
+
+def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float = 30.0, seed: int = 0,
+                estimator: str = "lkfui", overrides=None, log_path: str | None = None,
+                progress: Callable[[float], None] | None = None) -> RunResult:
+    """Fly a mission file as ``tiltrotor launch --lockstep`` does: uploaded, armed and started before t = 0.
+
+    Both ends take their files (``params/*.yaml``) as the pair does, with the law,
+    estimator and ``--set`` overrides on top.
+    """
+    from ground.missionfile import load_mission
+
+    mission = load_mission(str(data_path(mission_path)))
+    builtin = is_builtin(law)
+    conf = plan_config(overrides, **{"autopilot.mode": law.upper() if builtin else None,
+                                     "autopilot.estimator": estimator})
+    plan = FlightPlan(config=conf, true_params=draw_plant(conf, seed), seed=seed, law=None if builtin else law)
+    flight = build_flight(plan)
+    ap = flight.autopilot.ap
+    ap_cfg = conf.autopilot
+    meta = {"source": "sim", "mission": str(mission_path), "controller": ap.law_name, "estimator": ap_cfg.estimator,
+            "seed": seed, "rate_hz": ap_cfg.rate_hz}
+    if log_path:
+        flight.recorder.tee = _csv_writer(log_path, meta)
+    ap.set_mission(mission_items_on_wire(
+        [it.with_seq(i) for i, it in enumerate(mission.items)], (ap_cfg.sysid, ap_cfg.compid)))
+    ap.arm(False)
+    if not ap.start_mission(0, len(mission.items) - 1):
+        raise ParamError(str(mission_path), None, "the autopilot refused to start the mission")
+    status, reason = fly(flight, duration, progress)
+    log = flight_log(flight, {**meta, "status": status.value})
+    res = RunResult(scenario=Path(mission_path).stem, controller=ap.law_name, seed=seed, rate_hz=ap_cfg.rate_hz,
+                    status=status, reason=reason, log=log, gamma_eq=flight.sitl.v.equilibrium.q[8:10].copy(),
+                    estimator=ap_cfg.estimator)
+    res.scores = score(log, flight, res.gamma_eq, 5.0, plan.true_params, 1.0 / ap_cfg.rate_hz)
     return res

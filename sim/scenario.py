@@ -81,6 +81,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     for k in ("duration", "reference"):
         if k not in raw:
             raise ParamError(src, k, "missing key")
+    vehicle = raw.get("vehicle") or {}
+    if not isinstance(vehicle, Mapping):
+        raise ParamError(src, "vehicle", "expected a mapping of vehicle parameter: value")
+    from configuration.schema import VEHICLE
+
+    for k in vehicle:
+        if k not in VEHICLE.by_name:
+            raise ParamError(src, f"vehicle.{k}", f"unknown vehicle parameter (known: {', '.join(VEHICLE.by_name)})")
     load = raw.get("load", "hanging")
     if load not in ("hanging", "upright"):
         raise ParamError(src, "load", f"must be hanging or upright, got {load!r}")
@@ -108,7 +116,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         steps.append(DisturbanceStep(s["axis"], start, end, as_float(src, f"{key}.force", s["force"])))
     return Scenario(name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
                     duration=as_float(src, "duration", raw["duration"], positive=True),
-                    controller=str(raw.get("controller", "nlls")), vehicle=dict(raw.get("vehicle") or {}),
+                    controller=str(raw.get("controller", "nlls")), vehicle=dict(vehicle),
                     load=load, initial=init, reference=dict(ref), disturbances=tuple(steps),
                     swing_after=as_float(src, "swing_after", raw.get("swing_after", 5.0), nonnegative=True),
                     estimator=str(raw.get("estimator", "truth")), gains=raw.get("gains"),

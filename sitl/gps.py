@@ -1,18 +1,19 @@
-"""Emulated DGPS receiver and known-force noise (thesis section 5.5).
+"""Emulated DGPS receiver (thesis section 5.5).
 
 The thesis simulates a Novatel OEMStar in DGPS mode: fixes at T_s = 0.1 s held
 by a zero-order hold, white Gaussian noise with 3-sigma = 1.5 m on position and
 0.1 m/s on velocity, and 3-sigma = 1 N on the translational forces that the
 LKFUI treats as known. :class:`DgpsEmulator` produces such fixes from the true
 ENU state, optionally late (``latency_s``) or missing (``dropout_prob``,
-``outages``); :class:`ForceNoise` perturbs the known forces. Parameters come
+``outages``); the known-force noise is the autopilot's
+(:mod:`autopilot.estimation.force_noise`). Parameters come
 from ``params/sensors.yaml`` through :func:`load_sensors`.
 
 Timing is exact: fix k is valid at ``t_k = k / rate_hz``, computed from the
 integer k, never by accumulating the period, so there is no drift however long
 the run.
 
-Randomness is seeded. The GPS noise, the GPS dropouts and the force noise use
+Randomness is seeded. The GPS noise and the GPS dropouts use
 separate streams derived from one seed (``numpy.random.SeedSequence`` with a
 different ``spawn_key`` each), so one run seed can drive all of them, and
 turning dropouts on or off does not change the noise of the fixes that remain.
@@ -29,12 +30,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from dynamics.config import ParamError, as_float, check_keys, load_yaml_mapping, merge_overrides, params_path
-from mavlink_contract import frames
-from mavlink_contract.geodesy import Home, deg_to_e7, enu_to_geodetic, m_to_mm
-
-GPS_FIX_TYPE_DGPS = 4   # MAVLink GPS_FIX_TYPE_DGPS: 3D fix with DGPS/SBAS corrections
-UINT16_MAX = 65535      # MAVLink "unknown" for eph, epv, vel, cog
+from mavlink_contract.geodesy import Home, enu_to_geodetic
+from mavlink_contract.gps import GPS_FIX_TYPE_DGPS, GpsFix  # noqa: F401  (the fix type lives in the contract)
 
 # Tolerance on sim time when deciding whether a fix is due (s): a sim clock
 # computed as i * 0.01 may land a few ulps before k * 0.1.
@@ -43,20 +40,6 @@ TIME_EPS_S = 1e-9
 # spawn_key tags of the independent random streams derived from one seed.
 _STREAM_GPS_NOISE = 0x47505331  # "GPS1"
 _STREAM_GPS_DROP = 0x47505332   # "GPS2"
-_STREAM_FORCE = 0x46524331      # "FRC1"
-
-_SCALARS = {  # key -> constraint for as_float
-    "rate_hz": "positive",
-    "pos_sigma3_m": "nonnegative",
-    "vel_sigma3_m_s": "nonnegative",
-    "force_sigma3_n": "nonnegative",
-    "latency_s": "nonnegative",
-    "dropout_prob": "nonnegative",
-    "home_lat_deg": "",
-    "home_lon_deg": "",
-    "home_alt_m": "",
-}
-_KEYS = tuple(_SCALARS) + ("outages", "satellites")
 
 
 def _rng(seed, stream: int) -> np.random.Generator:
@@ -71,6 +54,9 @@ def _rng(seed, stream: int) -> np.random.Generator:
 @dataclass(frozen=True)
 class SensorParams:
     """Validated contents of ``params/sensors.yaml`` (SI units, see that file).
+
+    Keys, units and ranges are declared in :data:`configuration.schema.GPS`
+    (namespace ``gps``); ``rate_hz`` is the one home of the GPS period.
 
     ``*_sigma3_*`` are 3-sigma values per axis, as the thesis gives them; the
     ``*_sigma*`` properties are the 1-sigma standard deviations.
@@ -90,11 +76,6 @@ class SensorParams:
     source: str = dataclasses.field(default="<code>", compare=False)
 
     @property
-    def period_s(self) -> float:
-        """Nominal fix period 1 / rate_hz, s (for display; fix times use k / rate_hz)."""
-        return 1.0 / self.rate_hz
-
-    @property
     def pos_sigma_m(self) -> float:
         """Position noise standard deviation per axis, m."""
         return self.pos_sigma3_m / 3.0
@@ -103,11 +84,6 @@ class SensorParams:
     def vel_sigma_m_s(self) -> float:
         """Velocity noise standard deviation per axis, m/s."""
         return self.vel_sigma3_m_s / 3.0
-
-    @property
-    def force_sigma_n(self) -> float:
-        """Known-force noise standard deviation per axis, N."""
-        return self.force_sigma3_n / 3.0
 
     @property
     def home(self) -> Home:
@@ -123,45 +99,10 @@ class SensorParams:
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
                        source: str = "--set") -> "SensorParams":
         """A copy with some keys replaced, validated like the file."""
-        data = merge_overrides(self.as_dict(), overrides, _KEYS, "sensor", source)
-        return self if data is None else _validate(data, f"{self.source} + {source}")
+        from configuration.loader import revalidate
 
-
-def _validate(data: Mapping[str, Any], source: str) -> SensorParams:
-    check_keys(data, _KEYS, source)
-    v: dict[str, Any] = {}
-    for key, constraint in _SCALARS.items():
-        v[key] = as_float(source, key, data[key], positive=constraint == "positive",
-                          nonnegative=constraint == "nonnegative")
-    if v["dropout_prob"] > 1.0:
-        raise ParamError(source, "dropout_prob", f"must be in [0, 1], got {data['dropout_prob']!r}")
-    if not -90.0 <= v["home_lat_deg"] <= 90.0:
-        raise ParamError(source, "home_lat_deg", f"must be in [-90, 90], got {data['home_lat_deg']!r}")
-    if not -180.0 <= v["home_lon_deg"] <= 180.0:
-        raise ParamError(source, "home_lon_deg", f"must be in [-180, 180], got {data['home_lon_deg']!r}")
-    sats = data["satellites"]
-    if isinstance(sats, bool) or not isinstance(sats, int):
-        raise ParamError(source, "satellites", f"expected an integer, got {type(sats).__name__} {sats!r}")
-    if not 0 <= sats <= 255:
-        raise ParamError(source, "satellites", f"must be in [0, 255] (uint8), got {sats}")
-    v["satellites"] = sats
-    raw = data["outages"]
-    if raw is None:
-        raw = []
-    if not isinstance(raw, (list, tuple)):
-        raise ParamError(source, "outages", f"expected a list of [t0, t1] pairs, got {raw!r}")
-    windows = []
-    for i, w in enumerate(raw):
-        key = f"outages[{i}]"
-        if not isinstance(w, (list, tuple)) or len(w) != 2:
-            raise ParamError(source, key, f"expected [t0, t1], got {w!r}")
-        t0 = as_float(source, f"{key}[0]", w[0])
-        t1 = as_float(source, f"{key}[1]", w[1])
-        if t1 < t0:
-            raise ParamError(source, key, f"t1 must be >= t0, got [{t0}, {t1}]")
-        windows.append((t0, t1))
-    v["outages"] = tuple(windows)
-    return SensorParams(**v, source=source)
+        data = revalidate("gps", self.as_dict(), overrides, self.source, source)
+        return self if data is None else SensorParams(**data, source=f"{self.source} + {source}")
 
 
 def load_sensors(path: str | Path | None = None,
@@ -186,94 +127,10 @@ def load_sensors(path: str | Path | None = None,
         wrong type, negative sigma or latency, ``rate_hz <= 0``,
         ``dropout_prob`` outside [0, 1], home out of range, bad outage window.
     """
-    path = Path(path) if path is not None else params_path("sensors.yaml")
-    params = _validate(load_yaml_mapping(path), str(path))
-    return params.with_overrides(overrides) if overrides else params
+    from configuration.loader import load_file
 
-
-@dataclass(frozen=True)
-class GpsFix:
-    """One DGPS fix, as the receiver reports it.
-
-    Attributes
-    ----------
-    seq : int
-        Fix index k; the fix is valid at ``t_validity = k / rate_hz``.
-    t_validity : float
-        Sim time the measurement refers to, s.
-    t_available : float
-        Sim time the fix reaches the autopilot, ``t_validity + latency_s``.
-    time_usec : int
-        ``t_validity`` in integer microseconds (MAVLink ``time_usec``).
-    p_enu, v_enu : tuple of 3 floats
-        Measured position (m, relative to home) and velocity (m/s), world ENU.
-    lat_deg, lon_deg, alt_m : float
-        Measured position as WGS-84 geodetic (height above the ellipsoid).
-    h_acc_m, v_acc_m, vel_acc_m_s : float
-        1-sigma accuracy per axis: horizontal and vertical position, velocity.
-    fix_type : int
-        MAVLink GPS_FIX_TYPE; always 4 (DGPS).
-    satellites_visible : int
-        Number of satellites reported.
-    """
-
-    seq: int
-    t_validity: float
-    t_available: float
-    time_usec: int
-    p_enu: tuple[float, float, float]
-    v_enu: tuple[float, float, float]
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    h_acc_m: float
-    v_acc_m: float
-    vel_acc_m_s: float
-    fix_type: int
-    satellites_visible: int
-
-    @property
-    def v_ned(self) -> np.ndarray:
-        """Measured velocity in world NED, m/s."""
-        return frames.enu_to_ned(self.v_enu)
-
-    @property
-    def ground_speed_m_s(self) -> float:
-        """Horizontal speed, m/s."""
-        return math.hypot(self.v_enu[0], self.v_enu[1])
-
-    @property
-    def course_deg(self) -> float:
-        """Course over ground in [0, 360), degrees clockwise from north."""
-        return math.degrees(math.atan2(self.v_enu[0], self.v_enu[1])) % 360.0
-
-    def _common_fields(self) -> dict[str, int]:
-        lat, lon, alt = deg_to_e7(self.lat_deg), deg_to_e7(self.lon_deg), m_to_mm(self.alt_m)
-        cog = int(round(self.course_deg * 100.0)) % 36000
-        return {"time_usec": self.time_usec, "fix_type": self.fix_type, "lat": lat, "lon": lon,
-                "alt": alt, "eph": UINT16_MAX, "epv": UINT16_MAX,
-                "vel": min(int(round(self.ground_speed_m_s * 100.0)), UINT16_MAX - 1),
-                "cog": cog, "satellites_visible": self.satellites_visible}
-
-    def gps_raw_int_fields(self) -> dict[str, int]:
-        """Keyword arguments of MAVLink GPS_RAW_INT (integers in wire units).
-
-        lat/lon degE7, alt and alt_ellipsoid mm (zero geoid undulation),
-        vel cm/s, cog cdeg, h_acc/v_acc mm, vel_acc mm/s; DOPs are not
-        modelled (eph = epv = UINT16_MAX, "unknown"), nor is GPS yaw (0).
-        """
-        out = self._common_fields()
-        out.update(alt_ellipsoid=out["alt"], h_acc=int(round(self.h_acc_m * 1e3)),
-                   v_acc=int(round(self.v_acc_m * 1e3)), vel_acc=int(round(self.vel_acc_m_s * 1e3)),
-                   hdg_acc=0, yaw=0)
-        return out
-
-    def hil_gps_fields(self, gps_id: int = 0) -> dict[str, int]:
-        """Keyword arguments of MAVLink HIL_GPS (vn/ve/vd in cm/s, NED)."""
-        out = self._common_fields()
-        vn, ve, vd = (int(round(c * 100.0)) for c in self.v_ned)
-        out.update(vn=vn, ve=ve, vd=vd, id=gps_id, yaw=0)
-        return out
+    ld = load_file("gps", path, overrides)
+    return SensorParams(**ld.values, source=ld.source)
 
 
 class DgpsEmulator:
@@ -394,39 +251,3 @@ class DgpsEmulator:
                 lat_deg=float(lat[i]), lon_deg=float(lon[i]), alt_m=float(alt[i]),
                 h_acc_m=prm.pos_sigma_m, v_acc_m=prm.pos_sigma_m, vel_acc_m_s=prm.vel_sigma_m_s,
                 fix_type=GPS_FIX_TYPE_DGPS, satellites_visible=prm.satellites))
-
-
-class ForceNoise:
-    """White Gaussian noise on the known translational forces (thesis section 5.5).
-
-    Parameters
-    ----------
-    sigma3_n : float
-        3-sigma per axis, N (thesis: 1 N). Must be >= 0.
-    seed : int, numpy.random.SeedSequence or None
-        Run seed; the force noise uses its own stream of it, independent of
-        the GPS streams of the same seed.
-    """
-
-    def __init__(self, sigma3_n: float = 1.0, seed: int | np.random.SeedSequence | None = 0):
-        if not math.isfinite(sigma3_n) or sigma3_n < 0:
-            raise ValueError(f"ForceNoise: sigma3_n must be finite and >= 0, got {sigma3_n}")
-        self.sigma_n = sigma3_n / 3.0
-        self._rng = _rng(seed, _STREAM_FORCE)
-
-    @classmethod
-    def from_params(cls, params: SensorParams, seed: int | np.random.SeedSequence | None = 0) -> "ForceNoise":
-        """Noise with ``params.force_sigma3_n``."""
-        return cls(params.force_sigma3_n, seed)
-
-    def sample(self, size: int | None = None) -> np.ndarray:
-        """Noise vector(s): shape (3,) or (size, 3), N."""
-        shape = (3,) if size is None else (size, 3)
-        return self._rng.standard_normal(shape) * self.sigma_n
-
-    def apply(self, force) -> np.ndarray:
-        """``force + noise`` for a force of shape (3,) or (n, 3), N."""
-        f = np.asarray(force, dtype=float)
-        if f.shape[-1] != 3 or f.ndim > 2:
-            raise ValueError(f"ForceNoise.apply: expected shape (3,) or (n, 3), got {f.shape}")
-        return f + self.sample(None if f.ndim == 1 else f.shape[0])

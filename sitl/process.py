@@ -22,10 +22,10 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightlog.log import CsvLogWriter
 from mavlink_contract import sim_link
-from mavlink_contract.frames import ned_to_enu
 from runtime.timing import PeriodicSchedule
 from runtime.udp import MavUdp
 
+from .endpoint import SitlEndpoint
 from .vehicle import SitlVehicle
 
 
@@ -65,26 +65,13 @@ class SitlProcess:
         self.lockstep = lockstep
         self.duration = duration
         self.say = say
-        self.ref_pos = np.full(3, np.nan)
-        self.ref_psi = np.nan
-        self.est_pos = np.full(3, np.nan)
         self.log = CsvLogWriter(log_path, meta=log_meta or {}, est_pos=True) if log_path else None
+        self.end = SitlEndpoint(vehicle, self.link.mav, self.log)
         self.resent = 0
         self._last_hb = -1.0
         self._silence_reported = False
 
     # ---------------------------------------------------------------- messages
-    def _frame_messages(self):
-        s = self.v.sensors()
-        mav = self.link.mav
-        msgs = []
-        for fix in s.fixes:
-            msgs.append(mav.gps_raw_int_encode(**fix.gps_raw_int_fields()))
-            msgs.append(mav.hil_gps_encode(**fix.hil_gps_fields()))
-        msgs += sim_link.encode_frame(mav, s.t, s.eta, s.omega_body, s.alpha, s.alpha_dot, s.gamma, s.gamma_dot,
-                                      s.truth if self.cfg.send_truth else None)
-        return msgs
-
     def _heartbeat(self, now: float) -> None:
         if now - self._last_hb >= 1.0:
             self._last_hb = now
@@ -95,32 +82,12 @@ class SitlProcess:
         self.say(f"sitl: {text}")
         self.link.send(self.link.mav.statustext_encode(severity, text[:50].encode()))
 
-    def _absorb(self, msg) -> tuple[float, np.ndarray] | None:
-        """Record reference/estimate messages; return (t, u) for an actuator message."""
-        kind = msg.get_type()
-        try:
-            if kind == "HIL_ACTUATOR_CONTROLS":
-                return sim_link.decode_actuators(msg)
-            if kind == "POSITION_TARGET_LOCAL_NED":
-                p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
-                if np.all(np.isfinite(p)):
-                    self.ref_pos = p
-                    self.ref_psi = float(np.pi / 2 - msg.yaw) if np.isfinite(msg.yaw) else np.nan
-            elif kind == "LOCAL_POSITION_NED":
-                p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
-                if np.all(np.isfinite(p)):
-                    self.est_pos = p
-        except (AttributeError, TypeError, ValueError):
-            self.link.rx_errors += 1
-        return None
-
-    def _log_row(self, u: np.ndarray | None = None) -> None:
-        """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""
-        if self.log is not None:
-            x = self.v.state.x
-            u = self.v.params.saturate(np.asarray(u, float)) if u is not None else self.v.u
-            d = self.v.disturbance(self.v.t)[:3] if self.v.disturbance is not None else np.zeros(3)
-            self.log.write(self.v.t, x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos)
+    def _crash_check(self) -> bool:
+        if not self.v.crashed():
+            return False
+        self.end.log_row()
+        self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: z below ground at t={self.v.t:.2f} s")
+        return True
 
     # ---------------------------------------------------------------- loops
     def wait_for_autopilot(self, timeout: float) -> bool:
@@ -140,7 +107,8 @@ class SitlProcess:
         finally:
             if self.log is not None:
                 self.log.close()
-        report = SitlReport(status, self.v.t, self.v.k, time.perf_counter() - wall0, self.resent, self.link.rx_errors)
+        report = SitlReport(status, self.v.t, self.v.k, time.perf_counter() - wall0, self.resent,
+                            self.link.rx_errors + self.end.bad_fields)
         self.link.close()
         return report
 
@@ -148,7 +116,7 @@ class SitlProcess:
         return self.duration is not None and self.v.t >= self.duration - 1e-9
 
     def _run_lockstep(self) -> SitlExit:
-        frame = self._frame_messages()
+        frame = self.end.frame_messages()
         self.link.send_many(frame)
         sent_at = last_rx = time.monotonic()
         while not self._done():
@@ -157,17 +125,14 @@ class SitlProcess:
             answered = None
             for msg in self.link.recv(timeout=0.05, spin_s=LOCKSTEP_SPIN_S):
                 last_rx = now
-                r = self._absorb(msg)
+                r = self.end.absorb(msg)
                 if r is not None and abs(r[0] - self.v.t) < 0.5e-6:
                     answered = r[1]
             if answered is not None:
-                self._log_row(answered)
-                self.v.update(answered)
-                if self.v.crashed():
-                    self._log_row()
-                    self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: z below ground at t={self.v.t:.2f} s")
+                self.end.advance(answered)
+                if self._crash_check():
                     return SitlExit.CRASHED
-                frame = self._frame_messages()
+                frame = self.end.frame_messages()
                 self.link.send_many(frame)
                 sent_at = time.monotonic()
                 continue
@@ -180,7 +145,7 @@ class SitlProcess:
                 self.link.send_many(frame)     # lost frame or lost answer: ask again
                 self.resent += 1
                 sent_at = now
-        self._log_row()
+        self.end.log_row()
         return SitlExit.COMPLETED
 
     def _run_realtime(self) -> SitlExit:
@@ -191,7 +156,7 @@ class SitlProcess:
             now = time.monotonic()
             self._heartbeat(now)
             for msg in self.link.recv():
-                r = self._absorb(msg)
+                r = self.end.absorb(msg)
                 if r is not None:
                     u, last_cmd = r[1], now
                     self._silence_reported = False
@@ -205,29 +170,56 @@ class SitlProcess:
                                      f"no actuator command for {self.cfg.silent_hold_s:g} s: thrust cut")
                     self._silence_reported = True
                 u = np.array([0.0, 0.0, 0.0, 0.0])
-            self._log_row(u)
-            self.v.update(u)
-            if self.v.crashed():
-                self._log_row()
-                self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: z below ground at t={self.v.t:.2f} s")
+            self.end.advance(u)
+            if self._crash_check():
                 return SitlExit.CRASHED
-            self.link.send_many(self._frame_messages())
+            self.link.send_many(self.end.frame_messages())
             sched.wait()
-        self._log_row()
+        self.end.log_row()
         return SitlExit.COMPLETED
 
 
 def main_loop(vehicle: SitlVehicle, port: int, lockstep: bool, duration, log_path, meta, connect_timeout=30.0,
-              say=None) -> int:
+              say=None, on_report=None) -> int:
+    """Serve one flight; return the exit status (:class:`SitlExit` value).
+
+    ``on_report(report)`` is called with the final :class:`SitlReport`, also
+    when no autopilot came or a signal ended the wait for it.
+    """
     say = say or (lambda s: print(s, file=sys.stderr, flush=True))
+    _interrupt_on_signals()
     proc = SitlProcess(vehicle, port, lockstep, duration, log_path, meta, say=say)
     say(f"sitl: listening on udp 127.0.0.1:{proc.link.port} ({'lockstep' if lockstep else 'real time'})")
-    if not proc.wait_for_autopilot(connect_timeout):
-        say(f"sitl: no autopilot within {connect_timeout:g} s")
+    try:
+        connected = proc.wait_for_autopilot(connect_timeout)
+    except KeyboardInterrupt:
+        connected = None
+    if connected:
+        rep = proc.run()
+        say(f"sitl: {rep.status.name.lower()} at t={rep.t_end:.2f} s after {rep.steps} steps, "
+            f"{rep.wall_s:.1f} s wall ({rep.realtime_factor:.1f}x real time), {rep.resent_frames} frames re-sent, "
+            f"{rep.rx_errors} bad packets")
+    else:
+        if connected is False:
+            say(f"sitl: no autopilot within {connect_timeout:g} s")
+        if proc.log is not None:
+            proc.log.close()
+        rep = SitlReport(SitlExit.AUTOPILOT_SILENT if connected is False else SitlExit.INTERRUPTED,
+                         vehicle.t, vehicle.k, 0.0, 0, proc.link.rx_errors)
         proc.link.close()
-        return SitlExit.AUTOPILOT_SILENT.value
-    rep = proc.run()
-    say(f"sitl: {rep.status.name.lower()} at t={rep.t_end:.2f} s after {rep.steps} steps, "
-        f"{rep.wall_s:.1f} s wall ({rep.realtime_factor:.1f}x real time), {rep.resent_frames} frames re-sent, "
-        f"{rep.rx_errors} bad packets")
+    if on_report is not None:
+        on_report(rep)
     return rep.status.value
+
+
+def _interrupt_on_signals() -> None:
+    """SIGTERM and SIGHUP end the run like Ctrl-C: the log is closed and the report written."""
+    import signal
+    import threading
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None:
+                signal.signal(sig, handler)

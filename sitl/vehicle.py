@@ -9,8 +9,6 @@ configurable noise.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from dynamics.equilibrium import hover_equilibrium
@@ -20,23 +18,10 @@ from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
 from dynamics.state import State
 
+from mavlink_contract.sim_link import SensorFrame
+
 from .config import SitlConfig
-from .gps import DgpsEmulator, GpsFix, SensorParams
-
-
-@dataclass(frozen=True)
-class SensorOutput:
-    """One control period's sensor readings (ENU/FLU), plus any DGPS fixes that became available."""
-
-    t: float
-    eta: np.ndarray
-    omega_body: np.ndarray
-    alpha: np.ndarray
-    alpha_dot: np.ndarray
-    gamma: np.ndarray
-    gamma_dot: np.ndarray
-    fixes: list[GpsFix]
-    truth: np.ndarray
+from .gps import DgpsEmulator, SensorParams
 
 
 class SitlVehicle:
@@ -54,7 +39,10 @@ class SitlVehicle:
     disturbance : callable t -> 10-vector, optional
         Generalized disturbance force (e.g. a scenario's step profile).
     initial : mapping of state index -> value, optional
-        Absolute initial values on top of the spawn hover.
+        Initial values on top of the spawn hover; positions (indices 0-2) are
+        relative to the spawn point, everything else absolute.
+    inverted : bool
+        Spawn with the load balanced above the vehicle (the PENDULUM case, 4.85).
     """
 
     def __init__(self, params: VehicleParams, config: SitlConfig, sensors: SensorParams, seed: int = 0,
@@ -64,9 +52,11 @@ class SitlVehicle:
         self.model = TiltrotorModel(params)
         eq = hover_equilibrium(self.model, inverted=inverted,
                                position=(0.0, 0.0, config.spawn_altitude_m))
+        self.equilibrium = eq
+        self.spawn_position = eq.q[:3].copy()
         x0 = eq.x.copy()
         for i, v in (initial or {}).items():
-            x0[i] = v
+            x0[i] = self.spawn_position[i] + v if i < 3 else v
         self.plant = Plant(self.model, State(x0), substep=min(config.substep, 1.0 / config.rate_hz))
         self.gps = DgpsEmulator(sensors, seed=seed)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
@@ -97,8 +87,8 @@ class SitlVehicle:
         self.k += 1
         self.t = self.k * self.dt
 
-    def sensors(self) -> SensorOutput:
-        """Readings at the current time t_k (noise drawn per reading, seeded)."""
+    def sensors(self) -> SensorFrame:
+        """Readings at the current time t_k (noise drawn per reading, seeded), with the true state."""
         x = self.plant.state.x
         c, r = self.config, self._rng
 
@@ -107,8 +97,8 @@ class SitlVehicle:
 
         omega = euler_rate_matrix(x[3], x[4]) @ x[13:16]
         fixes = self.gps.sample(self.t, x[0:3], x[10:13])
-        return SensorOutput(t=self.t, eta=noisy(x[3:6], c.attitude_sigma_rad),
+        return SensorFrame(t=self.t, eta=noisy(x[3:6], c.attitude_sigma_rad),
                             omega_body=noisy(omega, c.gyro_sigma_rad_s),
                             alpha=noisy(x[6:8], c.servo_sigma_rad), alpha_dot=noisy(x[16:18], c.servo_rate_sigma_rad_s),
                             gamma=noisy(x[8:10], c.load_sigma_rad), gamma_dot=noisy(x[18:20], c.load_rate_sigma_rad_s),
-                            fixes=fixes, truth=x.copy())
+                            fixes=tuple(fixes), truth=x.copy())

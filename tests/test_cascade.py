@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 
 from autopilot.control.analysis import continuous_closed_loop
-from autopilot.control.cascade import (CascadeController, CascadeState, RefPoint, cascade_step,
-                                       solution1_attitude, solution2_attitude)
+from autopilot.control.cascade import (_BLOCK3, _I_LEVEL3, CascadeController, CascadeState, RefPoint, cascade_step,
+                                       cascade_terms, level1_input, level2_tilt, level3_attitude, solution1_attitude,
+                                       solution2_attitude)
 from autopilot.control.gains import load_controllers
 from dynamics.config import ParamError
 from dynamics.integrate import Plant
+from dynamics.kinematics import body_thrust, rotation_body_to_world
 from dynamics.state import State
 
 
@@ -113,7 +115,7 @@ def test_unknown_mode_and_bad_gain_file(model, tmp_path):
     with pytest.raises(ValueError, match="unknown cascade mode"):
         CascadeController(model, load_controllers().gains("default"), "fast")
     bad = tmp_path / "controllers.yaml"
-    bad.write_text("rate_hz: 100\ndefault_gain_set: x\ngain_sets: {}\n"
+    bad.write_text("default_gain_set: x\ngain_sets: {}\n"
                    "defaults: {max_tilt: 0.7, thrust_floor: 0.5, integrator_limit: 5, level3_solution: 2,"
                    " thrust_filter_tau: 0.05, level2_inertia: locked}\n")
     with pytest.raises(ParamError, match="gain_sets"):
@@ -122,3 +124,75 @@ def test_unknown_mode_and_bad_gain_file(model, tmp_path):
         load_controllers().gains("nope")
     with pytest.raises(ParamError, match="no such controller parameter"):
         load_controllers(overrides=["gain_sets.default.nlpt.q.kp=1"])
+
+
+# ------------------------------------------------------------------ each level against its equations
+def _near_hover(hover, rng, n=20):
+    """Estimates within about a centimetre / 10 mrad of hover and references near them: no limit is active."""
+    scale = np.r_[0.01, 0.01, 0.01, 0.01, 0.01, 0.3, 0.005, 0.005, 0.02, 0.02, [0.005] * 10]
+    for _ in range(n):
+        x = hover.x + rng.normal(0, 1, 20) * scale
+        yield x, RefPoint(pos=hover.q[:3] + rng.normal(0, 0.01, 3), vel=rng.normal(0, 0.01, 3),
+                          acc=rng.normal(0, 0.01, 3), psi=float(x[5] + rng.normal(0, 0.02)),
+                          psi_dot=float(rng.normal(0, 0.02)), psi_ddot=float(rng.normal(0, 0.02)))
+
+
+@pytest.mark.parametrize("gains", ["default", "thesis"])
+def test_level1_linearises_z_phi_and_the_tilts(model, hover, controllers, rng, gains):
+    """(4.27)-(4.37): under u of level 1 the plant's z, phi, alpha_R, alpha_L accelerations are the
+    PID/PD demands v1..v4 (4.35)-(4.36). Measured relative error 1e-15; bound 1e-9."""
+    g = controllers.gains(gains)
+    gi = g.inner
+    cs = CascadeState(mode="nlpt", z=0.002, thrust=hover.u[:2].copy())
+    for x, ref in _near_hover(hover, rng):
+        q, qd = x[:10], x[10:]
+        phi_ref, alpha_ref = q[3] + 0.002, (q[6] - 0.002, q[7] + 0.003)
+        l1 = level1_input("nlpt", cascade_terms(x, model, cs, g.thrust_floor), ref, model, g, cs, phi_ref, alpha_ref)
+        assert not (l1.thrust_saturated or l1.servo_saturated)
+        v = np.array([ref.acc[2] + gi.z.kd * (qd[2] - ref.vel[2]) + gi.z.kp * (q[2] - ref.pos[2]) + gi.z.ki * cs.z,
+                      gi.phi.kd * qd[3] + gi.phi.kp * (q[3] - phi_ref),
+                      gi.alpha.kd * qd[6] + gi.alpha.kp * (q[6] - alpha_ref[0]),
+                      gi.alpha.kd * qd[7] + gi.alpha.kp * (q[7] - alpha_ref[1])])
+        qdd = model.forward_dynamics(q, qd, l1.u)
+        np.testing.assert_allclose(qdd[[2, 3, 6, 7]], v, rtol=0, atol=1e-9 * np.abs(v).max())
+        assert l1.e_z == q[2] - ref.pos[2]
+
+
+@pytest.mark.parametrize("gains", ["default", "thesis"])
+def test_level2_tilts_give_the_theta_psi_torques(model, hover, controllers, rng, gains):
+    """(4.48)-(4.49) invert d_z (f_R s_aR + f_L s_aL) and d_y (f_R s_aR - f_L s_aL) for the torques
+    Upsilon_2 + h of (4.50); out of range, sigma (4.47) saturates them at +-pi/2 and says so."""
+    g = controllers.gains(gains)
+    p = model.params
+    cs = CascadeState(mode="nlpt", psi=0.01, thrust=hover.u[:2].copy())
+    for x, ref in _near_hover(hover, rng):
+        terms = cascade_terms(x, model, cs, g.thrust_floor)
+        l2 = level2_tilt("nlpt", terms, ref, model, g, cs, theta_ref=float(x[4]) + 0.005)
+        assert not l2.saturated
+        sr, sl = (math.sin(a) for a in l2.alpha_ref)
+        assert p.d_z * (terms.f_r * sr + terms.f_l * sl) == pytest.approx(l2.torque[0], rel=1e-12, abs=1e-14)
+        assert p.d_y * (terms.f_r * sr - terms.f_l * sl) == pytest.approx(l2.torque[1], rel=1e-12, abs=1e-14)
+        assert l2.e_psi == pytest.approx(x[5] - ref.psi, abs=1e-15)
+    wild = level2_tilt("nlpt", terms, ref, model, g, cs, theta_ref=float(x[4]) - 3.0)
+    assert wild.saturated and max(abs(a) for a in wild.alpha_ref) == pytest.approx(math.pi / 2)
+
+
+@pytest.mark.parametrize("mode", ["nlpt", "nlls", "pendulum"])
+def test_level3_attitude_points_the_thrust_at_the_demanded_force(model, hover, controllers, rng, mode):
+    """(4.53)-(4.64), Solution 2: U = Delta^-1 (v - b) (4.58) and the attitude references turn the
+    body thrust f^B (4.56) so that its horizontal world part is U + h. Measured 1e-15; bound 1e-10."""
+    g = controllers.gains("default")
+    p = model.params
+    cs = CascadeState(mode=mode, x=0.01, y=-0.01, thrust=hover.u[:2].copy())
+    for x, ref in _near_hover(hover, rng):
+        terms = cascade_terms(x, model, cs, g.thrust_floor)
+        l3 = level3_attitude(mode, terms, ref, model, g, cs)
+        assert not l3.saturated and l3.state is cs
+        qd = terms.qd
+        hb = terms.C[_BLOCK3] @ qd[_I_LEVEL3] + terms.G[_I_LEVEL3]
+        mb_inv = np.linalg.inv(terms.M[_BLOCK3])
+        np.testing.assert_allclose(mb_inv[:2, :2] @ l3.force_xy - mb_inv[:2, 2:] @ hb[2:], l3.accel_xy, atol=1e-10)
+        fb = body_thrust(terms.q[6], terms.q[7], terms.f_r, terms.f_l, p.beta)
+        r_ref = rotation_body_to_world(l3.phi_ref, l3.theta_ref, terms.q[5])
+        world = terms.R[:2, :2] @ fb[:2] + r_ref[:2, 2] * max(fb[2], g.thrust_floor)
+        np.testing.assert_allclose(world, l3.force_xy + hb[:2], atol=1e-10)

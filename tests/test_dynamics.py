@@ -305,3 +305,81 @@ def test_closed_form_euler_rates_invert_w_eta(rng):
         omega = rng.normal(size=3)
         np.testing.assert_allclose(euler_rate_matrix(phi, theta) @ euler_rates(phi, theta, omega), omega,
                                    atol=1e-12)
+
+
+def test_rotation_written_out_equals_the_product_a7(rng):
+    from dynamics.kinematics import rot_x, rot_y, rot_z
+
+    worst = 0.0
+    for _ in range(500):
+        phi, theta, psi = rng.uniform(-np.pi, np.pi, 3)
+        R = rotation_body_to_world(phi, theta, psi)
+        worst = max(worst, np.abs(R - rot_z(psi) @ rot_y(theta) @ rot_x(phi)).max())
+    assert worst < 1e-15          # measured 2.2e-16: the two differ by rounding only
+    # complex steps (used for dB/dq in the model) give the analytic derivative
+    h = 1e-30
+    dR = rotation_body_to_world(0.3, -0.2 + 1j * h, 1.1).imag / h
+    fd = (rotation_body_to_world(0.3, -0.2 + 1e-7, 1.1) - rotation_body_to_world(0.3, -0.2 - 1e-7, 1.1)) / 2e-7
+    np.testing.assert_allclose(dR, fd, atol=1e-8)
+
+
+def test_wrap_angle_conventions():
+    from dynamics.kinematics import wrap_angle
+
+    pi = np.pi
+    assert wrap_angle(pi) == -pi and wrap_angle(-pi) == -pi          # [-pi, pi)
+    assert wrap_angle(pi, include_pi=True) == pi and wrap_angle(-pi, include_pi=True) == pi   # (-pi, pi]
+    assert wrap_angle(3 * pi / 2) == pytest.approx(-pi / 2)
+    assert wrap_angle(-7.0) == pytest.approx(-7.0 + 2 * pi)
+    assert type(wrap_angle(np.float64(4.0))) is float
+    a = np.linspace(-50.0, 50.0, 10001)
+    for include_pi in (False, True):
+        w = wrap_angle(a, include_pi=include_pi)
+        assert w.shape == a.shape
+        assert ((w > -pi) & (w <= pi)).all() if include_pi else ((w >= -pi) & (w < pi)).all()
+        turns = (a - w) / (2 * pi)
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
+    # off the boundary the two conventions are the same angle
+    inner = np.abs(np.abs(wrap_angle(a)) - pi) > 1e-9
+    np.testing.assert_allclose(wrap_angle(a)[inner], wrap_angle(a, include_pi=True)[inner], atol=1e-12)
+    assert wrap_angle(np.array(3 * pi / 2)) == pytest.approx(-pi / 2)   # 0-d array -> float
+
+
+def test_body_thrust_is_the_sum_of_the_rotor_thrusts_2_53_to_2_55(params, rng):
+    from dynamics.kinematics import body_thrust, rotation_rotor_left, rotation_rotor_right
+
+    ez = np.array([0.0, 0.0, 1.0])
+    for _ in range(200):
+        ar, al = rng.uniform(-1.5, 1.5, 2)
+        fr, fl = rng.uniform(0, 20, 2)
+        expected = (rotation_rotor_right(ar, params.beta) @ ez * fr
+                    + rotation_rotor_left(al, params.beta) @ ez * fl)
+        np.testing.assert_allclose(body_thrust(ar, al, fr, fl, params.beta), expected, atol=1e-14)
+    # vectorised over samples: column k is the scalar result for sample k
+    ar, al, fr, fl = rng.uniform(-1, 1, (4, 7))
+    F = body_thrust(ar, al, fr, fl, params.beta)
+    assert F.shape == (3, 7)
+    np.testing.assert_array_equal(F[:, 3], body_thrust(ar[3], al[3], fr[3], fl[3], params.beta))
+
+
+def test_model_input_thrust_is_body_thrust_bit_for_bit(model, params, rng):
+    """The plant's fused B(q) u (2.60) uses the same f^B expressions as kinematics.body_thrust."""
+    from dynamics.kinematics import body_thrust
+
+    for _ in range(200):
+        q = np.zeros(10)
+        q[6:10] = rng.uniform(-1.5, 1.5, 4)
+        u = np.array([*rng.uniform(0, 20, 2), *rng.normal(0, 0.1, 2)])
+        # R_IB = I exactly at zero attitude, so T^I = f^B with no rounding
+        np.testing.assert_array_equal(model.generalized_input(q, u)[:3],
+                                      body_thrust(q[6], q[7], u[0], u[1], params.beta))
+
+
+def test_drag_torque_ratio_is_the_yaw_torque_per_newton_2_56(model, params):
+    from dynamics.kinematics import drag_torque_ratio
+
+    assert drag_torque_ratio(params) == params.k_tau / params.b
+    # level body, vertical rotors: f_R yaws the body by (k_tau / b) cos(beta) per newton (2.59)
+    B = model.input_matrix(np.zeros(10))
+    assert B[5, 0] == pytest.approx(drag_torque_ratio(params) * np.cos(params.beta), rel=1e-15)
+    assert B[5, 1] == pytest.approx(-drag_torque_ratio(params) * np.cos(params.beta), rel=1e-15)

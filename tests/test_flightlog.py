@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import struct
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from dynamics.kinematics import COORDINATE_NAMES, INPUT_NAMES, euler_rate_matrix
 from flightlog import (CSV_COLUMNS, CsvLogWriter, FlightLog, FlightLogError, from_tlog, plot_flight, read_csv,
                        read_log, read_npz)
+from flightlog.plot import flight_figure
 from mavlink_contract.frames import enu_to_ned, euler_enu_to_ned
 
 RUNNER_HEADER = (["t"] + list(COORDINATE_NAMES) + [f"{n}_dot" for n in COORDINATE_NAMES]
@@ -398,9 +400,161 @@ def test_plot_flight_one_row_and_empty(tmp_path):
         plot_flight(empty, tmp_path / "empty.png")
 
 
+def _axes(fig, title_start: str):
+    """The axes whose (left) title starts with ``(x) title_start``."""
+    found = [ax for ax in fig.axes if ax.get_title(loc="left").split(") ", 1)[-1].startswith(title_start)]
+    assert len(found) == 1, [ax.get_title(loc="left") for ax in fig.axes]
+    return found[0]
+
+
+def _lines(ax) -> dict:
+    return {ln.get_label(): ln for ln in ax.get_lines()}
+
+
 def test_inverted_load_reads_as_swing(tmp_path):
+    """A load resting at ~180 deg (above the vehicle) or at -360 deg plots as its swing about the rest."""
     log = synthetic_log(est=False)
+    s1, s2 = log.x[:, 8].copy(), log.x[:, 9].copy()     # the swing the plot must show, rad
     log.x[:, 8] += math.pi  # load above the vehicle: gamma_1 near pi
     log.x[:, 9] -= 2 * math.pi
+    fig, titles = flight_figure(log)
+    ax = _axes(fig, "Load swing")
+    lines = list(ax.get_lines())
+    curves = [ln for ln in lines if ln.get_label().startswith("$\\gamma")]
+    assert [ln.get_label()[:12] for ln in curves] == ["$\\gamma_1$ (", "$\\gamma_2$ ("]
+    tail = slice(-(len(log) // 5), None)
+    for ln, swing, rest_deg in ((curves[0], s1, 180.0), (curves[1], s2, 0.0)):
+        m = float(np.median(swing[tail]))               # the rest is the median of the last 20 %
+        np.testing.assert_allclose(ln.get_ydata(), np.degrees(swing - m), atol=1e-9)
+        np.testing.assert_array_equal(ln.get_xdata(), log.t)
+        # Synthetic swing peaks at 0.2 rad e^-t ~ 9.4 deg: the curve stays within it, never near 180.
+        assert 8.0 < np.max(np.abs(ln.get_ydata())) < 10.0
+        rest = float(re.search(r"rest ([+-][\d.]+)°", ln.get_label()).group(1))
+        assert abs(abs(rest) - rest_deg) < 1.0, ln.get_label()
     plot_flight(log, tmp_path / "inv.png")
     _check_png(tmp_path / "inv.png")
+
+
+def test_plot_artists_are_the_log(tmp_path):
+    """The path, ground track and tracking-error curves are the log's own numbers."""
+    log = synthetic_log()
+    fig, titles = flight_figure(log, title="synthetic circle")
+    assert fig.get_suptitle().startswith("synthetic circle\n300 samples   ·   2.99 s")
+    ax3 = _axes(fig, "Path")
+    ln = _lines(ax3)
+    np.testing.assert_array_equal(np.array(ln["flown"].get_data_3d()).T, log.q[:, :3])
+    np.testing.assert_array_equal(np.array(ln["reference"].get_data_3d()).T, log.ref_pos)
+    ground = np.array(ln["ground track"].get_data_3d())
+    zmin = min(log.q[:, 2].min(), log.ref_pos[:, 2].min())
+    np.testing.assert_array_equal(ground[:2].T, log.q[:, :2])
+    assert np.all(ground[2] == zmin)                     # the shadow lies on the lowest point of the flight
+    ax = _axes(fig, "Tracking error")
+    ln = _lines(ax)
+    for j, k in enumerate("xyz"):
+        np.testing.assert_array_equal(ln[f"$e_{k}$ (m)"].get_ydata(), log.q[:, j] - log.ref_pos[:, j])
+    ax = _axes(fig, "Inputs")
+    np.testing.assert_array_equal(_lines(ax)["$f_R$ (N)"].get_ydata(), log.u[:, 0])
+    ax = _axes(fig, "Position estimate error")
+    np.testing.assert_allclose(_lines(ax)["norm"].get_ydata(), np.linalg.norm(log.est_pos - log.q[:, :3], axis=1))
+    assert [ax.get_xlabel() for ax in fig.axes if ax.get_title(loc="left").startswith("(b)")] == ["time (s)"]
+
+
+# --- logs cut short (a killed process) --------------------------------------------------
+
+
+def test_csv_writer_hands_rows_to_the_os_every_half_second(tmp_path):
+    """What is on disk (what a SIGKILL leaves) lags the rows written by at most 0.5 s of log time."""
+    log = synthetic_log(n=300)
+    p = tmp_path / "stream.csv"
+    lags, header_lines = [], 2
+    with CsvLogWriter(p, log.meta, est_pos=True, est_dist=True) as w:
+        assert p.read_text().count("\n") == header_lines          # meta and header on disk at once
+        for k in range(len(log)):
+            w.write(log.t[k], log.x[k], log.u[k], log.ref_pos[k], log.ref_psi[k], log.dist[k],
+                    est_pos=log.est_pos[k], est_dist=log.est_dist[k])
+            on_disk = p.read_text().count("\n") - header_lines    # a separate reader: the OS's view
+            lags.append(k + 1 - on_disk)
+    # Flushes at t = 0, 0.5, 1.0, ...: up to 49 rows (0.49 s at 100 Hz) wait in the buffer, never more,
+    # and rows do wait (it is not one write per row).
+    assert max(lags) == 49 and min(lags) == 0
+    assert read_csv(p).t[-1] == log.t[-1]                          # close() writes the rest
+
+
+def test_csv_cut_mid_row_reads_and_plots(tmp_path):
+    log = synthetic_log(n=120)
+    p = tmp_path / "flight.csv"
+    log.write_csv(p)
+    text = p.read_bytes()
+    last_full = text.rfind(b"\n", 0, len(text) - 1)              # the end of row 119 (of 120)
+    for cut in (last_full + 1 + 7, last_full + 1 + 300, len(text) - 1):   # inside the last row
+        p.write_bytes(text[:cut])
+        back = read_csv(p)
+        assert len(back) == 119
+        assert_logs_equal(_head(log, 119), back, printed)
+        assert back.meta["warning"].startswith("truncated: line 122 was cut mid-row")
+        assert {k: v for k, v in back.meta.items() if k != "warning"} == META
+        fig, titles = flight_figure(back)
+        assert len(titles) == 8 and "truncated: line 122" in fig.get_suptitle()
+    plot_flight(back, tmp_path / "cut.png")
+    _check_png(tmp_path / "cut.png")
+    # Cut at a row boundary: nothing to drop, no warning.
+    p.write_bytes(text[:last_full + 1])
+    assert len(read_csv(p)) == 119 and "warning" not in read_csv(p).meta
+
+
+def _head(log: FlightLog, n: int) -> FlightLog:
+    return FlightLog(t=log.t[:n], x=log.x[:n], u=log.u[:n], ref_pos=log.ref_pos[:n], ref_psi=log.ref_psi[:n],
+                     dist=log.dist[:n], est_pos=log.est_pos[:n], est_dist=log.est_dist[:n], meta=log.meta)
+
+
+def test_tlog_writer_flushes_every_half_second(tmp_path):
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from ground.record import TlogWriter
+
+    class Msg:
+        """A received message as TlogWriter sees it."""
+
+        def __init__(self, buf):
+            self.buf = buf
+
+        def get_type(self):
+            return "ATTITUDE"
+
+        def get_msgbuf(self):
+            return self.buf
+
+    mav = mavlink.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
+    buf = mavlink.MAVLink_attitude_message(0, 0, 0, 0, 0, 0, 0).pack(mav)
+    now = [0.0]
+    p = tmp_path / "rec.tlog"
+    w = TlogWriter(p, clock=lambda: now[0])
+    record = 8 + len(buf)
+    for k in range(1, 21):                      # 20 messages, 0.1 s apart
+        now[0] = 0.1 * k
+        w.write(Msg(buf), t=1.7e9 + now[0])
+        flushed_at = int(now[0] / 0.5 + 1e-9) * 0.5
+        expect = sum(1 for j in range(1, k + 1) if 0.1 * j <= flushed_at + 1e-9)
+        assert p.stat().st_size == record * expect, (k, p.stat().st_size // record, expect)
+    w.close()
+    assert p.stat().st_size == record * 20
+
+
+def test_tlog_cut_mid_packet_reads_and_plots(tmp_path):
+    p = tmp_path / "flight.tlog"
+    write_tlog(p, n=40)
+    whole = from_tlog(p)
+    assert "warning" not in whole.meta
+    data = p.read_bytes()
+    from pymavlink.dialects.v20 import common as mavlink
+
+    mav = mavlink.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
+    last = 8 + len(mavlink.MAVLink_servo_output_raw_message(780_000, 0, 1000, 1500, 1750, 1250, 0, 0, 0, 0).pack(mav))
+    p.write_bytes(data[:len(data) - 5])          # inside the last record (a SERVO_OUTPUT_RAW)
+    cut = read_log(p)
+    assert len(cut) == 40 and cut.meta["warning"] == (
+        f"truncated: the last {last - 5} bytes are a cut record and were dropped")
+    np.testing.assert_array_equal(cut.x, whole.x)
+    titles = plot_flight(cut, tmp_path / "cut.png")
+    assert len(titles) == 6
+    _check_png(tmp_path / "cut.png")

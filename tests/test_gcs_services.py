@@ -730,6 +730,38 @@ def test_scheduler_default_rates_and_message_interval():
     assert s.interval_s("ATTITUDE") == pytest.approx(0.1)
 
 
+def test_every_stream_is_encoded_from_the_telemetry_on_request():
+    """MAV_CMD_REQUEST_MESSAGE of each stream answers with that message, built from the snapshot."""
+    from autopilot.gcs.services import DEFAULT_RATES_HZ
+
+    s = GcsServices(None, FakeVehicle())
+    got = {}
+    for name in DEFAULT_RATES_HZ:
+        req = mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                   getattr(mavlink, "MAVLINK_MSG_ID_" + name), 0, 0, 0, 0, 0, 0)
+        ack, *msgs = s.process([wire(req)], 1.0)
+        assert ack.get_type() == "COMMAND_ACK" and ack.result == mavlink.MAV_RESULT_ACCEPTED, name
+        assert msgs and {m.get_type() for m in msgs} == {name}, name
+        got[name] = msgs
+    yaw = math.pi / 2 - 0.3                                   # ENU psi 0.3 rad -> NED yaw
+    att = got["ATTITUDE"][0]
+    assert (att.roll, att.pitch, att.yaw) == pytest.approx((0.01, -0.02, yaw))
+    assert (att.rollspeed, att.pitchspeed, att.yawspeed) == pytest.approx((0.1, -0.2, -0.3))
+    lp = got["LOCAL_POSITION_NED"][0]
+    assert (lp.x, lp.y, lp.z, lp.vx, lp.vy, lp.vz) == pytest.approx((4.0, 3.0, -10.0, 0.5, 1.0, 0.2))
+    gp = got["GLOBAL_POSITION_INT"][0]
+    assert gp.hdg == round(math.degrees(yaw) * 100) and gp.relative_alt == 10000
+    assert (gp.vx, gp.vy, gp.vz) == (50, 100, 20)
+    hud = got["VFR_HUD"][0]
+    assert hud.heading == int(math.degrees(yaw)) and hud.groundspeed == pytest.approx(math.hypot(1.0, 0.5))
+    assert hud.throttle == 47 and hud.climb == pytest.approx(-0.2)
+    assert got["SERVO_OUTPUT_RAW"][0].servo2_raw == 1510 and got["SERVO_OUTPUT_RAW"][0].servo5_raw == 0
+    assert got["SYS_STATUS"][0].voltage_battery == 12600 and got["SYS_STATUS"][0].current_battery == 800
+    assert got["GPS_RAW_INT"][0].cog == 6343
+    assert sorted(m.name for m in got["NAMED_VALUE_FLOAT"]) == ["est_vx", "gamma1", "gamma2"]
+    assert got["HEARTBEAT"][0].custom_mode == int(modes.CustomMode.NLPT)
+
+
 def test_statustext_chunks():
     (one,) = statustext_msgs(mavlink.MAV_SEVERITY_INFO, "short")
     assert one.id == 0

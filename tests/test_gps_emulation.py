@@ -10,7 +10,8 @@ import yaml
 
 from dynamics.config import ParamError
 from mavlink_contract.geodesy import Home, geodetic_to_enu
-from sitl.gps import GPS_FIX_TYPE_DGPS, DgpsEmulator, ForceNoise, GpsFix, SensorParams, load_sensors
+from autopilot.estimation.force_noise import ForceNoise
+from sitl.gps import GPS_FIX_TYPE_DGPS, DgpsEmulator, GpsFix, SensorParams, load_sensors
 
 P0 = np.array([3.0, -4.0, 10.0])
 V0 = np.zeros(3)
@@ -174,7 +175,7 @@ def test_force_noise():
     assert np.all(np.abs(s.std(axis=0) / (1.0 / 3) - 1) < 0.05)
     assert np.array_equal(ForceNoise(1.0, seed=7).sample(5), ForceNoise(1.0, seed=7).sample(5))
     assert not np.array_equal(ForceNoise(1.0, seed=7).sample(5), ForceNoise(1.0, seed=8).sample(5))
-    assert ForceNoise.from_params(load_sensors(), seed=1).sigma_n == pytest.approx(1 / 3)
+    assert ForceNoise(load_sensors().force_sigma3_n, seed=1).sigma_n == pytest.approx(1 / 3)
     f = np.array([0.0, 0.0, 16.0])
     assert ForceNoise(0.0).apply(f).tolist() == f.tolist()
     assert ForceNoise(1.0).apply(np.zeros((4, 3))).shape == (4, 3)

@@ -52,7 +52,7 @@ def assert_diverged_cleanly(res, duration):
     assert "at t =" in res.reason and res.t_end < duration
     s = res.summary()
     assert s["stable"] is False and s["reason"] == res.reason
-    assert np.all(np.isfinite(res.x))
+    assert np.all(np.isfinite(res.log.x))
 
 
 def step_edges(name):
@@ -61,10 +61,10 @@ def step_edges(name):
 
 
 def assert_holds_steps(res, name="disturbed"):
-    e = np.abs(res.x[:, :3] - res.ref_pos).max(axis=1)
+    e = np.abs(res.log.x[:, :3] - res.log.ref_pos).max(axis=1)
     for te in step_edges(name):
-        peak = e[(res.t >= te) & (res.t < te + 5)].max()
-        back = e[(res.t >= te + 3) & (res.t < te + 5)].max()
+        peak = e[(res.log.t >= te) & (res.log.t < te + 5)].max()
+        back = e[(res.log.t >= te + 3) & (res.log.t < te + 5)].max()
         assert peak < HOLD_PEAK, f"edge {te}: peak error {peak:.4f} m"
         assert back < HOLD_BACK, f"edge {te}: error {back:.4f} m 3-5 s after"
 
@@ -113,7 +113,10 @@ def test_hinf_flies_disturbed_and_holds_the_steps(gains, rate):
 def test_thesis_hinf_at_100hz_diverges_cleanly_on_disturbed():
     res = fly("disturbed", "hinf")
     assert_diverged_cleanly(res, 85.0)
-    assert 10.0 < res.t_end < 25.0          # measured: attitude beyond 1.5 rad at t = 17.13 s
+    # The sampled loop is unstable (|z| = 1.66), so the time to diverge is set by the smallest perturbation:
+    # the float32 precision of the SITL link. Measured: attitude beyond 1.5 rad at t = 9.85 s (17.13 s with
+    # the float64 offline loop before the runner used the link's codec); margin about +-30 %.
+    assert 7.0 < res.t_end < 13.0
 
 
 def test_tables_3_1_3_2_hinf_tracks_better_at_higher_effort():
@@ -126,11 +129,16 @@ def test_tables_3_1_3_2_hinf_tracks_better_at_higher_effort():
 
 
 def test_hinf_variant_at_100hz_against_dstable():
-    """The r40 variant beats D-stable on x and psi at higher effort, but NOT on y (measured)."""
+    """The r40 variant beats D-stable on x and psi at higher effort; on y both hold the 1e-5 m^2 level.
+
+    Measured MSE y: H-inf r40 1.176e-5, D-stable 9.41e-6 (ratio 1.25): no ordering on y
+    is claimed, each is bounded ~28 % above its measured value and the ratio below 1.6.
+    """
     d, h = fly("disturbed", "dstable"), fly("disturbed", "hinf", HINF_100)
     assert h.scores["mse"]["x"] < d.scores["mse"]["x"]
     assert h.scores["mse"]["psi"] < d.scores["mse"]["psi"]
-    assert h.scores["mse"]["y"] > d.scores["mse"]["y"]            # 1.18e-5 vs 9.4e-6
+    assert h.scores["mse"]["y"] < 1.5e-5 and d.scores["mse"]["y"] < 1.2e-5
+    assert h.scores["mse"]["y"] < 1.6 * d.scores["mse"]["y"]
     for k in ("fR", "fL", "tauR", "tauL"):
         assert h.scores["iavu"][k] > d.scores["iavu"][k]
 
@@ -161,7 +169,7 @@ def test_nlls_holds_recover_fast_harsh():
     for name, dur, bound in (("recover", 20.0, 0.15), ("fast", 65.0, 0.5), ("harsh", 85.0, 1.2)):
         res = fly(name, "nlls")
         assert res.stable and res.t_end == pytest.approx(dur), name
-        err = np.abs(res.x[:, :3] - res.ref_pos)[res.t > 5.0].max()
+        err = np.abs(res.log.x[:, :3] - res.log.ref_pos)[res.log.t > 5.0].max()
         assert err < bound, (name, err)
 
 
@@ -197,22 +205,11 @@ def test_disturbed_with_30_percent_uncertainty(controller, gains, rate):
 
 # ------------------------------------------------------------------ input peaks from an offset
 def _offset_run(kind, gains, rate, **initial):
-    cap = {}
-    orig = runner.make_controller
-
-    def make(*a, **k):
-        cap["c"] = orig(*a, **k)
-        return cap["c"]
-
     import dataclasses
     sc = dataclasses.replace(load_scenario("hover"), name="hover-offset", initial=initial, duration=10.0)
-    runner.make_controller = make
-    try:
-        res = run_scenario(sc, kind, gains=gains, rate_hz=rate)
-    finally:
-        runner.make_controller = orig
-    assert isinstance(cap["c"], LinearController)
-    return res, cap["c"]
+    res = run_scenario(sc, kind, gains=gains, rate_hz=rate)
+    assert isinstance(res.law.controller, LinearController)
+    return res, res.law.controller
 
 
 @pytest.mark.parametrize("kind,gains", [("dstable", None), ("hinf", HINF_100)], ids=["dstable", "hinf-r40"])
@@ -223,7 +220,7 @@ def test_input_peaks_from_5_and_20_cm(kind, gains):
     asks -27 N and converges."""
     res, c = _offset_run(kind, gains, 100.0, y=0.05)
     assert res.stable and c.raw_min[:2].min() < 0
-    assert np.abs(res.x[-1, :3] - res.ref_pos[-1]).max() < 1e-2
+    assert np.abs(res.log.x[-1, :3] - res.log.ref_pos[-1]).max() < 1e-2
     res, c = _offset_run(kind, gains, 100.0, y=0.20)
     assert_diverged_cleanly(res, 10.0)
     assert max(-c.raw_min[:2].min(), c.raw_max[:2].max()) > 100

@@ -20,7 +20,8 @@ from autopilot.estimation.lkfui import (ClassicKf, Lkfui, constrained_gain, inpu
                                         load_estimator, make_estimator, transition)
 from dynamics.config import ParamError
 from dynamics.kinematics import rotation_body_to_world
-from sitl.gps import DgpsEmulator, ForceNoise, GpsFix, load_sensors
+from autopilot.estimation.force_noise import ForceNoise
+from sitl.gps import DgpsEmulator, GpsFix, load_sensors
 
 PRM = load_estimator()
 SENS = load_sensors()

@@ -22,13 +22,37 @@ def square_flight(tmp_path_factory):
     return json.loads(out.stdout), log
 
 
-def test_square_mission_flies_like_the_offline_runner(square_flight):
-    pair, _ = square_flight
+def _log_body(path) -> list[str]:
+    """The CSV rows of a flight log without its metadata line (which names the program that wrote it)."""
+    return [line for line in path.read_text().splitlines() if not line.startswith("#")]
+
+
+def test_sim_writes_the_lockstep_pairs_flight_log(square_flight, tmp_path):
+    """One simulation path: `sim MISSION` and `launch --lockstep` of the same mission, seed and duration
+    compute the same flight, so their logs' rows are byte-identical (state, input, reference, estimate)."""
+    pair, pair_log = square_flight
     assert pair["stable"] and pair["items_reached"] == [1, 2, 3, 4, 5]
-    sim = json.loads(run_tiltrotor("sim", "square-lkfui", "--json").stdout)
-    for axis in ("x", "y", "z"):
-        assert abs(pair["mse"][axis] - sim["mse"][axis]) <= 0.2 * sim["mse"][axis], (axis, pair["mse"], sim["mse"])
     assert pair["realtime_factor"] > 1.0
+    sim_log = tmp_path / "sim.csv"
+    out = run_tiltrotor("sim", "missions/square.plan", "--mode", "NLLS", "--duration", "25", "--json",
+                        "--log", str(sim_log))
+    assert out.returncode == 0, out.stderr
+    sim_rows, pair_rows = _log_body(sim_log), _log_body(pair_log)
+    assert len(sim_rows) == len(pair_rows) == 2 + 2500      # header, rows at t = 0 .. 25 s
+    assert sim_rows == pair_rows
+    sim = json.loads(out.stdout)
+    for axis in ("x", "y", "z"):       # the pair scores the CSV (9 digits), the runner the floats
+        assert sim["mse"][axis] == pytest.approx(pair["mse"][axis], rel=1e-6)
+
+
+def test_sim_and_pair_agree_for_another_seed_and_law(tmp_path):
+    a, b = tmp_path / "sim.csv", tmp_path / "pair.csv"
+    sim = run_tiltrotor("sim", "missions/square.plan", "--mode", "NLPT", "--duration", "6", "--seed", "3",
+                        "--log", str(a), "--json")
+    pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--mode", "NLPT", "--duration", "6",
+                         "--seed", "3", "--json", "--log", str(b))
+    assert sim.returncode == 0 and pair.returncode == 0, sim.stderr + pair.stderr
+    assert _log_body(a) == _log_body(b) and len(_log_body(a)) == 602
 
 
 def test_lockstep_runs_are_reproducible(square_flight, tmp_path):

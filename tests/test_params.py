@@ -75,19 +75,35 @@ def test_overrides_without_editing_the_file(params):
         load_vehicle(overrides={"I2": [1e-5, -1e-5, 1e-5]})
 
 
+def _factors(p, nominal):
+    """The 16 scale factors of a draw: m1..m4, then I1..I4 per axis."""
+    return np.array([getattr(p, k) / getattr(nominal, k) for k in ("m1", "m2", "m3", "m4")]
+                    + [r for k in ("I1", "I2", "I3", "I4")
+                       for r in np.array(getattr(p, k)) / np.array(getattr(nominal, k))])
+
+
 def test_perturbed_masses_and_inertias_stay_within_fraction(params):
     rng = np.random.default_rng(3)
+    all_f = []
     for _ in range(20):
         p = params.perturbed(0.3, rng)
-        for key in ("m1", "m2", "m3", "m4"):
-            assert 0.7 <= getattr(p, key) / getattr(params, key) <= 1.3
-        for key in ("I1", "I2", "I3", "I4"):
-            r = np.array(getattr(p, key)) / np.array(getattr(params, key))
-            assert np.all((0.7 <= r) & (r <= 1.3))
-        assert p.l == params.l and p.d1 == params.d1
+        f = _factors(p, params)
+        assert np.all((0.7 <= f) & (f <= 1.3))
+        assert np.count_nonzero(f != 1.0) == 16                # every mass and inertia was drawn
+        assert p.l == params.l and p.d1 == params.d1 and p.mu == params.mu and p.k_tau == params.k_tau
+        all_f.append(f)
+    all_f = np.array(all_f)
+    # 320 independent U(0.7, 1.3) draws: they fill the interval (P(min > 0.72) = (1 - 0.02/0.6)^320 < 2e-5)
+    assert all_f.min() < 0.72 and all_f.max() > 1.28
+    # the factors are the generator's own draws, in order: masses, then inertias axis by axis
+    expected = np.random.default_rng(7).uniform(0.7, 1.3, size=16)
     a = params.perturbed(0.3, np.random.default_rng(7))
-    b = params.perturbed(0.3, np.random.default_rng(7))
-    assert a == b
+    np.testing.assert_allclose(_factors(a, params), expected, rtol=1e-12)
+    assert a == params.perturbed(0.3, np.random.default_rng(7))       # reproducible by seed
+    assert a != params.perturbed(0.3, np.random.default_rng(8))       # and a different seed draws differently
+    assert params.perturbed(0.0, np.random.default_rng(7)) == params  # no uncertainty: the nominal vehicle
+    with pytest.raises(ParamError, match="must be in"):
+        params.perturbed(1.0, rng)
 
 
 def run_cli(*args):

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.optimize import linear_sum_assignment
 
 from autopilot.control.analysis import discrete_closed_loop, load_participation, discrete_closed_loop_matrix, \
     pendulum_equilibrium
@@ -15,6 +16,7 @@ from dynamics.model import TiltrotorModel
 from dynamics.params import load_vehicle
 from sim.runner import run_scenario
 from sim.scenario import load_scenario, scenario_names
+from tiltrotor.poles_cmd import THESIS_4_81
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,8 @@ def square_runs():
 def test_hover_holds_the_equilibrium(controller, hover):
     res = run_scenario("hover", controller)
     assert res.stable and res.t_end == pytest.approx(20.0)
-    assert np.max(np.abs(res.x[:, :10] - hover.q)) < 1e-4
+    spawn = np.r_[res.log.x[0, :3], np.zeros(7)]    # the SITL spawns the hover at its spawn point
+    assert np.max(np.abs(res.log.x[:, :10] - (hover.q + spawn))) < 1e-4
 
 
 def test_square_tradeoff_of_table_4_5(square_runs):
@@ -41,26 +44,29 @@ def test_square_tradeoff_of_table_4_5(square_runs):
         assert res.scores["mse"]["z"] < 1e-6 and res.scores["saturation_s"] == 0.0
 
 
-@pytest.mark.parametrize("controller", ["nlpt", "nlls"])
-def test_square_with_yaw_steps_is_stable(controller):
+# Measured MSE x, y (m^2) on square-step: nlpt 4.82e-3, 3.70e-3; nlls 1.37e-2, 1.29e-2. Bounds ~30 % above.
+@pytest.mark.parametrize("controller,bound_x,bound_y", [("nlpt", 0.0065, 0.005), ("nlls", 0.018, 0.017)])
+def test_square_with_yaw_steps_is_stable(controller, bound_x, bound_y):
     res = run_scenario("square-step", controller)
     assert res.stable
-    assert res.scores["mse"]["x"] < 0.05 and res.scores["mse"]["y"] < 0.05
+    assert res.scores["mse"]["x"] < bound_x and res.scores["mse"]["y"] < bound_y
 
 
 def test_recover_returns_to_hover():
     res = run_scenario("recover", "nlls")
     assert res.stable
-    assert np.max(np.abs(res.x[-1, :3] - res.ref_pos[-1])) < 0.05
+    # measured 7.1e-5 m at t = 20 s (y); bound 40 % above
+    assert np.max(np.abs(res.log.x[-1, :3] - res.log.ref_pos[-1])) < 1e-4
 
 
 def test_inverted_pendulum_stays_upright_and_follows_the_line():
     res = run_scenario("pendulum", "pendulum")
     assert res.stable
-    assert res.scores["max_swing"]["g1"] < 1.0 and res.scores["max_swing"]["g2"] < 5.0
-    after = res.t > 10
-    assert np.max(np.abs(res.x[after, :3] - res.ref_pos[after])) < 0.1
-    assert res.x[-1, 0] > 1.5  # it flew along the 5 cm/s line
+    # measured: swing 0.0366 deg (g1), 0.0321 deg (g2); error after 10 s 2.87 mm. Bounds ~35 % above.
+    assert res.scores["max_swing"]["g1"] < 0.05 and res.scores["max_swing"]["g2"] < 0.045
+    after = res.log.t > 10
+    assert np.max(np.abs(res.log.x[after, :3] - res.log.ref_pos[after])) < 0.004
+    assert res.log.ref_pos[-1, 0] > 1.9  # the reference flew 1.95 m along the 5 cm/s line, and the vehicle with it
 
 
 def test_thesis_gains_at_1khz_reproduce_the_square_tradeoff():
@@ -141,7 +147,21 @@ def test_sim_command_json_log_and_plot(tmp_path):
 def test_poles_command_prints_thesis_comparison():
     out = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "poles", "--controller", "nlpt", "--gains",
                           "thesis", "--continuous"], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0 and "thesis (4.81)" in out.stdout and "-96.3" in out.stdout
+    assert out.returncode == 0 and "thesis (4.81)" in out.stdout
+    js = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "poles", "--controller", "nlpt", "--gains",
+                         "thesis", "--continuous", "--json"], capture_output=True, text=True, timeout=300)
+    computed = np.array([complex(re, im) for re, im in json.loads(js.stdout)["poles"]])
+    thesis = np.array(THESIS_4_81)
+    assert len(computed) == len(thesis) == 24 and thesis[0] == -96.34
+    # pair each pole of (4.81) with one computed pole (one-to-one, least total distance)
+    rows, cols = linear_sum_assignment(np.abs(thesis[:, None] - computed[None, :]))
+    err = np.abs(thesis[rows] - computed[cols])
+    fast = np.abs(thesis[rows]) >= 5.0
+    # measured: fast poles within 1.32 % (-19.87 -> -19.61; -96.34 -> -96.26), slow ones within
+    # 0.43 1/s (-4.75 +- 0.99j -> -4.58 +- 0.59j). Bounds ~30 % above.
+    assert np.max(err[fast] / np.abs(thesis[rows][fast])) < 0.017
+    assert np.max(err[~fast]) < 0.55
+    assert abs(computed[cols[0]] - thesis[0]) < 0.1     # the -96.34 of (4.81): measured -96.261
     js = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "poles", "--controller", "nlls", "--json"],
                         capture_output=True, text=True, timeout=300)
     data = json.loads(js.stdout)

@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "launch": ("tiltrotor.launch_cmd", "start the SITL/autopilot pair, fly a mission, score the flight"),
     "ground": ("ground.cli", "ground station: missions, modes, commands, parameters, watch, record, plot"),
     "design": ("tiltrotor.design_cmd", "LMI synthesis of the chapter-3 gains (3.19)-(3.21), (3.31)"),
+    "config": ("tiltrotor.config_cmd", "show the effective configuration of a command, each value with its source"),
 }
 
 

@@ -57,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle
 
-    params = load_vehicle(args.vehicle, args.overrides)
+    from configuration import split_set
+
+    params = load_vehicle(args.vehicle, split_set(args.overrides, ("vehicle",), "design")["vehicle"])
     try:
         region = lmi.Region.parse(args.region) if args.region else lmi.THESIS_REGION
     except ValueError as exc:

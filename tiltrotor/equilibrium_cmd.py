@@ -18,7 +18,8 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> None:
     """--vehicle FILE and --set key=value, shared by every command that builds a model."""
     parser.add_argument("--vehicle", metavar="FILE", help="vehicle parameter file (default params/vehicle.yaml)")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
-                        help="override a vehicle parameter for this run, e.g. --set l=2.0 (repeatable)")
+                        help="override a vehicle parameter for this run, e.g. --set vehicle.l=2.0 or l=2.0 "
+                             "(repeatable)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +33,9 @@ def run(args: argparse.Namespace) -> int:
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle
 
-    params = load_vehicle(args.vehicle, args.overrides)
+    from configuration import split_set
+
+    params = load_vehicle(args.vehicle, split_set(args.overrides, ("vehicle",), "equilibrium")["vehicle"])
     model = TiltrotorModel(params)
     eq = hover_equilibrium(model, args.psi)
     qdd = model.forward_dynamics(eq.q, np.zeros(10), eq.u)

@@ -4,12 +4,19 @@ The pair talks MAVLink over UDP on 127.0.0.1; this command is a ground station
 to the autopilot (through :mod:`ground.client`): it waits for the autopilot's
 heartbeat, uploads the mission, arms and starts it before the SITL's clock
 starts, then lets the SITL fly for ``--duration`` simulated seconds and scores
-the SITL's flight log.
+the SITL's flight log. Each child writes its final figures with
+``--report-json`` (:mod:`tiltrotor.report`), which the summary reads.
+
+However launch ends (the flight done, SIGINT, SIGTERM or SIGHUP, an error, a
+child exiting early, or launch itself killed: the children get SIGTERM from
+the kernel on Linux), both children are stopped: SIGTERM, then SIGKILL after
+``STOP_GRACE_S``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -18,14 +25,20 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+STOP_GRACE_S = 2.0          # s a child has to exit after SIGTERM before it is killed
+_PR_SET_PDEATHSIG = 1       # prctl(2) option: a signal for the child when its parent dies
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mission", metavar="FILE", help="mission to upload and fly (.plan, .waypoints, .yaml)")
-    parser.add_argument("--mode", default="NLLS", help="control law: NLPT, NLLS, PENDULUM, DSTABLE, HINF")
+    parser.add_argument("--mode", "--controller", dest="mode", default="NLLS", metavar="LAW",
+                        help="control law: NLPT, NLLS, PENDULUM, DSTABLE, HINF or a plug-in package.module:Class / "
+                             "file.py:Class")
     pace = parser.add_mutually_exclusive_group()
     pace.add_argument("--lockstep", dest="lockstep", action="store_true", default=True)
     pace.add_argument("--realtime", dest="lockstep", action="store_false")
@@ -37,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gcs", action="append", default=[], help="also send telemetry here (e.g. udpout:127.0.0.1:14550)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for each process to come up")
+    parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
+                        help="any parameter, namespaced as everywhere (vehicle.l=2, sitl.uncertainty=0.3, "
+                             "autopilot.gains=thesis): each child gets the files it reads")
 
 
 def free_udp_port() -> int:
@@ -45,15 +61,283 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def _stop(proc: subprocess.Popen | None, timeout: float = 5.0) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGTERM)
+# --- the two children ----------------------------------------------------------------
+
+
+def _die_with_parent():
+    """A ``preexec_fn``: on Linux, the child gets SIGTERM when launch dies, even by SIGKILL."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl      # loaded before fork: nothing to import in the child
+    parent = os.getpid()
+
+    def arm() -> None:
+        prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        if os.getppid() != parent:        # the parent died before prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+    return arm
+
+
+@dataclass
+class Child:
+    """One child process, its stderr log and its ``--report-json`` file."""
+
+    name: str
+    cmd: list
+    log: Path
+    report_path: Path
+    proc: subprocess.Popen | None = None
+
+    def start(self, env: dict) -> None:
+        with open(self.log, "w") as err:
+            self.proc = subprocess.Popen(self.cmd + ["--report-json", str(self.report_path)],
+                                         stdout=subprocess.DEVNULL, stderr=err, env=env,
+                                         preexec_fn=_die_with_parent())
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.proc is None else self.proc.pid
+
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def report(self) -> dict:
+        """The child's report with its pid and OS return code ({} if it wrote none)."""
+        from .report import read_report
+
+        rep = read_report(self.report_path) or {}
+        return {**rep, "pid": self.pid, "returncode": None if self.proc is None else self.proc.returncode}
+
+
+def stop_all(children, grace: float = STOP_GRACE_S) -> float:
+    """SIGTERM every running child, SIGKILL those still running after ``grace`` s; return the seconds taken."""
+    t0 = time.monotonic()
+    live = [c.proc for c in children if c.running()]
+    for p in live:
+        with contextlib.suppress(ProcessLookupError):
+            p.send_signal(signal.SIGTERM)
+    for p in live:
+        try:
+            p.wait(max(0.0, grace - (time.monotonic() - t0)))
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                p.kill()
+            p.wait()
+    return time.monotonic() - t0
+
+
+class Interrupts:
+    """While active, SIGTERM and SIGHUP raise KeyboardInterrupt like SIGINT; :meth:`hold` ignores them.
+
+    A second signal while the children are being stopped must not cut the
+    stopping short, hence :meth:`hold`.
+    """
+
+    def __init__(self):
+        self.held = False
+        self._old: dict = {}
+
+    def _handler(self, signum, frame):
+        if not self.held:
+            raise KeyboardInterrupt
+
+    def hold(self) -> None:
+        self.held = True
+
+    def __enter__(self) -> "Interrupts":
+        for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None), signal.SIGINT):
+            if s is not None:
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _commands(args, sitl_port: int, gcs_port: int, log_path: str) -> tuple[list, list]:
+    """The autopilot's and the SITL's command lines (the autopilot's model follows the scenario's vehicle)."""
+    py = [sys.executable, "-m", "tiltrotor.cli"]
+    pace = "--lockstep" if args.lockstep else "--realtime"
+    ap_cmd = py + ["autopilot", "--sitl-port", str(sitl_port), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+                   "--mode", args.mode, "--estimator", args.estimator, "--exit-on-sitl-loss", "2", pace]
+    for g in args.gcs:
+        ap_cmd += ["--gcs", g]
+    sitl_cmd = py + ["sitl", "--port", str(sitl_port), "--duration", str(args.duration), "--seed", str(args.seed),
+                     "--log", log_path, pace]
+    ap_set, sitl_set = child_overrides(getattr(args, "overrides", []))
+    if args.scenario:
+        from sim.scenario import load_scenario
+
+        sitl_cmd += ["--scenario", args.scenario]
+        ap_set = [f"vehicle.{k}={v}" for k, v in load_scenario(args.scenario).vehicle.items()] + ap_set
+    for item in ap_set:
+        ap_cmd += ["--set", item]
+    for item in sitl_set:
+        sitl_cmd += ["--set", item]
+    return ap_cmd, sitl_cmd
+
+
+def child_overrides(items) -> tuple[list[str], list[str]]:
+    """``--set`` items split per child: each gets the namespaced keys of the files it reads.
+
+    The vehicle's and the receiver's datasheet keys go to both (the autopilot's nominal model,
+    its GPS figures); refused at once if a key is unknown, ambiguous or no child reads it.
+    """
+    import json
+
+    from configuration import AUTOPILOT_GPS_KEYS, COMMAND_FILES, split_set
+
+    per = split_set(items, command="launch")
+    ap_files, sitl_files = set(COMMAND_FILES["autopilot"]), set(COMMAND_FILES["sitl"])
+    ap, sitl = [], []
+    for ns, values in per.items():
+        for key, value in values.items():
+            item = f"{ns}.{key}={json.dumps(value)}"
+            if ns in sitl_files:
+                sitl.append(item)
+            if ns in ap_files and (ns != "gps" or key in AUTOPILOT_GPS_KEYS):
+                ap.append(item)
+    return ap, sitl
+
+
+# --- the flight ----------------------------------------------------------------------
+
+
+@dataclass
+class Flight:
+    """What the ground-station side saw: items reached, simulated time, wall time of the SITL's run."""
+
+    reached: list = field(default_factory=list)
+    sim_time: float = 0.0
+    wall: float = 0.0
+    status: int = 0
+
+    def on_message(self, m) -> None:
+        if m.get_type() == "MISSION_ITEM_REACHED":
+            self.reached.append(m.seq)
+        ms = getattr(m, "time_boot_ms", None)     # the autopilot's time_boot_ms is the simulated time
+        if isinstance(ms, int):
+            self.sim_time = max(self.sim_time, ms * 1e-3)
+
+
+def _connect(client, ap: Child, timeout: float) -> None:
+    """Wait for the autopilot's heartbeat, giving up at once if the autopilot exits."""
+    from ground.client import GroundError
+
+    end = time.monotonic() + timeout
+    full = client.timeout
     try:
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout)
+        while True:
+            client.timeout = max(0.3, min(1.0, end - time.monotonic()))
+            try:
+                client.connect()
+                return
+            except GroundError:
+                if not ap.running():
+                    raise GroundError(f"autopilot exited with status {ap.proc.returncode} before its first "
+                                      f"heartbeat (see {ap.log})") from None
+                if time.monotonic() >= end:
+                    raise
+    finally:
+        client.timeout = full
+
+
+def _start_mission(client, mission, path: str, say) -> None:
+    """Upload ``mission``, arm and start it (raises GroundError on a refusal)."""
+    from ground.client import GroundError, mission_result_text
+    from pymavlink.dialects.v20 import common as mavlink
+
+    res = client.upload_mission(list(mission.items))
+    say(f"mission {path}: {len(mission.items)} items uploaded, MISSION_ACK {mission_result_text(res)}")
+    if res != mavlink.MAV_MISSION_ACCEPTED:
+        raise GroundError(f"mission refused (MAV_MISSION_RESULT {res})")
+    for cmd, p in ((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (mavlink.MAV_CMD_MISSION_START, (0, 0))):
+        out = client.command(cmd, *p)
+        if not out.accepted:
+            raise GroundError(f"{out.words}")
+
+
+def _watch(client, ap: Child, sitl: Child, flight: Flight, duration: float, show: bool, say) -> None:
+    """Pump telemetry until the SITL ends; an autopilot exiting first fails the flight."""
+    from .progress import progress_bar
+
+    wall0 = time.perf_counter()
+    with progress_bar("flying (simulated s)", duration, enabled=show) as advance:
+        while sitl.running():
+            client.pump(0.1)
+            advance(min(duration, flight.sim_time))
+            if not ap.running():
+                say("autopilot exited during the flight")
+                flight.status = 1
+                break
+    flight.wall = time.perf_counter() - wall0
+    if sitl.proc.returncode not in (0, None):
+        say(f"SITL ended with status {sitl.proc.returncode} (see {sitl.log})")
+        flight.status = flight.status or 1
+
+
+def _fly(args, mission, ap: Child, sitl: Child, ports: tuple[int, int], env: dict, say) -> Flight:
+    """Start the autopilot, prepare the mission, start the SITL and watch the flight; ports (SITL, GCS)."""
+    from ground.client import Client
+
+    sitl_port, gcs_port = ports
+    flight = Flight()
+    client = Client(f"udpin:127.0.0.1:{gcs_port}", timeout=args.timeout, on_message=flight.on_message)
+    try:
+        ap.start(env)
+        _connect(client, ap, args.timeout)
+        say(f"autopilot up (pid {ap.pid}, sysid {client.target[0]}), SITL port {sitl_port}")
+        if mission is not None:
+            _start_mission(client, mission, args.mission, say)
+        sitl.start(env)
+        say(f"SITL started (pid {sitl.pid})")
+        _watch(client, ap, sitl, flight, args.duration, not args.json, say)
+    finally:
+        client.close()
+    return flight
+
+
+def run(args: argparse.Namespace) -> int:
+    from ground.client import GroundError
+    from ground.missionfile import load_mission
+
+    from configuration import data_path
+
+    mission = load_mission(data_path(args.mission)) if args.mission else None    # bad file: exit 2, nothing started
+    sitl_port, gcs_port = free_udp_port(), free_udp_port()
+    workdir = Path(tempfile.mkdtemp(prefix="tiltrotor-launch-"))
+    log_path = args.log or str(workdir / "flight.csv")
+    ap_cmd, sitl_cmd = _commands(args, sitl_port, gcs_port, log_path)
+    ap = Child("autopilot", ap_cmd, workdir / "autopilot.log", workdir / "autopilot.json")
+    sitl = Child("sitl", sitl_cmd, workdir / "sitl.log", workdir / "sitl.json")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+    flight = None
+    with Interrupts() as interrupts:
+        try:
+            flight = _fly(args, mission, ap, sitl, (sitl_port, gcs_port), env, say)
+        except GroundError as exc:
+            say(f"tiltrotor launch: {exc}")
+        except KeyboardInterrupt:
+            say("tiltrotor launch: interrupted, stopping both processes")
+            return 130
+        finally:
+            interrupts.hold()
+            stop_all([sitl, ap])
+    if flight is None or not Path(log_path).exists():
+        return 1
+    summary = summarize(log_path, flight, sitl.report(), ap.report())
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _table(summary, args)
+    return 0 if summary["stable"] else 1
+
+
+# --- the summary ---------------------------------------------------------------------
 
 
 def score(log_path: str, swing_after: float = 5.0) -> dict:
@@ -77,124 +361,32 @@ def score(log_path: str, swing_after: float = 5.0) -> dict:
             "t_end": float(t[-1]), "stable": stable}
 
 
-def run(args: argparse.Namespace) -> int:
-    from ground.client import Client, GroundError, mission_result_text
-    from ground.missionfile import load_mission
-    from pymavlink.dialects.v20 import common as mavlink
-
-    from .progress import progress_bar
-
-    mission = load_mission(args.mission) if args.mission else None      # bad file: exit 2, nothing started
-    sitl_port, gcs_port = free_udp_port(), free_udp_port()
-    workdir = Path(tempfile.mkdtemp(prefix="tiltrotor-launch-"))
-    log_path = args.log or str(workdir / "flight.csv")
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    py = [sys.executable, "-m", "tiltrotor.cli"]
-    ap_cmd = py + ["autopilot", "--sitl-port", str(sitl_port), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
-                   "--mode", args.mode, "--estimator", args.estimator, "--exit-on-sitl-loss", "2",
-                   "--lockstep" if args.lockstep else "--realtime"]
-    for g in args.gcs:
-        ap_cmd += ["--gcs", g]
-    sitl_cmd = py + ["sitl", "--port", str(sitl_port), "--duration", str(args.duration), "--seed", str(args.seed),
-                     "--log", log_path, "--lockstep" if args.lockstep else "--realtime"]
-    if args.scenario:
-        from sim.scenario import load_scenario
-
-        sitl_cmd += ["--scenario", args.scenario]
-        for k, v in load_scenario(args.scenario).vehicle.items():   # the autopilot's nominal model matches
-            ap_cmd += ["--set", f"{k}={v}"]
-    say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
-    ap_err = open(workdir / "autopilot.log", "w")
-    sitl_err = open(workdir / "sitl.log", "w")
-    ap = sitl = None
-    client = Client(f"udpin:127.0.0.1:{gcs_port}", timeout=args.timeout)
-    reached: list[int] = []
-    sim_time = [0.0]                      # the autopilot's time_boot_ms is the simulated time
-
-    def on_message(m) -> None:
-        if m.get_type() == "MISSION_ITEM_REACHED":
-            reached.append(m.seq)
-        ms = getattr(m, "time_boot_ms", None)
-        if isinstance(ms, int):
-            sim_time[0] = max(sim_time[0], ms * 1e-3)
-
-    client.on_message = on_message
-    status = 0
-    try:
-        ap = subprocess.Popen(ap_cmd, stdout=subprocess.DEVNULL, stderr=ap_err, env=env)
-        client.connect()
-        say(f"autopilot up (sysid {client.target[0]}), SITL port {sitl_port}")
-        if mission is not None:
-            res = client.upload_mission(list(mission.items))
-            say(f"mission {args.mission}: {len(mission.items)} items uploaded, MISSION_ACK {mission_result_text(res)}")
-            if res != mavlink.MAV_MISSION_ACCEPTED:
-                raise GroundError(f"mission refused (MAV_MISSION_RESULT {res})")
-            for cmd, p in ((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (mavlink.MAV_CMD_MISSION_START, (0, 0))):
-                out = client.command(cmd, *p)
-                if not out.accepted:
-                    raise GroundError(f"{out.words}")
-        wall0 = time.perf_counter()
-        sitl = subprocess.Popen(sitl_cmd, stdout=subprocess.DEVNULL, stderr=sitl_err, env=env)
-        with progress_bar("flying (simulated s)", args.duration, enabled=not args.json) as advance:
-            while sitl.poll() is None:
-                client.pump(0.1)
-                advance(min(args.duration, sim_time[0]))
-                if ap.poll() is not None:
-                    say("autopilot exited during the flight")
-                    status = 1
-                    break
-        wall = time.perf_counter() - wall0
-        if sitl.returncode not in (0, None):
-            say(f"SITL ended with status {sitl.returncode} (see {workdir / 'sitl.log'})")
-            status = status or 1
-    except GroundError as exc:
-        say(f"tiltrotor launch: {exc}")
-        status = 1
-    except KeyboardInterrupt:
-        say("tiltrotor launch: interrupted, stopping both processes")
-        status = 130
-    finally:
-        _stop(sitl)
-        _stop(ap)
-        client.close()
-        ap_err.close()
-        sitl_err.close()
-    if status == 130 or not Path(log_path).exists():
-        return status or 1
-    summary = score(log_path)
-    summary["items_reached"] = sorted(set(reached))
-    summary["realtime_factor"] = _sitl_rtf(workdir / "sitl.log") or (summary["t_end"] / wall if wall > 0 else None)
-    summary["jitter_ms"] = _jitter(workdir / "autopilot.log")
-    summary["log"] = log_path
-    summary["stable"] = summary["stable"] and status == 0
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        _table(summary, args)
-    return 0 if summary["stable"] else 1
-
-
-def _sitl_rtf(path: Path) -> float | None:
-    """The SITL loop's own real-time factor (simulated / wall seconds, start-up excluded)."""
-    import re
-
-    m = re.search(r"\(([\d.]+)x real time\)", path.read_text() if path.exists() else "")
-    return float(m.group(1)) if m else None
-
-
-def _jitter(path: Path) -> dict:
-    """The autopilot's exit report: step cost (lockstep) or loop lateness (real time), in ms."""
-    import re
-
-    text = path.read_text() if path.exists() else ""
+def jitter_ms(ap_report: dict) -> dict:
+    """Step cost (every run) and loop lateness (real time) of the autopilot's report, in ms."""
     out = {}
-    for key, pat in (("step_p50", r"step cost p50 ([\d.]+)"), ("step_p99", r"step cost p50 [\d.]+ ms, p99 ([\d.]+)"),
-                     ("late_p50", r"lateness p50 ([\d.]+)"), ("late_p99", r"lateness p50 [\d.]+ ms, p99 ([\d.]+)"),
-                     ("late_max", r"p99 [\d.]+ ms, max ([\d.]+) ms, \d+ overruns")):
-        m = re.search(pat, text)
-        if m:
-            out[key] = float(m.group(1))
+    step = ap_report.get("step_ms") or {}
+    for key in ("p50", "p99"):
+        if step.get(key) is not None:
+            out[f"step_{key}"] = step[key]
+    loop = ap_report.get("loop") or {}
+    for key in ("p50", "p99", "max"):
+        if loop.get(f"{key}_ms") is not None:
+            out[f"late_{key}"] = loop[f"{key}_ms"]
     return out
+
+
+def summarize(log_path: str, flight: Flight, sitl_report: dict, ap_report: dict) -> dict:
+    """The flight's scores (:func:`score`) with the children's reports."""
+    summary = score(log_path)
+    summary["items_reached"] = sorted(set(flight.reached))
+    rtf = sitl_report.get("realtime_factor")
+    summary["realtime_factor"] = rtf if rtf is not None else (summary["t_end"] / flight.wall if flight.wall > 0
+                                                                else None)
+    summary["jitter_ms"] = jitter_ms(ap_report)
+    summary["log"] = log_path
+    summary["stable"] = summary["stable"] and flight.status == 0
+    summary["processes"] = {"sitl": sitl_report, "autopilot": ap_report}
+    return summary
 
 
 def _table(s: dict, args) -> None:
@@ -218,8 +410,15 @@ def _table(s: dict, args) -> None:
         t.add_row("loop lateness p50 / p99 / max (ms)", f"{j['late_p50']:.3f} / {j['late_p99']:.3f} / {j.get('late_max', float('nan')):.3f}")
     if "step_p50" in j:
         t.add_row("control step cost p50 / p99 (ms)", f"{j['step_p50']:.3f} / {j.get('step_p99', float('nan')):.3f}")
+    sr, ar = s["processes"]["sitl"], s["processes"]["autopilot"]
+    t.add_row("frames re-sent", f"{sr.get('resent_frames', '-')}")
+    t.add_row("bad packets SITL / autopilot", f"{sr.get('bad_packets', '-')} / {ar.get('bad_packets', '-')}")
+    est = ar.get("estimator") or {}
+    if est:
+        t.add_row("estimator fixes used / rejected", f"{est['fixes_used']} / {est['fixes_rejected']}")
     t.add_row("mission items reached", ", ".join(map(str, s["items_reached"])) or "-")
-    t.add_row("simulated / wall (real-time factor)", f"{s['t_end']:.1f} s, {s['realtime_factor']:.1f}x")
+    rtf = s["realtime_factor"]
+    t.add_row("simulated / wall (real-time factor)", f"{s['t_end']:.1f} s, " + (f"{rtf:.1f}x" if rtf else "-"))
     t.add_row("stable", "yes" if s["stable"] else "NO")
     t.add_row("flight log", s["log"])
     Console().print(t)

@@ -27,15 +27,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def compute(controller: str, rate_hz: float | None, gains: str | None, continuous: bool, overrides=()):
     from autopilot.control.analysis import continuous_closed_loop, discrete_closed_loop
     from autopilot.control.gains import load_controllers
-    from dynamics.config import parse_overrides
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle
 
-    ov = parse_overrides(list(overrides))
+    from configuration import COMMAND_FILES, split_set
+
+    per = split_set(list(overrides), COMMAND_FILES["poles"], "poles")
+    ov = per["vehicle"]
     if controller == "pendulum":
         ov.setdefault("l", 2.0)
     model = TiltrotorModel(load_vehicle(overrides=ov))
-    cp = load_controllers()
+    from autopilot.config import load_autopilot_config
+
+    cp = load_controllers(overrides=per["controllers"],
+                          rate_hz=load_autopilot_config(overrides=per["autopilot"]).rate_hz)
     g = cp.gains(gains)
     rate = rate_hz or cp.rate_hz
     return (continuous_closed_loop(model, g, controller) if continuous

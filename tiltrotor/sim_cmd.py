@@ -1,4 +1,4 @@
-"""``tiltrotor sim``: fly a scenario offline (controller against the plant, no networking)."""
+"""``tiltrotor sim``: fly a scenario or a mission offline: the SITL's vehicle and the autopilot's core in one process."""
 
 from __future__ import annotations
 
@@ -7,8 +7,13 @@ import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario name (params/scenarios/NAME.yaml) or a scenario file")
-    parser.add_argument("--controller", help="nlpt, nlls or pendulum (default: the scenario's)")
+    parser.add_argument("scenario", metavar="SCENARIO|MISSION",
+                        help="scenario name (params/scenarios/NAME.yaml), a scenario file, or a mission file "
+                             "(.plan, .waypoints, mission .yaml) flown as `launch --lockstep` flies it")
+    parser.add_argument("--controller", "--mode", dest="controller",
+                        help="control law: nlpt, nlls, pendulum, dstable, hinf (default: the scenario's; NLLS "
+                             "for a mission)")
+    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's; 30 for a mission)")
     parser.add_argument("--gains", help="cascade gain set (default, thesis, gps) or, for dstable/hinf, a gain file")
     parser.add_argument("--estimator", choices=("truth", "lkfui", "kf"),
                         help="position/velocity from the true state or a filter on the emulated DGPS "
@@ -52,22 +57,32 @@ def print_table(summary: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.runner import run_scenario
+    from dataclasses import replace
+
+    from sim.runner import is_mission_file, run_mission, run_scenario
     from sim.scenario import load_scenario
 
     from .progress import progress_bar
 
-    sc = load_scenario(args.scenario)
-    with progress_bar(f"sim {sc.name}", sc.duration, enabled=not args.json) as advance:
-        res = run_scenario(sc, args.controller, seed=args.seed, rate_hz=args.rate_hz, gains=args.gains,
-                           overrides=args.overrides, estimator=args.estimator, progress=advance)
-    if args.log:
-        res.to_flightlog().write_csv(args.log)
+    if is_mission_file(args.scenario):
+        duration = args.duration or 30.0
+        with progress_bar(f"sim {args.scenario}", duration, enabled=not args.json) as advance:
+            res = run_mission(args.scenario, args.controller or "nlls", duration=duration, seed=args.seed,
+                              estimator=args.estimator or "lkfui", overrides=args.overrides, log_path=args.log,
+                              progress=advance)
+    else:
+        sc = load_scenario(args.scenario)
+        if args.duration:
+            sc = replace(sc, duration=args.duration)
+        with progress_bar(f"sim {sc.name}", sc.duration, enabled=not args.json) as advance:
+            res = run_scenario(sc, args.controller, seed=args.seed,
+                               rate_hz=args.rate_hz, gains=args.gains, overrides=args.overrides,
+                               estimator=args.estimator, progress=advance, log_path=args.log)
     if args.plot:
         from flightlog.plot import plot_flight
 
-        plot_flight(res.to_flightlog(), args.plot,
-                    title=f"{sc.name} - {res.controller.upper()} at {res.rate_hz:g} Hz")
+        plot_flight(res.log, args.plot,
+                    title=f"{res.scenario} - {res.controller.upper()} at {res.rate_hz:g} Hz")
     summary = res.summary()
     if args.json:
         print(json.dumps(summary))

@@ -6,53 +6,70 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--port", type=int, help="UDP port to listen on at 127.0.0.1 (default params/sitl.yaml)")
+    parser.add_argument("--port", type=int, help="UDP port to listen on at 127.0.0.1 (= --set sitl.port=P)")
     pace = parser.add_mutually_exclusive_group()
     pace.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
                       help="advance one control period per actuator message (default)")
     pace.add_argument("--realtime", dest="lockstep", action="store_false", help="pace by the wall clock")
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the DGPS, sensor noise and parameter draw")
-    parser.add_argument("--uncertainty", type=float, default=0.0,
-                        help="draw the true masses and inertias within +-this fraction of nominal")
+    parser.add_argument("--seed", type=int, help="seeds the DGPS, sensor noise and parameter draw (= --set sitl.seed=N)")
+    parser.add_argument("--uncertainty", type=float,
+                        help="draw the true masses and inertias within +-this fraction of nominal "
+                             "(= --set sitl.uncertainty=F)")
     parser.add_argument("--scenario", help="take the disturbance profile (and vehicle overrides) of a scenario")
     parser.add_argument("--log", metavar="FILE.csv", help="write the true state, one row per control period")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
-                        help="vehicle parameter (l=2.0), params/sitl.yaml key (spawn_altitude_m=20) or "
-                             "params/sensors.yaml key (outages=[[5,12]], dropout_prob=0.1)")
+                        help="vehicle.KEY, sitl.KEY or gps.KEY (vehicle.l=2.0, sitl.spawn_altitude_m=20, "
+                             "gps.outages=[[5,12]]); unambiguous bare keys too (docs/configuration.md)")
     parser.add_argument("--connect-timeout", type=float, default=30.0,
                         help="seconds to wait for the autopilot's first message")
+    parser.add_argument("--report-json", metavar="FILE",
+                        help="at exit, write the final figures to FILE as one JSON object (status, exit_code, "
+                             "t_end, steps, wall_s, realtime_factor, resent_frames, bad_packets, pid, log)")
 
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from dynamics.config import parse_overrides
-    from dynamics.params import load_vehicle
+    from configuration import COMMAND_FILES, load_config, split_set
 
-    from sitl.config import SitlConfig, load_sitl_config
-    from sitl.gps import SensorParams, load_sensors
     from sitl.process import main_loop
     from sitl.vehicle import SitlVehicle
 
-    ov = parse_overrides(args.overrides)
-    sitl_keys = set(SitlConfig.__dataclass_fields__)
-    cfg = load_sitl_config(overrides={k: v for k, v in ov.items() if k in sitl_keys})
-    sensor_keys = set(SensorParams.__dataclass_fields__) - {"source"}
-    sensors = load_sensors(overrides={k: v for k, v in ov.items() if k in sensor_keys})
-    vehicle_ov = {k: v for k, v in ov.items() if k not in sitl_keys | sensor_keys}
+    per = split_set(args.overrides, COMMAND_FILES["sitl"], "sitl")
+    per["sitl"].update({k: v for k, v in (("port", args.port), ("seed", args.seed),
+                                          ("uncertainty", args.uncertainty)) if v is not None})
+    sc = None
     disturbance, inverted = None, False
-    meta = {"source": "sitl", "seed": args.seed, "uncertainty": args.uncertainty, "rate_hz": cfg.rate_hz}
     if args.scenario:
         from sim.scenario import load_scenario
 
         sc = load_scenario(args.scenario)
-        vehicle_ov = {**sc.vehicle, **vehicle_ov}
         disturbance = sc.disturbance
         inverted = sc.load == "upright"
+    conf = load_config(per, command="sitl", scenario=sc)
+    cfg, sensors, nominal = conf.sitl, conf.gps, conf.vehicle
+    meta = {"source": "sitl", "seed": cfg.seed, "uncertainty": cfg.uncertainty, "rate_hz": cfg.rate_hz}
+    if sc is not None:
         meta["scenario"] = sc.name
-    nominal = load_vehicle(overrides=vehicle_ov)
-    params = nominal.perturbed(args.uncertainty, np.random.default_rng(args.seed)) if args.uncertainty else nominal
-    vehicle = SitlVehicle(params, cfg, sensors, seed=args.seed, disturbance=disturbance, inverted=inverted)
-    return main_loop(vehicle, args.port if args.port is not None else cfg.port, args.lockstep, args.duration,
-                     args.log, meta, connect_timeout=args.connect_timeout)
+    params = nominal.perturbed(cfg.uncertainty, np.random.default_rng(cfg.seed)) if cfg.uncertainty else nominal
+    vehicle = SitlVehicle(params, cfg, sensors, seed=cfg.seed, disturbance=disturbance, inverted=inverted)
+    return main_loop(vehicle, cfg.port, args.lockstep, args.duration,
+                     args.log, meta, connect_timeout=args.connect_timeout,
+                     on_report=_reporter(args.report_json, args.log))
+
+
+def _reporter(path: str | None, log_path: str | None):
+    """``on_report`` for :func:`sitl.process.main_loop`: the final figures to ``path`` (``--report-json``)."""
+    if not path:
+        return None
+
+    def write(rep) -> None:
+        from .report import write_report
+
+        write_report(path, {"process": "sitl", "status": rep.status.name.lower(), "exit_code": rep.status.value,
+                            "t_end": float(rep.t_end), "steps": int(rep.steps), "wall_s": float(rep.wall_s),
+                            "realtime_factor": rep.realtime_factor if rep.wall_s > 0 else None,
+                            "resent_frames": int(rep.resent_frames), "bad_packets": int(rep.rx_errors),
+                            "log": log_path})
+    return write

@@ -12,13 +12,15 @@ import numpy as np
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario")
-    parser.add_argument("--controller", help="nlpt, nlls or pendulum (default: the scenario's)")
+    parser.add_argument("--controller", metavar="LAW",
+                        help="nlpt, nlls, pendulum, dstable, hinf or a plug-in package.module:Class / file.py:Class "
+                             "(default: the scenario's)")
     parser.add_argument("--runs", type=int, default=20, help="number of seeded runs (seeds 0..N-1)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes")
     parser.add_argument("--gains", help="cascade gain set")
     parser.add_argument("--rate", type=float, dest="rate_hz")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
-                        help="e.g. uncertainty=0.3 (repeatable)")
+                        help="any parameter, namespaced (sitl.uncertainty=0.3, vehicle.l=2; repeatable)")
     parser.add_argument("--json", action="store_true")
 
 
@@ -65,7 +67,14 @@ def sweep(scenario, controller, runs, workers, rate, gains, overrides, progress=
 
 
 def run(args: argparse.Namespace) -> int:
+    from autopilot.control.law import is_builtin, load_law_class
+    from configuration import split_set
+
     from .progress import progress_bar
+
+    split_set(args.overrides, command="sweep")          # a bad --set or law fails here, before any worker
+    if args.controller and not is_builtin(args.controller):
+        load_law_class(args.controller)
 
     with progress_bar(f"sweep {args.scenario}", args.runs, enabled=not args.json) as advance:
         out = sweep(args.scenario, args.controller, args.runs, args.workers, args.rate_hz, args.gains,

@@ -40,7 +40,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dynamics.kinematics import load_offset, load_offset_jacobian
+from dynamics.kinematics import (body_thrust, euler_rate_matrix, load_offset, load_offset_jacobian,
+                                 rotation_body_to_world, wrap_angle)
 from dynamics.model import TiltrotorModel
 
 from .gains import GainSet, OuterGains
@@ -50,11 +51,6 @@ MODES = ("nlpt", "nlls", "pendulum")
 _I_LEVEL1 = [2, 3, 6, 7]     # z, phi, alpha_R, alpha_L
 _I_LEVEL3 = [0, 1, 8, 9]     # x, y, gamma_1, gamma_2
 _BLOCK3 = np.ix_(_I_LEVEL3, _I_LEVEL3)
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def sigma(p: float) -> float:
@@ -98,9 +94,11 @@ class CascadeOutput:
 
 @dataclass(frozen=True)
 class RefPoint:
-    """The reference the cascade needs: position, velocity, acceleration (ENU) and yaw.
+    """A reference point: position and its derivatives (ENU, m, m/s, ...) and yaw with its rates.
 
-    Any object with these attributes works (e.g. :class:`autopilot.control.reference.Reference`).
+    Any object with these attributes works (e.g. :class:`autopilot.control.reference.Reference`,
+    which every flight activity produces). The cascade reads ``pos``, ``vel``, ``acc`` and the
+    yaw; ``jerk`` and ``snap`` are there for laws that feed higher derivatives forward.
     """
 
     pos: np.ndarray
@@ -109,6 +107,8 @@ class RefPoint:
     psi: float = 0.0
     psi_dot: float = 0.0
     psi_ddot: float = 0.0
+    jerk: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    snap: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def solution2_attitude(c1: float, c2: float, psi: float) -> tuple[float, float, bool]:
@@ -150,16 +150,6 @@ def load_relative(q: np.ndarray, qd: np.ndarray, l: float, R: np.ndarray, W: np.
     return R @ d4, R @ (cross + d4_dot)
 
 
-def _rot_and_w(phi: float, theta: float, psi: float):
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), \
-        math.cos(psi), math.sin(psi)
-    R = np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-                  [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-                  [-st, ct * sf, ct * cf]])
-    W = np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
-    return R, W
-
-
 def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d, d_dot, l: float,
                        gravity: float) -> tuple[np.ndarray, dict]:
     """Level-3 acceleration demand v = [v_x, v_y] of the mode and its integrand rates.
@@ -190,77 +180,149 @@ def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d
     return v, rates
 
 
-def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
-                 dt: float, mode: str | None = None) -> CascadeOutput:
-    """One step of the cascade: state estimate x = [q, q_dot], reference, nominal model.
+@dataclass(frozen=True)
+class CascadeTerms:
+    """The nominal model at the estimate, computed once per step and shared by the three levels.
 
-    Returns the saturated command and the controller state for the next step.
+    ``q``, ``qd``: the estimate x = [q, q_dot] (2.63); ``R``: R_IB (A.7); ``W``: W_eta (2.39);
+    ``M``, ``C``, ``G``: mass, Coriolis and gravity terms of (2.66); ``f_r``, ``f_l``: the
+    thrust memory floored at ``thrust_floor``, the divisors of (4.48), (4.49), (4.61), (4.64).
     """
-    mode = mode or cs.mode
-    if mode not in MODES:
-        raise ValueError(f"unknown cascade mode {mode!r} (known: {', '.join(MODES)})")
-    p = model.params
+
+    q: np.ndarray
+    qd: np.ndarray
+    R: np.ndarray
+    W: np.ndarray
+    M: np.ndarray
+    C: np.ndarray
+    G: np.ndarray
+    f_r: float
+    f_l: float
+
+
+def cascade_terms(x: np.ndarray, model: TiltrotorModel, cs: CascadeState, floor: float) -> CascadeTerms:
+    """Evaluate :class:`CascadeTerms` at the estimate ``x`` with the thrust memory of ``cs``."""
     q, qd = x[:10], x[10:]
     phi, theta, psi = q[3], q[4], q[5]
-    R, W = _rot_and_w(phi, theta, psi)
-    M = model.mass_matrix(q)
-    C = model.coriolis_matrix(q, qd)
-    G = model.gravity(q)
-    floor = gains.thrust_floor
-    f_r, f_l = max(cs.thrust[0], floor), max(cs.thrust[1], floor)
-    ar, al = q[6], q[7]
-    sb, cb, kb = math.sin(p.beta), math.cos(p.beta), p.k_tau / p.b
-    dy, dz = p.d_y, p.d_z
-    sat3 = False
+    return CascadeTerms(q=q, qd=qd, R=rotation_body_to_world(phi, theta, psi), W=euler_rate_matrix(phi, theta),
+                        M=model.mass_matrix(q), C=model.coriolis_matrix(q, qd), G=model.gravity(q),
+                        f_r=max(cs.thrust[0], floor), f_l=max(cs.thrust[1], floor))
 
-    # ---------------- level 3: x, y -> phi_ref, theta_ref (4.53)-(4.80)
-    d, d_dot = load_relative(q, qd, p.l, R, W)
+
+@dataclass(frozen=True)
+class Level3Output:
+    """Level 3: the attitude references, the acceleration demand and its integrand rates.
+
+    ``accel_xy`` is v of the mode, ``force_xy`` the U = Delta^-1 (v - b) of (4.58) that
+    the attitude must give; ``state`` is the controller state after any bumpless transfer.
+    """
+
+    phi_ref: float
+    theta_ref: float
+    accel_xy: np.ndarray
+    force_xy: np.ndarray
+    rates: dict
+    saturated: bool
+    state: CascadeState
+
+
+@dataclass(frozen=True)
+class Level2Output:
+    """Level 2: the tilt references (4.48)-(4.49), whether arcsin saturated (4.47), the yaw error.
+
+    ``torque`` is (Upsilon_2 + h) of (4.50)-(4.51), the theta and psi torques the tilts must give.
+    """
+
+    alpha_ref: tuple[float, float]
+    torque: tuple[float, float]
+    saturated: bool
+    e_psi: float
+
+
+@dataclass(frozen=True)
+class Level1Output:
+    """Level 1: the saturated and raw command (4.37), which actuators saturated, the altitude error."""
+
+    u: np.ndarray
+    u_raw: np.ndarray
+    thrust_saturated: bool
+    servo_saturated: bool
+    e_z: float
+
+
+def level3_attitude(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet,
+                    cs: CascadeState) -> Level3Output:
+    """Level 3, (4.53)-(4.80): x, y (and the load) -> phi_ref, theta_ref.
+
+    The mode's acceleration demand v (4.79)-(4.90) is mapped through the x, y rows of the
+    reduced model over [x, y, gamma_1, gamma_2] (4.53)-(4.58) to the horizontal world force
+    U = Delta^-1 (v - b); the attitude that points the body thrust f^B (2.53)-(2.54) along it
+    comes from Solution 1 (4.59)-(4.61, psi near 0) or the exact inverse of Solution 2
+    (4.62)-(4.64), then is clamped to ``max_tilt``. A mode change first moves the state
+    through :func:`bumpless_transfer`.
+    """
+    p = model.params
+    q, qd, M, C, G = terms.q, terms.qd, terms.M, terms.C, terms.G
+    phi, theta, psi = q[3], q[4], q[5]
+    floor = gains.thrust_floor
+    d, d_dot = load_relative(q, qd, p.l, terms.R, terms.W)
     outer = gains.outer(mode)
     if mode != cs.mode:
         cs = bumpless_transfer(cs, mode, gains, q, qd, ref, d, d_dot, p.l, p.g)
     v_xy, rates3 = outer_acceleration(mode, outer, q, qd, ref, cs, d, d_dot, p.l, p.g)
-    idx = _I_LEVEL3
     Mb = M[_BLOCK3]
-    hb = C[_BLOCK3] @ qd[idx] + G[idx]
+    hb = C[_BLOCK3] @ qd[_I_LEVEL3] + G[_I_LEVEL3]
     Mb_inv = np.linalg.inv(Mb)
     delta3 = Mb_inv[:2, :2]
     b3 = -Mb_inv[:2, 2:] @ hb[2:]
     ups = np.linalg.solve(delta3, v_xy - b3)
-    # body-frame thrust f^B = F_R^B + F_L^B (2.53)-(2.54), (4.56)
-    fb = np.array([math.sin(ar) * f_r + math.sin(al) * f_l,
-                   (math.cos(ar) * f_r - math.cos(al) * f_l) * sb,
-                   (math.cos(ar) * f_r + math.cos(al) * f_l) * cb])
+    fb = body_thrust(q[6], q[7], terms.f_r, terms.f_l, p.beta)     # (4.56)
     fz = max(fb[2], floor)
     cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
     tx_xy = cp * ct * fb[0] + (cp * st * sf - sp * cf) * fb[1]
     ty_xy = sp * ct * fb[0] + (sp * st * sf + cp * cf) * fb[1]
-    max_tilt = gains.max_tilt
     if gains.level3_solution == 1:
-        # (4.59)-(4.61): psi near 0
         h1 = hb[0] - (tx_xy + sp * sf * fb[2])
         h2 = hb[1] - (ty_xy + sp * st * cf * fb[2])
-        phi_ref, theta_ref, sat3 = solution1_attitude(ups[0] + h1, ups[1] + h2, phi, psi, fz, floor)
+        phi_ref, theta_ref, sat = solution1_attitude(ups[0] + h1, ups[1] + h2, phi, psi, fz, floor)
     else:
-        # (4.62)-(4.64) with the exact inverse of the model notes, any yaw
         h1 = hb[0] - tx_xy
         h2 = hb[1] - ty_xy
-        phi_ref, theta_ref, sat3 = solution2_attitude((ups[0] + h1) / fz, (ups[1] + h2) / fz, psi)
+        phi_ref, theta_ref, sat = solution2_attitude((ups[0] + h1) / fz, (ups[1] + h2) / fz, psi)
+    max_tilt = gains.max_tilt
     if abs(phi_ref) > max_tilt or abs(theta_ref) > max_tilt:
-        sat3 = True
+        sat = True
         phi_ref = max(-max_tilt, min(max_tilt, phi_ref))
         theta_ref = max(-max_tilt, min(max_tilt, theta_ref))
+    return Level3Output(phi_ref=phi_ref, theta_ref=theta_ref, accel_xy=v_xy, force_xy=ups, rates=rates3,
+                        saturated=sat, state=cs)
 
-    # ---------------- level 2: theta, psi -> alpha_R,ref, alpha_L,ref (4.39)-(4.52)
+
+def level2_tilt(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
+                theta_ref: float) -> Level2Output:
+    """Level 2, (4.39)-(4.52): theta, psi -> alpha_R,ref, alpha_L,ref.
+
+    The theta and psi rows of the attitude dynamics in Euler torques, J W_eta (4.40) with
+    h_5, h_6 of (4.42), give the torque demand Upsilon_2 = M_bar [v_5, v_6] (4.50) of the PD on
+    theta and the PID on psi (wrapped error); the tilt angles that produce it follow from the
+    rotor thrusts through the arcsin of (4.48)-(4.49), saturated by sigma (4.47).
+    ``level2_inertia`` picks the attitude inertia (module docstring).
+    """
+    p = model.params
+    qd, M, C, G = terms.qd, terms.M, terms.C, terms.G
+    theta, psi = terms.q[4], terms.q[5]
+    f_r, f_l = terms.f_r, terms.f_l
+    ar, al = terms.q[6], terms.q[7]
+    sb, cb, kb = math.sin(p.beta), math.cos(p.beta), p.k_tau / p.b
     gi = gains.inner_for(mode)
     e_theta = theta - theta_ref
     e_psi = wrap_angle(psi - ref.psi)
     v5 = gi.theta.kd * qd[4] + gi.theta.kp * e_theta
     v6 = ref.psi_ddot + gi.psi.kd * (qd[5] - ref.psi_dot) + gi.psi.kp * e_psi + gi.psi.ki * cs.psi
-    w_inv_t = np.linalg.inv(W.T)
+    w_inv_t = np.linalg.inv(terms.W.T)
     m_eta = M[3:6, 3:6]
     if gains.level2_inertia == "free_load":
-        # attitude inertia with the load hinge free: M_ee - M_eg M_gg^-1 M_ge
         m_eta = m_eta - M[3:6, 8:10] @ np.linalg.solve(M[8:10, 8:10], M[8:10, 3:6])
     j_w = w_inv_t @ m_eta                           # J W_eta (4.40)
     c_bar = w_inv_t @ C[3:6, 3:6]
@@ -270,18 +332,32 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     h5 = c_bar[1, 1:3] @ qd[4:6] + g_bar[1] + kb * sb * diff     # (4.42)
     h6 = c_bar[2, 1:3] @ qd[4:6] + g_bar[2] + kb * cb * diff
     ups2 = m_bar @ np.array([v5, v6])                # (4.50)
-    arg_r = ((ups2[0] + h5) / dz + (ups2[1] + h6) / dy) / (2.0 * f_r)
-    arg_l = ((ups2[0] + h5) / dz - (ups2[1] + h6) / dy) / (2.0 * f_l)
-    sat2 = abs(arg_r) > 1.0 or abs(arg_l) > 1.0
-    alpha_r_ref = math.asin(sigma(arg_r))          # (4.48)
-    alpha_l_ref = math.asin(sigma(arg_l))          # (4.49)
+    dy, dz = p.d_y, p.d_z
+    tq5, tq6 = ups2[0] + h5, ups2[1] + h6
+    arg_r = (tq5 / dz + tq6 / dy) / (2.0 * f_r)
+    arg_l = (tq5 / dz - tq6 / dy) / (2.0 * f_l)
+    sat = abs(arg_r) > 1.0 or abs(arg_l) > 1.0
+    return Level2Output(alpha_ref=(math.asin(sigma(arg_r)), math.asin(sigma(arg_l))),   # (4.48), (4.49)
+                        torque=(float(tq5), float(tq6)), saturated=sat, e_psi=e_psi)
 
-    # ---------------- level 1: z, phi, alpha_R, alpha_L -> u (4.27)-(4.37)
+
+def level1_input(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
+                 phi_ref: float, alpha_ref: tuple[float, float]) -> Level1Output:
+    """Level 1, (4.27)-(4.37): z, phi, alpha_R, alpha_L -> u = [f_R, f_L, tau_aR, tau_aL].
+
+    The outputs' accelerations are Delta u + b with Delta, b the rows of M^-1 B and
+    M^-1 (-C q_dot - mu q_dot - G) (4.32)-(4.33); u = Delta^-1 (v - b) (4.37) makes them
+    equal the PID on z and the PDs on phi, alpha_R, alpha_L (4.35)-(4.36), then u is
+    saturated to the actuator limits of section 2.6.
+    """
+    p = model.params
+    q, qd, M, C, G = terms.q, terms.qd, terms.M, terms.C, terms.G
+    gi = gains.inner_for(mode)
     e_z = q[2] - ref.pos[2]
     v1 = ref.acc[2] + gi.z.kd * (qd[2] - ref.vel[2]) + gi.z.kp * e_z + gi.z.ki * cs.z
-    v2 = gi.phi.kd * qd[3] + gi.phi.kp * (phi - phi_ref)
-    v3 = gi.alpha.kd * qd[6] + gi.alpha.kp * (ar - alpha_r_ref)
-    v4 = gi.alpha.kd * qd[7] + gi.alpha.kp * (al - alpha_l_ref)
+    v2 = gi.phi.kd * qd[3] + gi.phi.kp * (q[3] - phi_ref)
+    v3 = gi.alpha.kd * qd[6] + gi.alpha.kp * (q[6] - alpha_ref[0])
+    v4 = gi.alpha.kd * qd[7] + gi.alpha.kp * (q[7] - alpha_ref[1])
     B = model.input_matrix(q)
     rhs = -(C @ qd) - np.asarray(p.mu) * qd - G
     sol = np.linalg.solve(M, np.column_stack([B, rhs]))
@@ -289,25 +365,55 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     b1 = sol[_I_LEVEL1, 4]                           # (4.33)
     u_raw = np.linalg.solve(delta1, np.array([v1, v2, v3, v4]) - b1)
     u = p.saturate(u_raw)
-    sat1_thrust = bool(np.any(u[:2] != u_raw[:2]))
-    sat1_servo = bool(np.any(u[2:] != u_raw[2:]))
-    saturated = sat1_thrust or sat1_servo or sat2 or sat3
+    return Level1Output(u=u, u_raw=u_raw, thrust_saturated=bool(np.any(u[:2] != u_raw[:2])),
+                        servo_saturated=bool(np.any(u[2:] != u_raw[2:])), e_z=e_z)
 
-    # ---------------- integrators for the next step (conditional integration)
+
+def integrate_errors(cs: CascadeState, mode: str, gains: GainSet, l3: Level3Output, l2: Level2Output,
+                     l1: Level1Output, dt: float) -> CascadeState:
+    """Controller state for the next step: integrators with conditional integration, thrust memory.
+
+    An integrator advances (forward Euler, clamped to +-``integrator_limit``) only when no
+    limit in its own chain is active: the thrusts for z; the tilt arcsin, the servos or the
+    thrusts for psi; the attitude (sigma of 4.47 or ``max_tilt``) or the thrusts for level 3.
+    The thrust memory is low-passed with ``thrust_filter_tau``.
+    """
     lim = gains.integrator_limit
     clamp = lambda v: max(-lim, min(lim, v))
     tau = gains.thrust_filter_tau
     lam = 1.0 if tau <= 0 else min(1.0, dt / tau)
+    u = l1.u
     new = replace(cs, mode=mode, thrust=cs.thrust + lam * (u[:2] - cs.thrust))
-    if not sat1_thrust:
-        new.z = clamp(cs.z + e_z * dt)
-    if not (sat2 or sat1_servo or sat1_thrust):
-        new.psi = clamp(cs.psi + e_psi * dt)
-    if not (sat3 or sat1_thrust):
-        for k, rate in rates3.items():
+    if not l1.thrust_saturated:
+        new.z = clamp(cs.z + l1.e_z * dt)
+    if not (l2.saturated or l1.servo_saturated or l1.thrust_saturated):
+        new.psi = clamp(cs.psi + l2.e_psi * dt)
+    if not (l3.saturated or l1.thrust_saturated):
+        for k, rate in l3.rates.items():
             setattr(new, k, clamp(getattr(cs, k) + rate * dt))
-    return CascadeOutput(u=u, phi_ref=phi_ref, theta_ref=theta_ref, alpha_ref=(alpha_r_ref, alpha_l_ref),
-                         accel_xy=(float(v_xy[0]), float(v_xy[1])), saturated=saturated, state=new)
+    return new
+
+
+def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
+                 dt: float, mode: str | None = None) -> CascadeOutput:
+    """One step of the cascade: state estimate x = [q, q_dot] (2.63), reference, nominal model.
+
+    Level 3 (:func:`level3_attitude`), level 2 (:func:`level2_tilt`), level 1
+    (:func:`level1_input`) on the shared :func:`cascade_terms`, then
+    :func:`integrate_errors`. Returns the saturated command and the state for the next step.
+    """
+    mode = mode or cs.mode
+    if mode not in MODES:
+        raise ValueError(f"unknown cascade mode {mode!r} (known: {', '.join(MODES)})")
+    terms = cascade_terms(x, model, cs, gains.thrust_floor)
+    l3 = level3_attitude(mode, terms, ref, model, gains, cs)
+    cs = l3.state
+    l2 = level2_tilt(mode, terms, ref, model, gains, cs, l3.theta_ref)
+    l1 = level1_input(mode, terms, ref, model, gains, cs, l3.phi_ref, l2.alpha_ref)
+    saturated = l1.thrust_saturated or l1.servo_saturated or l2.saturated or l3.saturated
+    new = integrate_errors(cs, mode, gains, l3, l2, l1, dt)
+    return CascadeOutput(u=l1.u, phi_ref=l3.phi_ref, theta_ref=l3.theta_ref, alpha_ref=l2.alpha_ref,
+                         accel_xy=(float(l3.accel_xy[0]), float(l3.accel_xy[1])), saturated=saturated, state=new)
 
 
 def bumpless_transfer(cs: CascadeState, new_mode: str, gains: GainSet, q, qd, ref, d, d_dot, l: float,

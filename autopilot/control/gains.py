@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from dynamics.config import ParamError, as_float, load_yaml_mapping, params_path, parse_overrides
+from dynamics.config import ParamError, as_float
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,11 @@ def _gain_set(src: str, name: str, raw: Any, defaults: Mapping[str, Any]) -> Gai
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Everything in ``params/controllers.yaml``: the rate and the named gain sets."""
+    """Everything in ``params/controllers.yaml`` (the named gain sets) and the control rate.
+
+    ``rate_hz`` is not a key of this file: it is ``autopilot.rate_hz``
+    (``params/autopilot.yaml``), the one home of the control rate.
+    """
 
     rate_hz: float
     default_gain_set: str
@@ -175,28 +179,9 @@ class ControllerParams:
         return self.gain_sets[name]
 
 
-def load_controllers(path: str | Path | None = None, overrides: Mapping[str, Any] | list[str] | None = None
-                     ) -> ControllerParams:
-    """Load and validate the controller parameter file.
-
-    ``overrides`` take dotted keys, e.g. ``{"rate_hz": 200}`` or
-    ``["gain_sets.default.nlls.x.kp=-3.0"]``.
-    """
-    path = Path(path) if path is not None else params_path("controllers.yaml")
-    raw = load_yaml_mapping(path)
-    src = str(path)
-    for dotted, value in parse_overrides(overrides).items():
-        node = raw
-        parts = dotted.split(".")
-        for p in parts[:-1]:
-            if not isinstance(node, dict) or p not in node:
-                raise ParamError("--set", dotted, "no such controller parameter")
-            node = node[p]
-        if not isinstance(node, dict) or parts[-1] not in node and len(parts) == 1:
-            raise ParamError("--set", dotted, "no such controller parameter")
-        node[parts[-1]] = value
-    _section(src, "", raw, ("rate_hz", "default_gain_set", "gain_sets", "defaults"))
-    rate = as_float(src, "rate_hz", raw["rate_hz"], positive=True)
+def build_controllers(loaded, rate_hz: float) -> ControllerParams:
+    """The gain sets of a file read by :func:`configuration.loader.load_file` (namespace ``controllers``)."""
+    raw, src = loaded.values, loaded.source
     defaults = _section(src, "defaults", raw["defaults"],
                         ("max_tilt", "thrust_floor", "integrator_limit", "level3_solution",
                          "thrust_filter_tau", "level2_inertia"))
@@ -207,4 +192,21 @@ def load_controllers(path: str | Path | None = None, overrides: Mapping[str, Any
     sets = {name: _gain_set(src, name, g, defaults) for name, g in sets_raw.items()}
     if raw["default_gain_set"] not in sets:
         raise ParamError(src, "default_gain_set", f"{raw['default_gain_set']!r} is not a gain set")
-    return ControllerParams(rate_hz=rate, default_gain_set=raw["default_gain_set"], gain_sets=sets, source=src)
+    return ControllerParams(rate_hz=float(rate_hz), default_gain_set=raw["default_gain_set"], gain_sets=sets,
+                            source=src)
+
+
+def load_controllers(path: str | Path | None = None, overrides: Mapping[str, Any] | list[str] | None = None,
+                     *, rate_hz: float | None = None) -> ControllerParams:
+    """Load and validate the controller parameter file.
+
+    ``overrides`` take dotted keys, e.g. ``["gain_sets.default.nlls.x.kp=-3.0"]``.
+    ``rate_hz`` defaults to ``autopilot.rate_hz`` of ``params/autopilot.yaml``.
+    """
+    from configuration.loader import load_file
+
+    if rate_hz is None:
+        from autopilot.config import load_autopilot_config
+
+        rate_hz = load_autopilot_config().rate_hz
+    return build_controllers(load_file("controllers", path, overrides), rate_hz)

@@ -17,11 +17,10 @@ e.g. the negative thrust the thesis-region gains command from a 20 cm offset
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from dynamics.equilibrium import hover_equilibrium
+from dynamics.kinematics import wrap_angle
 from dynamics.model import TiltrotorModel
 
 from .lmi import linear_control, linear_feedforward
@@ -73,7 +72,7 @@ class LinearController:
         u_R = linear_feedforward(self.model, q_ref, qd_ref, qdd_ref, q_R=self.q_R)
         x_ref24 = np.concatenate([q_ref, qd_ref, np.zeros(4)])
         err = np.array([x[0] - ref.pos[0], x[1] - ref.pos[1], x[2] - ref.pos[2],
-                        (x[5] - ref.psi + math.pi) % (2 * math.pi) - math.pi])
+                        wrap_angle(x[5] - ref.psi)])
         return u_R, x_ref24, err
 
     def bumpless_from(self, u_prev: np.ndarray, x: np.ndarray, ref) -> None:

@@ -484,7 +484,6 @@ class Trajectory:
             raise ValueError(f"yaw must be 'fixed', 'along_path' or 'step', got {yaw!r}")
         psi0 = _finite_scalar(psi0, "psi0")
         turn_time = _finite_scalar(turn_time, "turn_time", positive=True)
-        self._yaw_mode = yaw
         self._turn_start: list[float] = []
         self._turns: list[tuple[float, float, float, float]] = []
         self._psi_init = psi0
@@ -561,11 +560,6 @@ class Trajectory:
     def n_segments(self) -> int:
         """Number of legs (n - 1)."""
         return len(self._wp) - 1
-
-    @property
-    def yaw_mode(self) -> str:
-        """Yaw mode: ``"fixed"``, ``"along_path"`` or ``"step"``."""
-        return self._yaw_mode
 
     def evaluate(self, t: float) -> Reference:
         """Evaluate the reference at time ``t``.

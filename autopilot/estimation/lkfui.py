@@ -92,9 +92,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from dynamics.config import (ParamError, as_float, as_vector, check_keys, load_yaml_mapping, merge_overrides,
-                            params_path)
-from dynamics.kinematics import rotation_rotor_left, rotation_rotor_right
+from dynamics.kinematics import body_thrust
 
 FILTERS = ("lkfui", "lkf")
 G_MATRICES = ("Ts", "tau_s")
@@ -112,8 +110,11 @@ _I6 = np.eye(6)
 class LkfuiParams:
     """Validated contents of ``params/estimator.yaml`` (SI units, see that file).
 
-    ``mass_kg`` and ``gravity_m_s2`` are always resolved (from ``vehicle.yaml``
-    when the file leaves them ``null``).
+    Keys, units and ranges are declared in :data:`configuration.schema.ESTIMATOR`.
+    Derived values are always resolved: ``tau_s = 1 / autopilot.rate_hz``
+    (never set here), and unless the file or an override sets them
+    ``gps_period_s = 1 / gps.rate_hz``, ``r_diag`` from the 3-sigma figures of
+    ``sensors.yaml`` (5.26), ``mass_kg`` and ``gravity_m_s2`` from ``vehicle.yaml``.
     """
 
     filter: str
@@ -145,42 +146,16 @@ class LkfuiParams:
 
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None,
                        source: str = "--set") -> "LkfuiParams":
-        """A copy with some keys replaced, validated like the file."""
-        data = merge_overrides(self.as_dict(), overrides, _KEYS, "estimator", source)
-        return self if data is None else _validate(data, f"{self.source} + {source}")
+        """A copy with some keys replaced, validated like the file (``tau_s`` is not settable)."""
+        from configuration.loader import revalidate
 
-
-def _validate(data: Mapping[str, Any], source: str) -> LkfuiParams:
-    check_keys(data, _KEYS, source)
-    v: dict[str, Any] = {}
-    for key, choices in (("filter", FILTERS), ("g_matrix", G_MATRICES)):
-        if data[key] not in choices:
-            raise ParamError(source, key, f"must be one of {', '.join(choices)}, got {data[key]!r}")
-        v[key] = data[key]
-    for key in ("tau_s", "gps_period_s", "gap_factor", "history_s", "gap_disturbance_window_s"):
-        v[key] = as_float(source, key, data[key], positive=True)
-    h = v["gps_period_s"] / v["tau_s"]
-    if h < 1.0 - 1e-9 or abs(h - round(h)) > 1e-6:
-        raise ParamError(source, "gps_period_s",
-                         f"T_s / tau_s must be a positive integer (section 5.2), got {h:g}")
-    if v["gap_factor"] < 1.0:
-        raise ParamError(source, "gap_factor", f"must be >= 1, got {data['gap_factor']!r}")
-    if data["mass_kg"] is None or data["gravity_m_s2"] is None:
-        from dynamics.params import load_vehicle
-        veh = load_vehicle()
-    v["mass_kg"] = (veh.mass if data["mass_kg"] is None
-                    else as_float(source, "mass_kg", data["mass_kg"], positive=True))
-    v["gravity_m_s2"] = (veh.g if data["gravity_m_s2"] is None
-                         else as_float(source, "gravity_m_s2", data["gravity_m_s2"], nonnegative=True))
-    v["q_diag"] = as_vector(source, "q_diag", data["q_diag"], 6, nonnegative=True)
-    v["r_diag"] = as_vector(source, "r_diag", data["r_diag"], 6, positive=True)
-    v["p0_diag"] = as_vector(source, "p0_diag", data["p0_diag"], 6, positive=True)
-    v["d0"] = as_vector(source, "d0", data["d0"], 3)
-    return LkfuiParams(**v, source=source)
+        data = revalidate("estimator", self.as_dict(), overrides, self.source, source)
+        return self if data is None else LkfuiParams(**data, source=f"{self.source} + {source}")
 
 
 def load_estimator(path: str | Path | None = None,
-                   overrides: Iterable[str] | Mapping[str, Any] | None = None) -> LkfuiParams:
+                   overrides: Iterable[str] | Mapping[str, Any] | None = None, *,
+                   vehicle=None, sensors=None, autopilot=None) -> LkfuiParams:
     """Load and validate ``params/estimator.yaml`` (or ``path``), then apply overrides.
 
     Parameters
@@ -189,6 +164,8 @@ def load_estimator(path: str | Path | None = None,
         YAML file; default ``params/estimator.yaml``.
     overrides : list of "key=value" or mapping, optional
         Per-run replacements, validated like the file.
+    vehicle, sensors, autopilot : VehicleParams, SensorParams, AutopilotConfig, optional
+        The files the derived values come from (default: the shipped ones).
 
     Returns
     -------
@@ -199,11 +176,20 @@ def load_estimator(path: str | Path | None = None,
     ParamError
         Naming the file, the key and the problem: unknown or missing key,
         unknown filter or ``g_matrix``, non-positive period, ``T_s / tau_s``
-        not an integer, negative ``Q``, non-positive ``R`` or ``P0``.
+        not an integer, negative ``Q``, non-positive ``R`` or ``P0``, or a
+        ``tau_s`` (derived from ``autopilot.rate_hz``, not settable).
     """
-    path = Path(path) if path is not None else params_path("estimator.yaml")
-    params = _validate(load_yaml_mapping(path), str(path))
-    return params.with_overrides(overrides) if overrides else params
+    from configuration.loader import load_file
+
+    ctx = {}
+    if vehicle is not None:
+        ctx["vehicle"] = vehicle.as_dict()
+    if sensors is not None:
+        ctx["gps"] = sensors.as_dict()
+    if autopilot is not None:
+        ctx["autopilot"] = {"rate_hz": autopilot.rate_hz}
+    ld = load_file("estimator", path, overrides, context=ctx)
+    return LkfuiParams(**ld.values, source=ld.source)
 
 
 # ---------------------------------------------------------------------------- known input
@@ -211,10 +197,9 @@ def known_force_enu(R_IB: np.ndarray, alpha_R: float, alpha_L: float, f_R: float
                     beta: float) -> np.ndarray:
     """Total rotor thrust in the world frame, ``T^I = R_IB (F_R^B + F_L^B)`` (2.53)-(2.55).
 
-    ``F_R^B = R_BC2 [0, 0, f_R]`` with ``R_BC2 = Rx(-beta) Ry(alpha_R)`` and
-    ``F_L^B = R_BC3 [0, 0, f_L]`` with ``R_BC3 = Rx(+beta) Ry(alpha_L)``. Equal to
-    ``TiltrotorModel.generalized_input(q, u)[:3]``. Gravity is not included:
-    the estimator removes ``m g e_z`` itself.
+    ``F_R^B + F_L^B`` is :func:`dynamics.kinematics.body_thrust`. Equal to
+    ``TiltrotorModel.generalized_input(q, u)[:3]`` to rounding. Gravity is not
+    included: the estimator removes ``m g e_z`` itself.
 
     Parameters
     ----------
@@ -232,8 +217,7 @@ def known_force_enu(R_IB: np.ndarray, alpha_R: float, alpha_L: float, f_R: float
     numpy.ndarray, shape (3,)
         ``T^I`` in N, world ENU.
     """
-    f_b = rotation_rotor_right(alpha_R, beta)[:, 2] * f_R + rotation_rotor_left(alpha_L, beta)[:, 2] * f_L
-    return np.asarray(R_IB, dtype=float) @ f_b
+    return np.asarray(R_IB, dtype=float) @ body_thrust(alpha_R, alpha_L, f_R, f_L, beta)
 
 
 # ---------------------------------------------------------------------------- matrices

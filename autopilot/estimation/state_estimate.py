@@ -10,8 +10,6 @@ research runs (the chapter-4 full-state case).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from dynamics.kinematics import euler_rates, rotation_body_to_world
@@ -21,16 +19,6 @@ from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_
 ESTIMATORS = ("truth", "lkfui", "kf")
 # Steady-state variances of the filter with the thesis's sensors (m^2, (m/s)^2).
 KNOWN_START_VARIANCE = (0.0156, 0.0156, 0.0156, 0.0011, 0.0011, 0.0011)
-
-
-@dataclass(frozen=True)
-class Fix:
-    """A position/velocity fix in the world ENU frame, valid at ``t_validity`` (what the filter reads)."""
-
-    t_validity: float
-    p_enu: np.ndarray
-    v_enu: np.ndarray
-    seq: int | None = None
 
 
 class StateEstimator:
@@ -71,25 +59,31 @@ class StateEstimator:
                 self.filter.reset(t, np.asarray(position, float), np.asarray(velocity, float),
                                   covariance=np.diag(KNOWN_START_VARIANCE))
 
-    def update(self, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes, thrust_applied,
-               truth: np.ndarray | None = None, force_noise=None) -> np.ndarray:
-        """x_hat at time t.
+    def update(self, frame, thrust_applied, force_noise=None) -> np.ndarray:
+        """x_hat at the time of ``frame`` (a :class:`mavlink_contract.sim_link.SensorFrame`).
 
         ``thrust_applied`` = (f_R, f_L) commanded over the period that just ended;
-        ``fixes`` are the fixes that arrived since the last call; ``force_noise``
-        (a callable returning a 3-vector) perturbs T^I as in section 5.5.
+        ``frame.fixes`` are the fixes that arrived since the last frame; ``force_noise``
+        (a callable returning a 3-vector) perturbs T^I as in section 5.5. The filter
+        starts at the first frame: at the surveyed spawn state when the frame carries
+        the true state (the thesis's known initial condition), else at the first fix.
         """
-        eta = np.asarray(eta, float)
-        eta_dot = euler_rates(eta[0], eta[1], np.asarray(omega_body, float))
+        t, truth, fixes = frame.t, frame.truth, frame.fixes
+        eta = np.asarray(frame.eta, float)
+        alpha = frame.alpha
+        eta_dot = euler_rates(eta[0], eta[1], np.asarray(frame.omega_body, float))
         if self.kind == "truth":
             if truth is None:
                 raise ValueError("truth estimator needs the true state")
             p, v = truth[:3], truth[10:13]
         else:
             if self.filter is None:
-                first = fixes[0] if fixes else None
-                self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3),
-                                known=False)
+                if truth is not None:
+                    self.initialise(t, truth[:3], truth[10:13], known=True)
+                else:
+                    first = fixes[0] if fixes else None
+                    self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3),
+                                    known=False)
             R = rotation_body_to_world(*eta)
             force = known_force_enu(R, alpha[0], alpha[1], thrust_applied[0], thrust_applied[1], self.beta)
             if force_noise is not None:
@@ -100,6 +94,6 @@ class StateEstimator:
             self.last = self.filter.estimate
             p, v = self.last.position, self.last.velocity
         x = np.empty(20)
-        x[0:3], x[3:6], x[6:8], x[8:10] = p, eta, alpha, gamma
-        x[10:13], x[13:16], x[16:18], x[18:20] = v, eta_dot, alpha_dot, gamma_dot
+        x[0:3], x[3:6], x[6:8], x[8:10] = p, eta, alpha, frame.gamma
+        x[10:13], x[13:16], x[16:18], x[18:20] = v, eta_dot, frame.alpha_dot, frame.gamma_dot
         return x

@@ -249,11 +249,6 @@ class GcsLink:
     # --- properties ----------------------------------------------------------------
 
     @property
-    def local_addresses(self) -> list[tuple]:
-        """``(host, port)`` each endpoint's socket is bound to (useful with port 0)."""
-        return [ep.sock.getsockname() for ep in self._endpoints]
-
-    @property
     def peers(self) -> list[tuple]:
         """Addresses messages are currently sent to."""
         return [p.addr for ep in self._endpoints for p in ep.peers.values() if p.valid]

@@ -44,7 +44,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import all as mavlink
 
-from mavlink_contract.mission import MissionItem, mission_result
+from mavlink_contract.mission import MissionItem, mission_result, result_name
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
@@ -274,8 +274,7 @@ class MissionService:
             return self._fail(mavlink.MAV_MISSION_ERROR, f"mission item {seq} undecodable")
         result = mission_result(item)
         if result != mavlink.MAV_MISSION_ACCEPTED:
-            entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
-            name = entry.name.removeprefix("MAV_MISSION_") if entry else str(result)
+            name = result_name(result).removeprefix("MAV_MISSION_")
             return self._fail(result, f"mission item {seq} rejected: {name}")
         up.items.append(item)
         up.retries = 0

@@ -100,6 +100,11 @@ def _ms(t: float) -> int:
     return int(max(t, 0.0) * 1000.0) & 0xFFFFFFFF
 
 
+def _heading_deg(t: Telemetry) -> float:
+    """Heading in [0, 360) degrees, clockwise from north (MAVLink), from the ENU attitude."""
+    return math.degrees(frames.euler_enu_to_ned(*t.euler)[2]) % 360.0
+
+
 def statustext_msgs(severity: int, text: str, chunk_id: int = 0) -> list:
     """STATUSTEXT message(s) for ``text``.
 
@@ -605,74 +610,102 @@ class GcsServices:
 
     def _build(self, name: str, t: Telemetry, mode: int | None = None) -> list:
         """Messages of stream ``name`` from snapshot ``t`` (empty if not available)."""
-        if mode is None:
-            mode = self._mode()
-        boot_ms = _ms(t.time_boot_s)
-        if name == "HEARTBEAT":
-            return [mavlink.MAVLink_heartbeat_message(
-                modes.MAV_TYPE, modes.MAV_AUTOPILOT, modes.base_mode(t.activity, t.armed),
-                mode, modes.system_status(t.armed, t.failsafe), 3)]
-        if name == "CURRENT_MODE":
-            return [self._current_mode_msg(mode)]
-        if name == "AVAILABLE_MODES_MONITOR":
-            return [mavlink.MAVLink_available_modes_monitor_message(self._modes_seq)]
-        if name == "MISSION_CURRENT":
-            return [self.mission.mission_current_msg(t.activity == modes.FlightActivity.MISSION)]
-        if name == "SYS_STATUS":
-            errors = 0
-            if self.link is not None:
-                errors = min(self.link.stats.rx_errors, 65535)
-            current = -1 if not math.isfinite(t.battery_current_a) else \
-                max(-1, min(32767, int(round(t.battery_current_a * 100))))
-            return [mavlink.MAVLink_sys_status_message(
-                t.sensors_present & 0xFFFFFFFF, t.sensors_enabled & 0xFFFFFFFF,
-                t.sensors_health & 0xFFFFFFFF, max(0, min(1000, int(t.load_pct * 10))),
-                _u16(t.battery_voltage_v * 1000.0), current,
-                max(-1, min(100, int(t.battery_remaining_pct))), 0, errors, 0, 0, 0, 0, 0, 0, 0)]
-        if name == "EXTENDED_SYS_STATE":
-            return [mavlink.MAVLink_extended_sys_state_message(
-                modes.VTOL_STATE, modes.landed_state(t.armed, t.airborne))]
+        encoder = self._ENCODERS.get(name)
+        if encoder is None:
+            return []
+        return encoder(self, t, self._mode() if mode is None else mode)
+
+    # One encoder per stream: (services, telemetry, custom mode) -> messages.
+
+    def _heartbeat(self, t: Telemetry, mode: int) -> list:
+        return [mavlink.MAVLink_heartbeat_message(
+            modes.MAV_TYPE, modes.MAV_AUTOPILOT, modes.base_mode(t.activity, t.armed),
+            mode, modes.system_status(t.armed, t.failsafe), 3)]
+
+    def _current_mode(self, t: Telemetry, mode: int) -> list:
+        return [self._current_mode_msg(mode)]
+
+    def _available_modes_monitor(self, t: Telemetry, mode: int) -> list:
+        return [mavlink.MAVLink_available_modes_monitor_message(self._modes_seq)]
+
+    def _mission_current(self, t: Telemetry, mode: int) -> list:
+        return [self.mission.mission_current_msg(t.activity == modes.FlightActivity.MISSION)]
+
+    def _sys_status(self, t: Telemetry, mode: int) -> list:
+        errors = min(self.link.stats.rx_errors, 65535) if self.link is not None else 0
+        current = -1 if not math.isfinite(t.battery_current_a) else \
+            max(-1, min(32767, int(round(t.battery_current_a * 100))))
+        return [mavlink.MAVLink_sys_status_message(
+            t.sensors_present & 0xFFFFFFFF, t.sensors_enabled & 0xFFFFFFFF,
+            t.sensors_health & 0xFFFFFFFF, max(0, min(1000, int(t.load_pct * 10))),
+            _u16(t.battery_voltage_v * 1000.0), current,
+            max(-1, min(100, int(t.battery_remaining_pct))), 0, errors, 0, 0, 0, 0, 0, 0, 0)]
+
+    def _extended_sys_state(self, t: Telemetry, mode: int) -> list:
+        return [mavlink.MAVLink_extended_sys_state_message(
+            modes.VTOL_STATE, modes.landed_state(t.armed, t.airborne))]
+
+    def _attitude(self, t: Telemetry, mode: int) -> list:
         roll, pitch, yaw = frames.euler_enu_to_ned(*t.euler)
-        if name == "ATTITUDE":
-            p, q, r = frames.body_rates_flu_to_frd(*t.rates_flu)
-            return [mavlink.MAVLink_attitude_message(boot_ms, roll, pitch, yaw, p, q, r)]
+        p, q, r = frames.body_rates_flu_to_frd(*t.rates_flu)
+        return [mavlink.MAVLink_attitude_message(_ms(t.time_boot_s), roll, pitch, yaw, p, q, r)]
+
+    def _local_position_ned(self, t: Telemetry, mode: int) -> list:
         pos_ned = frames.enu_to_ned(t.p_enu)
         vel_ned = frames.enu_to_ned(t.v_enu)
-        if name == "LOCAL_POSITION_NED":
-            return [mavlink.MAVLink_local_position_ned_message(
-                boot_ms, *(float(x) for x in pos_ned), *(float(v) for v in vel_ned))]
-        hdg_deg = math.degrees(yaw) % 360.0
-        if name in ("GLOBAL_POSITION_INT", "VFR_HUD"):
-            lat, lon, alt = enu_to_geodetic(*t.p_enu, home=t.home)
-            if name == "VFR_HUD":
-                gs = math.hypot(t.v_enu[0], t.v_enu[1])
-                return [mavlink.MAVLink_vfr_hud_message(
-                    float(t.airspeed_m_s), gs, int(hdg_deg) % 360,
-                    max(0, min(100, int(round(t.throttle_pct)))), float(alt), float(t.v_enu[2]))]
-            cm = [max(-32768, min(32767, int(round(v * 100)))) for v in vel_ned]
-            return [mavlink.MAVLink_global_position_int_message(
-                boot_ms, deg_to_e7(lat), deg_to_e7(lon), m_to_mm(alt),
-                m_to_mm(alt - t.home.alt_m), cm[0], cm[1], cm[2],
-                int(round(hdg_deg * 100)) % 36000)]
-        if name == "HOME_POSITION":
-            h = t.home
-            return [mavlink.MAVLink_home_position_message(
-                deg_to_e7(h.lat_deg), deg_to_e7(h.lon_deg), m_to_mm(h.alt_m),
-                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t.time_boot_s * 1e6))]
-        if name == "GPS_RAW_INT":
-            if not t.gps_raw:
-                return []
-            return [self._enc.gps_raw_int_encode(**dict(t.gps_raw))]
-        if name == "SERVO_OUTPUT_RAW":
-            pwm = [max(0, min(65535, int(v))) for v in list(t.servo_pwm_us)[:16]]
-            pwm += [0] * (16 - len(pwm))
-            return [mavlink.MAVLink_servo_output_raw_message(
-                int(t.time_boot_s * 1e6) & 0xFFFFFFFF, 0, *pwm)]
-        if name == "NAMED_VALUE_FLOAT":
-            return [mavlink.MAVLink_named_value_float_message(
-                boot_ms, str(k).encode("ascii", errors="replace")[:10], float(v))
-                for k, v in t.named_values.items()]
-        return []
+        return [mavlink.MAVLink_local_position_ned_message(
+            _ms(t.time_boot_s), *(float(x) for x in pos_ned), *(float(v) for v in vel_ned))]
+
+    def _vfr_hud(self, t: Telemetry, mode: int) -> list:
+        _, _, alt = enu_to_geodetic(*t.p_enu, home=t.home)
+        gs = math.hypot(t.v_enu[0], t.v_enu[1])
+        return [mavlink.MAVLink_vfr_hud_message(
+            float(t.airspeed_m_s), gs, int(_heading_deg(t)) % 360,
+            max(0, min(100, int(round(t.throttle_pct)))), float(alt), float(t.v_enu[2]))]
+
+    def _global_position_int(self, t: Telemetry, mode: int) -> list:
+        lat, lon, alt = enu_to_geodetic(*t.p_enu, home=t.home)
+        cm = [max(-32768, min(32767, int(round(v * 100)))) for v in frames.enu_to_ned(t.v_enu)]
+        return [mavlink.MAVLink_global_position_int_message(
+            _ms(t.time_boot_s), deg_to_e7(lat), deg_to_e7(lon), m_to_mm(alt),
+            m_to_mm(alt - t.home.alt_m), cm[0], cm[1], cm[2],
+            int(round(_heading_deg(t) * 100)) % 36000)]
+
+    def _home_position(self, t: Telemetry, mode: int) -> list:
+        h = t.home
+        return [mavlink.MAVLink_home_position_message(
+            deg_to_e7(h.lat_deg), deg_to_e7(h.lon_deg), m_to_mm(h.alt_m),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t.time_boot_s * 1e6))]
+
+    def _gps_raw_int(self, t: Telemetry, mode: int) -> list:
+        return [self._enc.gps_raw_int_encode(**dict(t.gps_raw))] if t.gps_raw else []
+
+    def _servo_output_raw(self, t: Telemetry, mode: int) -> list:
+        pwm = [max(0, min(65535, int(v))) for v in list(t.servo_pwm_us)[:16]]
+        pwm += [0] * (16 - len(pwm))
+        return [mavlink.MAVLink_servo_output_raw_message(int(t.time_boot_s * 1e6) & 0xFFFFFFFF, 0, *pwm)]
+
+    def _named_value_float(self, t: Telemetry, mode: int) -> list:
+        return [mavlink.MAVLink_named_value_float_message(
+            _ms(t.time_boot_s), str(k).encode("ascii", errors="replace")[:10], float(v))
+            for k, v in t.named_values.items()]
+
+    _ENCODERS: dict[str, Callable] = {
+        "HEARTBEAT": _heartbeat,
+        "CURRENT_MODE": _current_mode,
+        "AVAILABLE_MODES_MONITOR": _available_modes_monitor,
+        "MISSION_CURRENT": _mission_current,
+        "SYS_STATUS": _sys_status,
+        "EXTENDED_SYS_STATE": _extended_sys_state,
+        "ATTITUDE": _attitude,
+        "LOCAL_POSITION_NED": _local_position_ned,
+        "VFR_HUD": _vfr_hud,
+        "GLOBAL_POSITION_INT": _global_position_int,
+        "HOME_POSITION": _home_position,
+        "GPS_RAW_INT": _gps_raw_int,
+        "SERVO_OUTPUT_RAW": _servo_output_raw,
+        "NAMED_VALUE_FLOAT": _named_value_float,
+    }
 
     # --- helpers ----------------------------------------------------------------------------
 

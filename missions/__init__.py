@@ -1,0 +1,4 @@
+"""The shipped missions (``*.plan``, ``*.waypoints``, ``*.yaml``), installed as package data.
+
+:func:`configuration.data_path` finds ``missions/square.plan`` from any directory.
+"""

@@ -1,0 +1,84 @@
+"""The SITL's half of the link, without sockets: sensor frames out, commands in, one log row per period.
+
+:class:`SitlEndpoint` is what both the SITL process (around a UDP socket) and
+the offline runner (around an in-process :class:`mavlink_contract.sim_link.WireCodec`)
+call, so the two compute the same flight from the same messages.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from mavlink_contract import sim_link
+
+from .vehicle import SitlVehicle
+
+
+class SitlEndpoint:
+    """Vehicle + what the autopilot last published (reference, estimate) + the flight log.
+
+    Parameters
+    ----------
+    vehicle : SitlVehicle
+    mav : pymavlink MAVLink
+        Encoder of this end (its system and component ids).
+    log : flightlog.log.CsvLogWriter, optional
+        Receives one row per control period: the state at t_k, the input
+        (saturated) held over [t_k, t_k+1), reference, disturbance, estimate.
+    """
+
+    def __init__(self, vehicle: SitlVehicle, mav, log=None):
+        self.v = vehicle
+        self.mav = mav
+        self.log = log
+        self.scale = sim_link.ActuatorScale.of(vehicle.params)
+        self.ref_pos = np.full(3, np.nan)
+        self.ref_psi = np.nan
+        self.est_pos = np.full(3, np.nan)
+        self.bad_fields = 0
+
+    def frame_messages(self) -> list:
+        """The sensor frame at the vehicle's current time t_k, encoded.
+
+        The true state rides along when ``send_truth`` is set, and always with
+        the first frame: the surveyed spawn state the estimator starts from
+        (the thesis's known initial condition, section 5.5).
+        """
+        frame = self.v.sensors()
+        if not self.v.config.send_truth and self.v.k > 0:
+            frame = replace(frame, truth=None)
+        return sim_link.encode_sensor_frame(self.mav, frame)
+
+    def absorb(self, msg) -> tuple[float, np.ndarray] | None:
+        """Record a reference/estimate message; return (t, u) for an actuator message, else None."""
+        kind = msg.get_type()
+        try:
+            if kind == "HIL_ACTUATOR_CONTROLS":
+                return sim_link.decode_actuators(msg, self.scale)
+            if kind == "POSITION_TARGET_LOCAL_NED":
+                target = sim_link.decode_position_target(msg, psi_near=self.ref_psi)
+                if target is not None:
+                    self.ref_pos, self.ref_psi = target
+            elif kind == "LOCAL_POSITION_NED":
+                p = sim_link.decode_local_position(msg)
+                if p is not None:
+                    self.est_pos = p
+        except (AttributeError, TypeError, ValueError):
+            self.bad_fields += 1
+        return None
+
+    def log_row(self, u: np.ndarray | None = None) -> None:
+        """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""
+        if self.log is None:
+            return
+        v = self.v
+        u = v.params.saturate(np.asarray(u, float)) if u is not None else v.u
+        d = v.disturbance(v.t)[:3] if v.disturbance is not None else np.zeros(3)
+        self.log.write(v.t, v.state.x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos)
+
+    def advance(self, u: np.ndarray) -> None:
+        """Log row k under ``u``, then advance the vehicle to t_k+1."""
+        self.log_row(u)
+        self.v.update(u)
