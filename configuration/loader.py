@@ -56,7 +56,23 @@ def display_path(path: str | Path) -> str:
 
 
 # ---------------------------------------------------------------------------- reading
-read_yaml = load_yaml_lines
+_PARSED: dict[tuple, tuple] = {}
+
+
+def read_yaml(path: Path) -> tuple[dict[str, Any], dict[str, int]]:
+    """:func:`dynamics.config.load_yaml_lines`, parsed once per file version (path, size, mtime).
+
+    A study flies thousands of runs in one process; each gets its own deep copy.
+    """
+    try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    except OSError:
+        return load_yaml_lines(path)      # the loader's own error names the file
+    if key not in _PARSED:
+        _PARSED[key] = load_yaml_lines(path)
+    raw, lines = _PARSED[key]
+    return copy.deepcopy(raw), dict(lines)
 
 
 # ---------------------------------------------------------------------------- one value

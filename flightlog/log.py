@@ -42,7 +42,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from dynamics.kinematics import COORDINATE_NAMES, INPUT_NAMES
+from dynamics.kinematics import COORDINATE_NAMES, INPUT_NAMES, euler_rates
 
 __all__ = [
     "FlightLog", "FlightLogError", "CsvLogWriter", "read_csv", "read_npz", "read_log", "from_tlog",
@@ -586,14 +586,6 @@ def _unwrap_nan(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def _euler_rates(phi, theta, p, q, r):
-    """Euler rates of R_IB = Rz(psi) Ry(theta) Rx(phi) from FLU body rates (inverse of (2.39))."""
-    sf, cf = np.sin(phi), np.cos(phi)
-    ct, tt = np.cos(theta), np.tan(theta)
-    a = q * sf + r * cf
-    return p + a * tt, q * cf - r * sf, a / ct
-
-
 def _nvf_name(raw) -> str:
     if isinstance(raw, (bytes, bytearray)):
         raw = raw.decode("ascii", "replace")
@@ -781,7 +773,7 @@ def _attitude_columns(a: np.ndarray, qv: np.ndarray, qd: np.ndarray) -> None:
     """ATTITUDE (NED/FRD) -> phi = roll, theta = -pitch, psi = pi/2 - yaw (unwrapped), Euler rates."""
     roll, pitch, yaw, rs, ps, ys = a.T
     qv[:, 3], qv[:, 4], qv[:, 5] = roll, -pitch, _unwrap_nan(math.pi / 2 - yaw)
-    qd[:, 3], qd[:, 4], qd[:, 5] = _euler_rates(qv[:, 3], qv[:, 4], rs, -ps, -ys)
+    qd[:, 3], qd[:, 4], qd[:, 5] = euler_rates(qv[:, 3], qv[:, 4], np.array([rs, -ps, -ys]))
 
 
 def _position_columns(lpos: list, ta: np.ndarray, qv: np.ndarray, qd: np.ndarray) -> None:

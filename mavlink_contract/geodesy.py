@@ -290,19 +290,12 @@ def mavlink_to_geodetic(lat_e7, lon_e7, alt_mm):
 
 
 def field_home(path=None) -> Home:
-    """The simulated field's home (``home_*`` keys of ``params/sensors.yaml``).
+    """The simulated field's home (``home_*`` keys of ``params/sensors.yaml``, through the one loader).
 
     Both the SITL (which emulates the DGPS around it) and the autopilot (whose
-    ENU frame it is the origin of) read it from there, like a SITL ``--home``.
+    ENU frame it is the origin of) are told it, like a SITL ``--home``.
     """
-    from dynamics.config import ParamError, as_float, load_yaml_mapping, params_path
+    from configuration.loader import load_file
 
-    path = path or params_path("sensors.yaml")
-    raw = load_yaml_mapping(path)
-    try:
-        return Home(as_float(path, "home_lat_deg", raw["home_lat_deg"]), as_float(path, "home_lon_deg",
-                    raw["home_lon_deg"]), as_float(path, "home_alt_m", raw["home_alt_m"]))
-    except KeyError as exc:
-        raise ParamError(path, exc.args[0], "missing key") from None
-    except ValueError as exc:
-        raise ParamError(path, "home", str(exc)) from None
+    v = load_file("gps", path).values
+    return Home(v["home_lat_deg"], v["home_lon_deg"], v["home_alt_m"])

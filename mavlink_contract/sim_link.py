@@ -145,15 +145,17 @@ class SensorFrameDecoder:
             return None
         if kind != "DEBUG_FLOAT_ARRAY":
             return None
-        data = np.array(msg.data, dtype=float)
         if msg.array_id == TRUTH_ID:
-            if np.all(np.isfinite(data[:20])):
-                self._truth[msg.time_usec] = data[:20].copy()
+            truth = msg.data[:20]
+            if all(math.isfinite(v) for v in truth):
+                self._truth[msg.time_usec] = np.array(truth, dtype=float)
                 _trim(self._truth)
             return None
-        if msg.array_id != SERVO_LOAD_ID or not np.all(np.isfinite(data[:9])):
+        values = msg.data[:9]
+        if msg.array_id != SERVO_LOAD_ID or not all(math.isfinite(v) for v in values):
             self.rejected += int(msg.array_id == SERVO_LOAD_ID)
             return None
+        data = np.array(values, dtype=float)
         t = msg.time_usec * 1e-6
         att = self._att.pop(msec(t), None)
         if att is None:

@@ -30,6 +30,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from runtime.seeding import seeded_stream
+
 from mavlink_contract.geodesy import Home, enu_to_geodetic
 from mavlink_contract.gps import GPS_FIX_TYPE_DGPS, GpsFix  # noqa: F401  (the fix type lives in the contract)
 
@@ -40,15 +42,6 @@ TIME_EPS_S = 1e-9
 # spawn_key tags of the independent random streams derived from one seed.
 _STREAM_GPS_NOISE = 0x47505331  # "GPS1"
 _STREAM_GPS_DROP = 0x47505332   # "GPS2"
-
-
-def _rng(seed, stream: int) -> np.random.Generator:
-    """Generator for one named stream of a run seed (int, SeedSequence or None)."""
-    if isinstance(seed, np.random.SeedSequence):
-        ss = np.random.SeedSequence(seed.entropy, spawn_key=tuple(seed.spawn_key) + (stream,))
-    else:
-        ss = np.random.SeedSequence(seed, spawn_key=(stream,))
-    return np.random.default_rng(ss)
 
 
 @dataclass(frozen=True)
@@ -161,8 +154,8 @@ class DgpsEmulator:
 
     def reset(self) -> None:
         """Restart the receiver: same random streams as a fresh instance, no pending fixes."""
-        self._noise_rng = _rng(self.seed, _STREAM_GPS_NOISE)
-        self._drop_rng = _rng(self.seed, _STREAM_GPS_DROP)
+        self._noise_rng = seeded_stream(self.seed, _STREAM_GPS_NOISE)
+        self._drop_rng = seeded_stream(self.seed, _STREAM_GPS_DROP)
         self._next_k: int | None = None
         self._last_t = -math.inf
         self._pending: deque[GpsFix] = deque()

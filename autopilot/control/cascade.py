@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dynamics.kinematics import (body_thrust, euler_rate_matrix, load_offset, load_offset_jacobian,
+from dynamics.kinematics import (body_thrust, drag_torque_ratio, euler_rate_matrix, load_offset, load_offset_jacobian,
                                  rotation_body_to_world, wrap_angle)
 from dynamics.model import TiltrotorModel
 
@@ -314,7 +314,7 @@ def level2_tilt(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gain
     theta, psi = terms.q[4], terms.q[5]
     f_r, f_l = terms.f_r, terms.f_l
     ar, al = terms.q[6], terms.q[7]
-    sb, cb, kb = math.sin(p.beta), math.cos(p.beta), p.k_tau / p.b
+    sb, cb, kb = math.sin(p.beta), math.cos(p.beta), drag_torque_ratio(p)
     gi = gains.inner_for(mode)
     e_theta = theta - theta_ref
     e_psi = wrap_angle(psi - ref.psi)

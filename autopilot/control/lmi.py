@@ -49,6 +49,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from dynamics.kinematics import wrap_angle
 import scipy.linalg as sla
 
 __all__ = [
@@ -695,7 +697,6 @@ def linear_control(K: np.ndarray, x24: np.ndarray, x_ref24: np.ndarray, u_R: np.
         Actuator limits (``params.saturate``).
     """
     dx = np.asarray(x24, float) - np.asarray(x_ref24, float)
-    # the yaw error is wrapped to (-pi, pi]
-    dx[5] = (dx[5] + math.pi) % (2 * math.pi) - math.pi
+    dx[5] = wrap_angle(float(dx[5]))      # the yaw error, in [-pi, pi)
     u = np.asarray(K, float) @ dx + np.asarray(u_R, float)
     return params.saturate(u) if params is not None else u

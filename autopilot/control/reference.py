@@ -45,6 +45,8 @@ from typing import Literal, Sequence
 
 import numpy as np
 
+from dynamics.kinematics import wrap_angle
+
 __all__ = [
     "Reference",
     "Trajectory",
@@ -166,11 +168,6 @@ def _as_waypoints(waypoints) -> np.ndarray:
     if not np.all(np.isfinite(wp)):
         raise ValueError("waypoints must be finite (no NaN or inf)")
     return wp
-
-
-def _wrap(angle: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 # ----------------------------------------------------------------------------
@@ -497,7 +494,7 @@ class Trajectory:
             if math.hypot(d[0], d[1]) > _HEADING_EPS:
                 h = math.atan2(d[1], d[0])
                 ref = psi0 if prev is None else prev
-                prev = ref + _wrap(h - ref)
+                prev = ref + wrap_angle(h - ref)
             headings.append(psi0 if prev is None else prev)
         if not headings:
             return

@@ -12,15 +12,9 @@ import math
 
 import numpy as np
 
+from runtime.seeding import seeded_stream
+
 _STREAM_FORCE = 0x46524331      # "FRC1"
-
-
-def _rng(seed, stream: int) -> np.random.Generator:
-    if isinstance(seed, np.random.SeedSequence):
-        ss = np.random.SeedSequence(seed.entropy, spawn_key=tuple(seed.spawn_key) + (stream,))
-    else:
-        ss = np.random.SeedSequence(seed, spawn_key=(stream,))
-    return np.random.default_rng(ss)
 
 
 class ForceNoise:
@@ -39,7 +33,7 @@ class ForceNoise:
         if not math.isfinite(sigma3_n) or sigma3_n < 0:
             raise ValueError(f"ForceNoise: sigma3_n must be finite and >= 0, got {sigma3_n}")
         self.sigma_n = sigma3_n / 3.0
-        self._rng = _rng(seed, _STREAM_FORCE)
+        self._rng = seeded_stream(seed, _STREAM_FORCE)
 
     def sample(self, size: int | None = None) -> np.ndarray:
         """Noise vector(s): shape (3,) or (size, 3), N."""
