@@ -75,10 +75,14 @@ def design_points(c: Campaign) -> list[dict[str, object]]:
 
 def flights(c: Campaign) -> list[FlightSpec]:
     """Every flight: points x laws x estimators x seeds, in that nesting (the table's row order)."""
+    from sim.scenario import load_scenario
+
+    default_est = load_scenario(c.scenario).estimator if c.scenario is not None else "lkfui"
     out = []
     for p, values in enumerate(design_points(c)):
         for law, est, seed in itertools.product(c.controllers, c.estimators, c.seeds):
-            out.append(FlightSpec(campaign=c.name, flight=len(out), point=p, controller=law, estimator=est,
+            out.append(FlightSpec(campaign=c.name, flight=len(out), point=p, controller=law,
+                                  estimator=est or default_est,
                                   seed=seed, values=tuple(values.items()), scenario=c.scenario, mission=c.mission,
                                   duration=c.duration, gains=c.gains, rate_hz=c.rate_hz, fixed=c.fixed))
     return out

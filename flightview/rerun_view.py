@@ -326,7 +326,8 @@ class RerunLogWriter:
     gps : sitl.gps.DgpsEmulator-like, optional
         ``params`` and ``seed`` of the vehicle's receiver: the fixes are re-drawn
         row by row from the true state, identical to the receiver's
-        (:class:`flightview.sources.DgpsRedraw`).
+        (:class:`flightview.sources.DgpsRedraw`); the last row, written after
+        the last frame, adds none (as in :func:`flightview.sources.dgps_fixes`).
     status : callable, optional
         Returns a text (law, mode, mission item); each change becomes an event.
     tee : writer, optional
@@ -334,7 +335,7 @@ class RerunLogWriter:
     """
 
     def __init__(self, rec, params, meta: dict | None = None, *, gps=None, status=None, tee=None,
-                 block_rows: int = 10, extent=(-5.0, 5.0, -5.0, 5.0)):
+                 block_rows: int = 25, extent=(-5.0, 5.0, -5.0, 5.0)):
         from .sources import DgpsRedraw
 
         self.rec = rec
@@ -348,6 +349,7 @@ class RerunLogWriter:
         self._closed = False
         self._gps = DgpsRedraw(gps.params, gps.seed) if gps is not None else None
         self._fixes: list = []
+        self._gps_row = None
         self.rows_sent = 0
         log_static(rec, params, extent=extent, has_estimate=True)
         send_events(rec, [(0.0, describe(meta or {}))])
@@ -359,8 +361,10 @@ class RerunLogWriter:
         x = np.array(x, float)
         self._rows.append((float(t), x, np.array(u, float), np.array(ref_pos, float), float(ref_psi),
                            np.array(d, float), np.full(3, np.nan) if est_pos is None else np.array(est_pos, float)))
-        if self._gps is not None:
-            self._fixes += self._gps.sample(float(t), x[:3], x[10:13])
+        if self._gps is not None:             # a row's fixes once the next row shows it was not the last
+            if self._gps_row is not None:
+                self._fixes += self._gps.sample(*self._gps_row)
+            self._gps_row = (float(t), x[:3], x[10:13])
         if self.status is not None:
             text = self.status()
             if text != self._last_status:

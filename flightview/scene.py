@@ -78,9 +78,9 @@ def cable_slack(log) -> np.ndarray:
 def cable_polyline(p0: np.ndarray, p1: np.ndarray, length: float, slack: bool, n: int = CABLE_POINTS) -> np.ndarray:
     """The cable from the attachment ``p0`` to the load ``p1`` (world, m).
 
-    Taut: the straight segment (2 points). Slack: a parabola in the vertical
-    plane through the chord, sagging so that its arc length is ``length``
-    (when the chord is shorter than the cable), sampled at ``n`` points.
+    Taut: the straight segment (2 points). Slack: a parabola hanging below
+    the chord (sag along world -z), deep enough that its arc length is
+    ``length`` when the chord is shorter than the cable, sampled at ``n`` points.
     """
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     if not slack:
@@ -92,9 +92,22 @@ def cable_polyline(p0: np.ndarray, p1: np.ndarray, length: float, slack: bool, n
     if chord >= length or chord == 0.0:
         sag = 0.0 if chord else 0.5 * length
     else:
-        # Arc of a shallow parabola of sag h over chord c: c + 8 h^2 / (3 c) = length.
-        sag = np.sqrt(3.0 * chord * (length - chord) / 8.0)
+        sag = _parabola_sag(chord, length)
     return line - np.outer(shape * sag, [0.0, 0.0, 1.0])
+
+
+def _parabola_sag(chord: float, length: float) -> float:
+    """Sag h of the parabola 4 h s (1 - s) over ``chord`` whose arc length is ``length`` (bisection, 1e-9 m)."""
+    s = np.linspace(0.0, 1.0, 257)
+    dx = chord * np.diff(s)
+
+    def arc(h: float) -> float:
+        return float(np.sum(np.hypot(dx, np.diff(4.0 * h * s * (1.0 - s)))))
+    lo, hi = 0.0, length
+    while hi - lo > 1e-9:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if arc(mid) < length else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 @dataclass

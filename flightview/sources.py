@@ -46,6 +46,9 @@ class DgpsRedraw:
 def dgps_fixes(log, sensors=None, seed: int | None = None) -> list[tuple[float, tuple]]:
     """The DGPS fixes of a SITL/sim log, re-drawn (:class:`DgpsRedraw`); [] when the log has no seed.
 
+    The SITL samples its receiver as it sends each frame; the log's last row
+    (written after the last period, or at a crash) has no frame and adds no fix.
+
     Parameters
     ----------
     log : flightlog.log.FlightLog
@@ -63,7 +66,7 @@ def dgps_fixes(log, sensors=None, seed: int | None = None) -> list[tuple[float, 
         sensors = load_sensors()
     rx = DgpsRedraw(sensors, int(seed))
     out: list = []
-    for t, x in zip(log.t, log.x):
+    for t, x in zip(log.t[:-1], log.x[:-1]):       # the last row is logged after the last frame: never sampled
         out += rx.sample(float(t), x[:3], x[10:13])
     return out
 

@@ -297,7 +297,8 @@ def scenario_plan(sc: Scenario, law: str, *, seed: int, rate_hz: float | None, g
 def run_scenario(scenario: Scenario | str, controller: str | None = None, *, seed: int = 0,
                  rate_hz: float | None = None, gains: str | None = None, overrides=None,
                  uncertainty: float | None = None, substep: float | None = None, estimator: str | None = None,
-                 progress: Callable[[float], None] | None = None, log_path: str | None = None) -> RunResult:
+                 progress: Callable[[float], None] | None = None, log_path: str | None = None,
+                 view: Callable | None = None) -> RunResult:
     """Fly ``scenario`` with ``controller`` through the SITL vehicle and the autopilot core, and score it.
 
     Parameters
@@ -326,6 +327,9 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, *, see
         1 N (3 sigma) noise on the known force of section 5.5.
     log_path : str, optional
         Also write the SITL's CSV flight log here, as it is flown.
+    view : callable, optional
+        ``view(flight, meta, tee)`` returns a log writer that gets every row as it is flown and passes
+        it on to ``tee`` (the CSV writer or None): the live 3-D view of ``--view``.
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     law = controller or sc.controller
@@ -340,6 +344,8 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, *, see
             "rate_hz": conf.autopilot.rate_hz}
     if log_path:
         flight.recorder.tee = _csv_writer(log_path, {"source": "sim", **meta})
+    if view is not None:
+        flight.recorder.tee = view(flight, {"source": "sim", **meta}, flight.recorder.tee)
     flight.autopilot.ap.follow_trajectory(build_reference(sc, flight.sitl.v.spawn_position))
     status, reason = fly(flight, sc.duration, progress)
     log = flight_log(flight, {**meta, "status": status.value})
@@ -405,11 +411,11 @@ def mission_items_on_wire(items, target: tuple[int, int]) -> tuple[MissionItem, 
 
 def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float = 30.0, seed: int = 0,
                 estimator: str = "lkfui", overrides=None, log_path: str | None = None,
-                progress: Callable[[float], None] | None = None) -> RunResult:
+                progress: Callable[[float], None] | None = None, view: Callable | None = None) -> RunResult:
     """Fly a mission file as ``tiltrotor launch --lockstep`` does: uploaded, armed and started before t = 0.
 
     Both ends take their files (``params/*.yaml``) as the pair does, with the law,
-    estimator and ``--set`` overrides on top.
+    estimator and ``--set`` overrides on top; ``view`` as in :func:`run_scenario`.
     """
     from ground.missionfile import load_mission
 
@@ -425,6 +431,8 @@ def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float 
             "seed": seed, "rate_hz": ap_cfg.rate_hz}
     if log_path:
         flight.recorder.tee = _csv_writer(log_path, meta)
+    if view is not None:
+        flight.recorder.tee = view(flight, meta, flight.recorder.tee)
     ap.set_mission(mission_items_on_wire(
         [it.with_seq(i) for i, it in enumerate(mission.items)], (ap_cfg.sysid, ap_cfg.compid)))
     ap.arm(False)

@@ -57,7 +57,7 @@ class SitlProcess:
     """Holds the vehicle, the link and the log; :meth:`run` is the loop."""
 
     def __init__(self, vehicle: SitlVehicle, port: int, lockstep: bool = True, duration: float | None = None,
-                 log_path: str | None = None, log_meta: dict | None = None, say=print):
+                 log_path: str | None = None, log_meta: dict | None = None, say=print, view=None):
         self.v = vehicle
         self.cfg = vehicle.config
         self.link = MavUdp(sim_link.SITL_SYSID, sim_link.SITL_COMPID, bind=("127.0.0.1", port),
@@ -66,6 +66,8 @@ class SitlProcess:
         self.duration = duration
         self.say = say
         self.log = CsvLogWriter(log_path, meta=log_meta or {}, est_pos=True) if log_path else None
+        if view is not None:           # view(vehicle, meta, tee) -> a writer that streams rows on (--view)
+            self.log = view(vehicle, log_meta or {}, self.log)
         self.end = SitlEndpoint(vehicle, self.link.mav, self.log)
         self.resent = 0
         self._last_hb = -1.0
@@ -80,6 +82,8 @@ class SitlProcess:
 
     def _statustext(self, severity: int, text: str) -> None:
         self.say(f"sitl: {text}")
+        if hasattr(self.log, "event"):
+            self.log.event(self.v.t, text)
         self.link.send(self.link.mav.statustext_encode(severity, text[:50].encode()))
 
     def _crash_check(self) -> bool:
@@ -180,15 +184,17 @@ class SitlProcess:
 
 
 def main_loop(vehicle: SitlVehicle, port: int, lockstep: bool, duration, log_path, meta, connect_timeout=30.0,
-              say=None, on_report=None) -> int:
+              say=None, on_report=None, view=None) -> int:
     """Serve one flight; return the exit status (:class:`SitlExit` value).
 
     ``on_report(report)`` is called with the final :class:`SitlReport`, also
-    when no autopilot came or a signal ended the wait for it.
+    when no autopilot came or a signal ended the wait for it. ``view(vehicle,
+    meta, tee)`` returns a log writer that gets every row (and passes it on to
+    the CSV writer ``tee``): the live 3-D view of ``--view``.
     """
     say = say or (lambda s: print(s, file=sys.stderr, flush=True))
     _interrupt_on_signals()
-    proc = SitlProcess(vehicle, port, lockstep, duration, log_path, meta, say=say)
+    proc = SitlProcess(vehicle, port, lockstep, duration, log_path, meta, say=say, view=view)
     say(f"sitl: listening on udp 127.0.0.1:{proc.link.port} ({'lockstep' if lockstep else 'real time'})")
     try:
         connected = proc.wait_for_autopilot(connect_timeout)

@@ -18,12 +18,15 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("tiltrotor.sim_cmd", "fly a scenario offline and score it (MSE, IAVU, load swing)"),
     "poles": ("tiltrotor.poles_cmd", "closed-loop poles of the cascade at hover (ZOH or continuous)"),
     "sweep": ("tiltrotor.sweep_cmd", "Monte Carlo of a scenario over seeded parameter draws"),
+    "campaign": ("tiltrotor.campaign_cmd", "experiment campaigns on a local pool or Dask: result table, report"),
     "sitl": ("tiltrotor.sitl_cmd", "the simulated vehicle as a MAVLink UDP process"),
     "autopilot": ("tiltrotor.autopilot_cmd", "the autopilot as a MAVLink UDP process"),
     "launch": ("tiltrotor.launch_cmd", "start the SITL/autopilot pair, fly a mission, score the flight"),
     "ground": ("ground.cli", "ground station: missions, modes, commands, parameters, watch, record, plot"),
     "design": ("tiltrotor.design_cmd", "LMI synthesis of the chapter-3 gains (3.19)-(3.21), (3.31)"),
     "config": ("tiltrotor.config_cmd", "show the effective configuration of a command, each value with its source"),
+    "view": ("tiltrotor.view_cmd", "replay a flight log in the Rerun 3-D viewer, or write it as .rrd ([view] extra)"),
+    "animate": ("tiltrotor.animate_cmd", "render a short 3-D animation of a flight log (GIF, or MP4 with ffmpeg)"),
 }
 
 

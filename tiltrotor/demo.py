@@ -31,4 +31,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"plot: {args.plot} ({len(panels)} panels); flight log: {args.log}")
     except (OSError, ValueError) as exc:
         print(f"no plot: {exc}")
+    print(_view_hint(args.log))
     return status
+
+
+def _view_hint(log: str) -> str:
+    """How to see the flight in 3-D: the commands, or how to get the ``[view]`` extra first."""
+    import importlib.util
+
+    animate = f"tiltrotor animate {log} -o demo-square.gif"
+    if importlib.util.find_spec("rerun") is None:
+        return (f"3-D view: pip install -e '.[view]' (rerun-sdk), then tiltrotor view {log}; "
+                f"without it: {animate}")
+    return f"3-D view: tiltrotor view {log} (or --save demo-square.rrd, --web); animation: {animate}"

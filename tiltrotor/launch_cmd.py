@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                         help="any parameter, namespaced as everywhere (vehicle.l=2, sitl.uncertainty=0.3, "
                              "autopilot.gains=thesis): each child gets the files it reads")
+    from .view_cmd import add_live_arguments
+
+    add_live_arguments(parser)          # passed to the SITL child, which streams its rows
 
 
 def free_udp_port() -> int:
@@ -167,6 +170,10 @@ def _commands(args, sitl_port: int, gcs_port: int, log_path: str) -> tuple[list,
         ap_cmd += ["--gcs", g]
     sitl_cmd = py + ["sitl", "--port", str(sitl_port), "--duration", str(args.duration), "--seed", str(args.seed),
                      "--log", log_path, pace]
+    if getattr(args, "view", False):
+        sitl_cmd.append("--view")
+    if getattr(args, "view_save", None):
+        sitl_cmd += ["--view-save", os.path.abspath(args.view_save)]
     ap_set, sitl_set = child_overrides(getattr(args, "overrides", []))
     if args.scenario:
         from sim.scenario import load_scenario
@@ -307,6 +314,9 @@ def run(args: argparse.Namespace) -> int:
     from configuration import data_path
 
     mission = load_mission(data_path(args.mission)) if args.mission else None    # bad file: exit 2, nothing started
+    from .view_cmd import check_live
+
+    check_live(args)                    # no rerun, or --view without a display: exit 2, nothing started
     sitl_port, gcs_port = free_udp_port(), free_udp_port()
     workdir = Path(tempfile.mkdtemp(prefix="tiltrotor-launch-"))
     log_path = args.log or str(workdir / "flight.csv")

@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     parser.add_argument("--plot", metavar="FILE.png", help="write a figure of the flight")
     parser.add_argument("--log", metavar="FILE.csv", help="write the flight log (one row per control period)")
+    from .view_cmd import add_live_arguments
+
+    add_live_arguments(parser)
 
 
 def print_table(summary: dict) -> None:
@@ -56,6 +59,24 @@ def print_table(summary: dict) -> None:
     Console().print(table)
 
 
+def _live_view(args):
+    """``view(flight, meta, tee)`` for the runner when ``--view`` / ``--view-save`` is given, else None."""
+    from .view_cmd import check_live
+
+    if not check_live(args):
+        return None
+
+    def view(flight, meta, tee):
+        from .view_cmd import live_writer
+
+        ap, v = flight.autopilot.ap, flight.sitl.v
+
+        def status() -> str:
+            return f"{ap.law_name.upper()}, {ap.activity.name.lower()}, mission item {ap.mission_current}"
+        return live_writer(args, "sim", v.params, meta, gps=v.gps, status=status, tee=tee)
+    return view
+
+
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -64,12 +85,13 @@ def run(args: argparse.Namespace) -> int:
 
     from .progress import progress_bar
 
+    view = _live_view(args)
     if is_mission_file(args.scenario):
         duration = args.duration or 30.0
         with progress_bar(f"sim {args.scenario}", duration, enabled=not args.json) as advance:
             res = run_mission(args.scenario, args.controller or "nlls", duration=duration, seed=args.seed,
                               estimator=args.estimator or "lkfui", overrides=args.overrides, log_path=args.log,
-                              progress=advance)
+                              progress=advance, view=view)
     else:
         sc = load_scenario(args.scenario)
         if args.duration:
@@ -77,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         with progress_bar(f"sim {sc.name}", sc.duration, enabled=not args.json) as advance:
             res = run_scenario(sc, args.controller, seed=args.seed,
                                rate_hz=args.rate_hz, gains=args.gains, overrides=args.overrides,
-                               estimator=args.estimator, progress=advance, log_path=args.log)
+                               estimator=args.estimator, progress=advance, log_path=args.log, view=view)
     if args.plot:
         from flightlog.plot import plot_flight
 

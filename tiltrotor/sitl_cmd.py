@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "gps.outages=[[5,12]]); unambiguous bare keys too (docs/configuration.md)")
     parser.add_argument("--connect-timeout", type=float, default=30.0,
                         help="seconds to wait for the autopilot's first message")
+    from .view_cmd import add_live_arguments
+
+    add_live_arguments(parser)
     parser.add_argument("--report-json", metavar="FILE",
                         help="at exit, write the final figures to FILE as one JSON object (status, exit_code, "
                              "t_end, steps, wall_s, realtime_factor, resent_frames, bad_packets, pid, log)")
@@ -56,7 +59,18 @@ def run(args: argparse.Namespace) -> int:
     vehicle = SitlVehicle(params, cfg, sensors, seed=cfg.seed, disturbance=disturbance, inverted=inverted)
     return main_loop(vehicle, cfg.port, args.lockstep, args.duration,
                      args.log, meta, connect_timeout=args.connect_timeout,
-                     on_report=_reporter(args.report_json, args.log))
+                     on_report=_reporter(args.report_json, args.log), view=_live_view(args))
+
+
+def _live_view(args):
+    """``view(vehicle, meta, tee)`` for :func:`sitl.process.main_loop` with ``--view`` / ``--view-save``, else None."""
+    from .view_cmd import check_live
+
+    if not check_live(args):
+        return None
+    from .view_cmd import live_writer
+
+    return lambda vehicle, meta, tee: live_writer(args, "sitl", vehicle.params, meta, gps=vehicle.gps, tee=tee)
 
 
 def _reporter(path: str | None, log_path: str | None):
