@@ -48,9 +48,10 @@ def _trig(*args):
     The two give identical float64 results here; ``math`` is ten times faster on
     scalars, numpy takes arrays and the complex steps of the model's derivatives.
     """
-    if all(isinstance(a, (float, int)) for a in args):
-        return math.cos, math.sin
-    return np.cos, np.sin
+    for a in args:
+        if not isinstance(a, (float, int)):
+            return np.cos, np.sin
+    return math.cos, math.sin
 
 
 def wrap_angle(a, *, include_pi: bool = False):

@@ -6,6 +6,7 @@ The keys, units and ranges are declared in :data:`configuration.schema.VEHICLE`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from dataclasses import dataclass
@@ -15,6 +16,12 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from .config import ParamError
+
+
+def _readonly(values) -> np.ndarray:
+    a = np.array(values, dtype=float)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True)
@@ -65,20 +72,15 @@ class VehicleParams:
         """Rotor vertical arm d_z = d_z2 = d_z3 (2.58)."""
         return self.d2[2]
 
-    @property
-    def k_tau_over_b(self) -> float:
-        """Drag-torque to thrust ratio k_tau / b of (2.56)."""
-        return self.k_tau / self.b
-
-    @property
+    @functools.cached_property
     def u_min(self) -> np.ndarray:
-        """Lower actuator limits [f_R, f_L, tau_aR, tau_aL]."""
-        return np.array([self.thrust_min, self.thrust_min, -self.servo_torque_max, -self.servo_torque_max])
+        """Lower actuator limits [f_R, f_L, tau_aR, tau_aL] (read-only, computed once)."""
+        return _readonly([self.thrust_min, self.thrust_min, -self.servo_torque_max, -self.servo_torque_max])
 
-    @property
+    @functools.cached_property
     def u_max(self) -> np.ndarray:
-        """Upper actuator limits [f_R, f_L, tau_aR, tau_aL]."""
-        return np.array([self.thrust_max, self.thrust_max, self.servo_torque_max, self.servo_torque_max])
+        """Upper actuator limits [f_R, f_L, tau_aR, tau_aL] (read-only, computed once)."""
+        return _readonly([self.thrust_max, self.thrust_max, self.servo_torque_max, self.servo_torque_max])
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
         """Clip an input vector to the actuator limits of section 2.6."""

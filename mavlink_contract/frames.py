@@ -64,6 +64,11 @@ def enu_to_ned_floats(v_enu) -> tuple[float, float, float]:
     return float(y), float(x), -float(z)
 
 
+def ned_floats_to_enu(n: float, e: float, d: float) -> np.ndarray:
+    """:func:`ned_to_enu` of one vector given as three floats (message fields), without array stacking."""
+    return np.array([e, n, -d], dtype=float)
+
+
 def ned_to_enu(v_ned) -> np.ndarray:
     """World vector NED -> ENU: ``[x, y, z] = [e, n, -d]``."""
     v = np.asarray(v_ned, dtype=float)

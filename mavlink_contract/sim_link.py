@@ -43,7 +43,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from .frames import (body_rates_flu_to_frd, body_rates_frd_to_flu, enu_to_ned_floats, euler_enu_to_ned,
-                     euler_ned_to_enu, ned_to_enu, yaw_enu_to_ned, yaw_ned_to_enu)
+                     euler_ned_to_enu, ned_floats_to_enu, yaw_enu_to_ned, yaw_ned_to_enu)
 from .geodesy import Home
 from .gps import GpsFix, GpsFixDecoder, encode_fix
 from .wire import FastDecoder, FastEncoder
@@ -229,10 +229,18 @@ def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarr
 
     ``psi_near`` keeps a logged yaw continuous (the 2*pi-equivalent closest to it).
     """
-    p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
-    if not np.all(np.isfinite(p)):
+    p = _enu_or_none(msg)
+    if p is None:
         return None
     return p, (yaw_ned_to_enu(msg.yaw, psi_near) if math.isfinite(msg.yaw) else float("nan"))
+
+
+def _enu_or_none(msg) -> np.ndarray | None:
+    """The ENU position of a message's NED x, y, z fields (:func:`frames.ned_to_enu`), None if not finite."""
+    n, e, d = msg.x, msg.y, msg.z
+    if not (math.isfinite(n) and math.isfinite(e) and math.isfinite(d)):
+        return None
+    return ned_floats_to_enu(n, e, d)
 
 
 def encode_local_position(mav: mavlink.MAVLink, t: float, pos_enu, vel_enu):
@@ -242,8 +250,7 @@ def encode_local_position(mav: mavlink.MAVLink, t: float, pos_enu, vel_enu):
 
 def decode_local_position(msg) -> np.ndarray | None:
     """ENU position of LOCAL_POSITION_NED; None if not finite."""
-    p = ned_to_enu(np.array([msg.x, msg.y, msg.z], dtype=float))
-    return p if np.all(np.isfinite(p)) else None
+    return _enu_or_none(msg)
 
 
 # ---------------------------------------------------------------------------- bytes

@@ -146,14 +146,14 @@ def control_period(flight: Flight) -> np.ndarray | None:
 
 def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:
     """Why the flight at state ``x`` (reference ``ref_pos``) must stop, or None."""
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():
         return ExitStatus.NONFINITE, f"non-finite state at t = {t:.2f} s"
-    err = float(np.max(np.abs(x[:3] - ref_pos))) if np.all(np.isfinite(ref_pos)) else 0.0
-    if err > POSITION_BOUND:
+    err = float(np.abs(x[:3] - ref_pos).max())
+    if err > POSITION_BOUND:               # NaN before the first reference: no error yet
         return ExitStatus.DIVERGED, f"position error {err:.1f} m at t = {t:.2f} s"
     if max(abs(x[3]), abs(x[4])) > TILT_BOUND:
         return ExitStatus.DIVERGED, f"attitude beyond {TILT_BOUND:.1f} rad at t = {t:.2f} s"
-    if np.max(np.abs(x[10:])) > RATE_BOUND:
+    if np.abs(x[10:]).max() > RATE_BOUND:
         return ExitStatus.DIVERGED, f"velocity beyond {RATE_BOUND:.0f} at t = {t:.2f} s"
     return None
 

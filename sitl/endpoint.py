@@ -7,8 +7,6 @@ call, so the two compute the same flight from the same messages.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from mavlink_contract import sim_link
@@ -46,9 +44,7 @@ class SitlEndpoint:
         the first frame: the surveyed spawn state the estimator starts from
         (the thesis's known initial condition, section 5.5).
         """
-        frame = self.v.sensors()
-        if not self.v.config.send_truth and self.v.k > 0:
-            frame = replace(frame, truth=None)
+        frame = self.v.sensors(truth=self.v.config.send_truth or self.v.k == 0)
         return sim_link.encode_sensor_frame(self.mav, frame)
 
     def absorb(self, msg) -> tuple[float, np.ndarray] | None:

@@ -87,8 +87,8 @@ class SitlVehicle:
         self.k += 1
         self.t = self.k * self.dt
 
-    def sensors(self) -> SensorFrame:
-        """Readings at the current time t_k (noise drawn per reading, seeded), with the true state."""
+    def sensors(self, truth: bool = True) -> SensorFrame:
+        """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
         c, r = self.config, self._rng
 
@@ -101,4 +101,4 @@ class SitlVehicle:
                             omega_body=noisy(omega, c.gyro_sigma_rad_s),
                             alpha=noisy(x[6:8], c.servo_sigma_rad), alpha_dot=noisy(x[16:18], c.servo_rate_sigma_rad_s),
                             gamma=noisy(x[8:10], c.load_sigma_rad), gamma_dot=noisy(x[18:20], c.load_rate_sigma_rad_s),
-                            fixes=tuple(fixes), truth=x.copy())
+                            fixes=tuple(fixes), truth=x.copy() if truth else None)
