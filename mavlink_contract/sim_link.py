@@ -55,6 +55,7 @@ LOCKSTEP_RESEND_S = 0.2           # s without an answer before the SITL re-sends
 SERVO_LOAD_ID, TRUTH_ID = 1, 2
 SERVO_LOAD_NAME, TRUTH_NAME = b"servo_load", b"truth"
 _FLOAT_ARRAY_LEN = 58             # DEBUG_FLOAT_ARRAY.data
+_ZEROS = [0.0] * _FLOAT_ARRAY_LEN
 _TARGET_MASK = 0b0000110000111000  # POSITION_TARGET_LOCAL_NED: position, velocity and yaw used
 
 
@@ -101,13 +102,14 @@ def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list:
     msgs = []
     for fix in frame.fixes:
         msgs += encode_fix(mav, fix)
-    roll, pitch, yaw = euler_enu_to_ned(*frame.eta)
-    p, q, r = body_rates_flu_to_frd(*frame.omega_body)
+    roll, pitch, yaw = euler_enu_to_ned(*frame.eta.tolist())
+    p, q, r = body_rates_flu_to_frd(*frame.omega_body.tolist())
     msgs.append(mav.attitude_encode(msec(frame.t), roll, pitch, yaw, p, q, r))
     if frame.truth is not None:
-        data = list(np.asarray(frame.truth, float)) + [0.0] * (_FLOAT_ARRAY_LEN - 20)
+        data = np.asarray(frame.truth, float).tolist() + _ZEROS[:_FLOAT_ARRAY_LEN - 20]
         msgs.append(mav.debug_float_array_encode(usec(frame.t), TRUTH_NAME, TRUTH_ID, data))
-    data = [*frame.alpha, *frame.alpha_dot, *frame.gamma, *frame.gamma_dot, frame.t] + [0.0] * (_FLOAT_ARRAY_LEN - 9)
+    data = (np.concatenate((frame.alpha, frame.alpha_dot, frame.gamma, frame.gamma_dot)).tolist() + [frame.t]
+            + _ZEROS[:_FLOAT_ARRAY_LEN - 9])
     msgs.append(mav.debug_float_array_encode(usec(frame.t), SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
     return msgs
 
