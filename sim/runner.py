@@ -19,13 +19,13 @@ reports why in an :class:`ExitStatus`, never a crash or a hang.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from autopilot.control.law import BUILTIN_LAWS, is_builtin
+from autopilot.control.law import is_builtin
 from autopilot.control.linear import LINEAR_MODES
 from autopilot.core import Autopilot
 from autopilot.endpoint import AutopilotEndpoint
@@ -44,7 +44,6 @@ from sitl.vehicle import SitlVehicle
 from . import metrics
 from .scenario import Scenario, build_reference, load_scenario
 
-CONTROLLERS = BUILTIN_LAWS
 POSITION_BOUND = 50.0     # m from the reference: beyond it the run has diverged
 TILT_BOUND = 1.5          # rad |phi| or |theta|: the vehicle has flipped
 RATE_BOUND = 1e3          # rad/s or m/s on any velocity

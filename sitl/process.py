@@ -154,7 +154,7 @@ class SitlProcess:
 
     def _run_realtime(self) -> SitlExit:
         sched = PeriodicSchedule(self.v.dt)
-        u = self.v.hover_input.copy()
+        u = self.v.equilibrium.u.copy()
         last_cmd = time.monotonic()
         while not self._done():
             now = time.monotonic()

@@ -65,7 +65,6 @@ class SitlVehicle:
         self.k = 0
         self.u = np.zeros(4)
         self.d = np.zeros(10)
-        self.hover_input = eq.u.copy()
 
     @property
     def dt(self) -> float:
