@@ -9,7 +9,12 @@
 
 filter: lkfui            # lkfui: constrained gain (5.33) with E = C Gbar, F = Gbar; lkf: classic Kalman gain (5.32)
 g_matrix: Ts             # Ts: Gbar of (5.8) over the GPS interval in E_k, F_k, (5.36); tau_s: literal G of (5.7) (biased, for comparison only)
-q_diag: [1.0e-3, 1.0e-3, 1.0e-3, 2.0e-3, 2.0e-3, 2.0e-3]   # m^2, (m/s)^2, process noise Q added once per GPS period (5.25), (5.38)
+q_diag: [1.0e-3, 1.0e-3, 1.0e-3, 2.0e-3, 2.0e-3, 2.0e-3]   # m^2, (m/s)^2, the thesis's Q (5.38), added once per GPS period (5.25): the classic KF's; the LKFUI's with q_model: diag
+q_model: white_force     # LKFUI's Q. white_force: the covariance that a white force of force_sigma_n per tau_s step adds over one T_s
+                         # (lkfui.white_force_q; derived in autopilot/estimation/README.md). diag: diag(q_diag), the thesis's tuning
+                         # (reproduce the thesis with --set estimator.q_model=diag).
+force_sigma_n: 0.5       # N, 1-sigma per axis: the 1/3 N known-force noise (section 5.5) and the model error (up to 0.34 N, y,
+                         # measured on `gps` by benchmarks/bench_estimator_seeds.py) in quadrature, 0.47 N, rounded up
 p0_diag: [1.0, 1.0, 1.0, 0.1, 0.1, 0.1]                    # m^2, (m/s)^2, initial covariance P_0|0 (section 5.2, "initialization")
 d0: [0.0, 0.0, 0.0]      # N, initial disturbance estimate d_0|0 (section 5.2)
 gap_factor: 1.5          # 1, status.predicting_through_gap once the last fix is older than gap_factor * T_s

@@ -17,13 +17,15 @@ import numpy as np
 import pytest
 
 from autopilot.estimation.lkfui import (ClassicKf, Lkfui, constrained_gain, input_matrix, known_force_enu,
-                                        load_estimator, make_estimator, transition)
+                                        load_estimator, make_estimator, process_noise, steady_covariance,
+                                        transition, white_force_q, window_weights)
 from dynamics.config import ParamError
 from dynamics.kinematics import rotation_body_to_world
 from autopilot.estimation.force_noise import ForceNoise
 from sitl.gps import DgpsEmulator, GpsFix, load_sensors
 
 PRM = load_estimator()
+PRM_THESIS = load_estimator(overrides={"q_model": "diag"})      # the thesis's Q (5.38)
 SENS = load_sensors()
 
 # Disturbance profile of these tests (N, world ENU), held from each time on.
@@ -88,6 +90,13 @@ def test_params_defaults_and_errors(tmp_path, params):
     assert PRM.h == 10 and PRM.tau_s == 0.01 and PRM.gps_period_s == 0.1
     assert PRM.mass_kg == pytest.approx(params.mass) and PRM.gravity_m_s2 == params.g
     assert PRM.q_diag == (1e-3, 1e-3, 1e-3, 2e-3, 2e-3, 2e-3)                         # (5.38)
+    assert PRM.q_model == "white_force" and PRM.force_sigma_n == 0.5
+    assert np.array_equal(PRM_THESIS.q_matrix, np.diag(PRM.q_diag))
+    assert np.array_equal(process_noise(PRM, "lkf"), np.diag(PRM.q_diag))           # the KF keeps (5.38)
+    with pytest.raises(ParamError, match="q_model"):
+        load_estimator(overrides={"q_model": "full"})
+    with pytest.raises(ParamError, match="force_sigma_n"):
+        load_estimator(overrides={"force_sigma_n": -0.1})
     assert np.allclose(np.sqrt(PRM.r_diag), [0.5] * 3 + [0.1 / 3] * 3)              # section 5.5
     assert load_estimator(overrides=["filter=lkf"]).filter == "lkf"
     assert isinstance(make_estimator(load_estimator(overrides={"filter": "lkf"})), ClassicKf)
@@ -118,6 +127,59 @@ def test_multirate_matrices():
     assert np.allclose(np.linalg.matrix_power(A, h), transition(PRM.gps_period_s), atol=1e-15)
     gsum = sum(np.linalg.matrix_power(A, j) @ G for j in range(h))
     assert np.allclose(gsum, input_matrix(PRM.gps_period_s, m), rtol=1e-12, atol=0)
+
+
+def test_white_force_q_closed_form_and_gbar_invariance():
+    """white_force_q = sigma^2 sum_j A^j G G^T A^jT; the LKFUI ignores Q's part in the range of Gbar."""
+    m, tau, h, sig = PRM.mass_kg, PRM.tau_s, PRM.h, PRM.force_sigma_n
+    A, G = transition(tau), input_matrix(tau, m)
+    exact = sig ** 2 * sum(np.linalg.matrix_power(A, j) @ G @ G.T @ np.linalg.matrix_power(A, j).T for j in range(h))
+    Q = white_force_q(sig, tau, h, m)
+    assert np.allclose(Q, exact, rtol=1e-12, atol=0) and np.array_equal(PRM.q_matrix, Q)
+    assert Q[0, 0] == pytest.approx(3.2757e-7, rel=1e-4) and Q[3, 3] == pytest.approx(9.8516e-5, rel=1e-4)
+    # Q minus its Gbar part: diag(sig^2 tau^4 h (h^2 - 1) / (12 m^2), 0) per axis
+    gb = input_matrix(PRM.gps_period_s, m)
+    q_out = sig ** 2 * tau ** 4 * h * (h * h - 1) / (12 * m * m)
+    shift = Q - (Q[3, 3] / gb[3, 0] ** 2) * gb @ gb.T
+    assert np.allclose(shift, np.diag([q_out] * 3 + [0.0] * 3), atol=1e-20, rtol=0)
+    full, diag = Lkfui(PRM), Lkfui(PRM)
+    diag._Q = np.diag([q_out] * 3 + [0.0] * 3)
+
+    def record(k, e, t, p, v):
+        if k == "diag":
+            assert np.allclose(e.state.x_post, full.state.x_post, atol=1e-10, rtol=0)
+            assert np.allclose(e.state.P_post, full.state.P_post, atol=1e-14, rtol=0)
+        return e.estimate.position
+
+    simulate({"full": full, "diag": diag}, seed=4, duration=10.0, on_step=record)
+    assert full.state.fixes_used == 101
+
+
+def test_steady_covariance():
+    """Fixed point of (5.24)-(5.25): the thesis's LKFUI sigma 0.124 m, the derived Q's 0.041 m (0.0333 m/s both)."""
+    for prm, sp in ((PRM_THESIS, 0.1242), (PRM, 0.0408)):
+        P = steady_covariance(prm)
+        assert np.allclose(np.sqrt(np.diag(P)), [sp] * 3 + [0.0333] * 3, atol=5e-4, rtol=0)
+        est = Lkfui(prm)
+        est.reset(0.0, covariance=P)
+        est.predict(0.1, HOVER)
+        est.correct(_fix(0.1, [0.0] * 3, [0.0] * 3))
+        assert np.allclose(est.state.P_post, P, rtol=1e-9, atol=1e-15)
+    assert np.allclose(np.sqrt(np.diag(steady_covariance(PRM, "lkf"))), [0.1241] * 3 + [0.0282] * 3, atol=5e-4)
+
+
+def test_window_weights_least_squares_mean(rng):
+    """disturbance_mean = slope of the line fitted to the running sum of increments; for d_k made of
+    differences of white velocity-fix errors its variance is 6n / ((n+1)(n+2)) of the flat mean's."""
+    for n in (1, 4, 10):
+        w = window_weights(n)
+        d = rng.normal(size=n)
+        c = np.concatenate([[0.0], np.cumsum(d)])
+        assert w.sum() == pytest.approx(1.0) and w @ d == pytest.approx(np.polyfit(np.arange(n + 1), c, 1)[0])
+    n = 10
+    D = np.eye(n, n + 1, 1) - np.eye(n, n + 1)               # d_k = e_k - e_(k-1)
+    var = {k: v @ D @ D.T @ v for k, v in (("ls", window_weights(n)), ("flat", np.full(n, 1.0 / n)))}
+    assert var["ls"] / var["flat"] == pytest.approx(6 * n / ((n + 1) * (n + 2)))    # 0.4545: sigma x 0.67
 
 
 # ------------------------------------------------------------------------------ gain
@@ -157,7 +219,7 @@ class _VacuousLkfui(Lkfui):
 
 
 def test_lkf_equals_lkfui_when_constraint_vacuous():
-    kf, vac = ClassicKf(PRM), _VacuousLkfui(PRM)
+    kf, vac = ClassicKf(PRM), _VacuousLkfui(PRM_THESIS)           # same Q (5.38) as the KF
     posts = []
 
     def record(k, e, t, p, v):
@@ -183,29 +245,39 @@ def _bias_per_newton(err, ts):
 
 
 def test_bias_under_constant_force_noise_free():
-    """Mean error = noise-free error (linear filter): LKFUI 0, KF ~5 cm/N, tau_s-G ~3.5 cm/N."""
-    ests = {"lkfui": Lkfui(PRM), "lkf": ClassicKf(PRM),
-            "tau": Lkfui(load_estimator(overrides={"g_matrix": "tau_s"}))}
+    """Mean error = noise-free error (linear filter): LKFUI 0 (either Q), KF ~5 cm/N, tau_s-G ~3.5 cm/N
+    with the thesis's Q and ~18.5 cm/N with the white-force Q."""
+    ests = {"lkfui": Lkfui(PRM), "lkfui_thesis": Lkfui(PRM_THESIS), "lkf": ClassicKf(PRM),
+            "tau": Lkfui(PRM_THESIS.with_overrides({"g_matrix": "tau_s"})),
+            "tau_white": Lkfui(PRM.with_overrides({"g_matrix": "tau_s"}))}
     ts, truth, est, dh = simulate(ests, duration=20.0, disturbance=lambda t: D_CONST,
                                   gps_noise=False, force_noise=False)
     b = {k: _bias_per_newton(est[k] - truth, ts) for k in ests}
-    assert np.abs(est["lkfui"] - truth)[ts > 5.0].max() < 1e-9
-    assert np.allclose(dh["lkfui"][-1][1], D_CONST, atol=1e-9)
+    for k in ("lkfui", "lkfui_thesis"):
+        assert np.abs(est[k] - truth)[ts > 5.0].max() < 1e-9
+        assert np.allclose(dh[k][-1][1], D_CONST, atol=1e-9)
     assert np.allclose(b["lkf"], -0.0507, atol=0.002)              # 5.07 cm of lag per newton
     assert np.allclose(b["tau"], -0.0350, atol=0.002)              # literal G of (5.7)
+    assert np.allclose(b["tau_white"], -0.1855, atol=0.005)        # worse with a small Q
     assert np.allclose(dh["tau"][-1][1] / D_CONST, 10.0, rtol=0.01)  # 10x too large
     assert np.all(dh["lkf"][-1][1] == 0.0)
 
 
 def test_bias_under_constant_force_with_noise():
-    ests = {"lkfui": Lkfui(PRM), "lkf": ClassicKf(PRM)}
-    bias = {k: [] for k in ests}
+    """With noise. Thesis Q: the 2 x 30 s mean error is within its noise (~0.005 m/N). White-force Q:
+    its error is slower (integrated GPS velocity noise), so a 30 s mean has ~0.013 m/N of noise;
+    instead the same noise is flown with and without the force: the errors agree to 1e-9 m."""
+    bias = {"lkfui_thesis": [], "lkf": []}
     for seed in range(2):
-        ests = {"lkfui": Lkfui(PRM), "lkf": ClassicKf(PRM)}
+        ests = {"lkfui_thesis": Lkfui(PRM_THESIS), "lkf": ClassicKf(PRM), "lkfui": Lkfui(PRM)}
         ts, truth, est, _ = simulate(ests, seed=seed, duration=40.0, disturbance=lambda t: D_CONST)
-        for k in ests:
+        for k in bias:
             bias[k].append(_bias_per_newton(est[k] - truth, ts))
-    b_ui, b_kf = np.mean(bias["lkfui"], axis=0), np.mean(bias["lkf"], axis=0)
+        if seed == 0:
+            _, truth0, est0, _ = simulate({"lkfui": Lkfui(PRM)}, seed=seed, duration=40.0,
+                                          disturbance=lambda t: np.zeros(3))
+            assert np.abs((est["lkfui"] - truth) - (est0["lkfui"] - truth0))[ts > 5.0].max() < 1e-9
+    b_ui, b_kf = np.mean(bias["lkfui_thesis"], axis=0), np.mean(bias["lkf"], axis=0)
     assert np.all(np.abs(b_ui) < 0.015)                  # noise of a 2 x 30 s mean: ~0.005 m/N
     assert np.all((b_kf < -0.035) & (b_kf > -0.065))     # ~5 cm/N
 
@@ -353,12 +425,15 @@ def test_predict_time_and_input_checks():
 
 
 # ------------------------------------------------------------------------------ covariance
-def test_covariance_spd_over_10_minutes():
+@pytest.mark.parametrize("prm, sigma_p, clean_from", [(PRM_THESIS, 0.1242, 540.0), (PRM, 0.0408, 400.0)],
+                         ids=["thesis_q", "white_force_q"])
+def test_covariance_spd_over_10_minutes(prm, sigma_p, clean_from):
     """Joseph form + symmetrisation: P stays symmetric PD and bounded for 10 min with 5 % of the
-    fixes missing and a 2 s outage, and returns exactly to the steady state of a clean run.
+    fixes missing and a 2 s outage, and returns exactly to the steady state of a clean run
+    (started 60 s before the end; 200 s with the white-force Q, whose P settles in ~90 s to 1e-6).
     P depends only on the fix times, so the filter is predicted at 10 Hz here."""
     rng = np.random.default_rng(7)
-    est, clean = Lkfui(PRM), Lkfui(PRM)
+    est, clean = Lkfui(prm), Lkfui(prm)
     tau = PRM.tau_s
     for i in range(10, 60001, 10):
         t = i * tau
@@ -370,12 +445,13 @@ def test_covariance_spd_over_10_minutes():
                 P = est.state.P_post
                 assert np.array_equal(P, P.T)
                 assert np.linalg.eigvalsh(P).min() > 1e-4 and np.trace(P) < np.sum(PRM.p0_diag)
-            if t > 540.0:
+            if t > clean_from:
                 clean.predict(t, HOVER)
                 clean.correct(fx)
     P = est.state.P_post
-    assert np.sqrt(P[0, 0]) == pytest.approx(0.1242, abs=5e-4)       # the thesis's sigma ~ 0.124 m
+    assert np.sqrt(P[0, 0]) == pytest.approx(sigma_p, abs=5e-4)      # the thesis's sigma ~ 0.124 m
     assert np.allclose(P, clean.state.P_post, rtol=1e-6, atol=0) and est.state.fixes_used > 5500
+    assert np.allclose(P, steady_covariance(prm), rtol=1e-6, atol=0)
 
 
 def test_printed_covariance_update_loses_symmetry():
@@ -400,28 +476,84 @@ def test_printed_covariance_update_loses_symmetry():
 
 # ------------------------------------------------------------------------------ accuracy
 def _quantiles(seeds, duration):
-    q95, q998 = [], []
+    """95 % and 99.8 % quantiles per seed and axis after 2 s, for both tunings (one flight each seed)."""
+    q = {"thesis": ([], []), "white": ([], [])}
     for seed in seeds:
-        ts, truth, est, _ = simulate({"u": Lkfui(PRM)}, seed=seed, duration=duration)
-        e = np.abs(est["u"] - truth)[ts > 2.0]
-        q95.append(np.quantile(e, 0.95, axis=0))
-        q998.append(np.quantile(e, 0.998, axis=0))
-    return np.array(q95), np.array(q998)
+        ts, truth, est, _ = simulate({"thesis": Lkfui(PRM_THESIS), "white": Lkfui(PRM)}, seed=seed,
+                                     duration=duration)
+        for k, (q95, q998) in q.items():
+            e = np.abs(est[k] - truth)[ts > 2.0]
+            q95.append(np.quantile(e, 0.95, axis=0))
+            q998.append(np.quantile(e, 0.998, axis=0))
+    return {k: (np.array(a), np.array(b)) for k, (a, b) in q.items()}
 
 
 def test_point_mass_error_quantiles():
-    q95, q998 = _quantiles(range(4), 40.0)
-    med95, med998 = np.median(q95, axis=0), np.median(q998, axis=0)
-    print(f"\nLKFUI |x - x_hat| per axis, median of 4 seeds x 38 s: 95 % {med95}, 99.8 % {med998}")
+    """Thesis Q: within the thesis's 0.253 / 0.38 m. White-force Q, measured medians 95 % 0.113 /
+    0.079 / 0.101 m, 99.8 % 0.130 / 0.109 / 0.153 m (cold start from p0_diag included): bounds ~15 % above."""
+    q = _quantiles(range(4), 40.0)
+    for k, (q95, q998) in q.items():
+        med95, med998 = np.median(q95, axis=0), np.median(q998, axis=0)
+        print(f"\nLKFUI ({k} Q) |x - x_hat| per axis, median of 4 seeds x 38 s: 95 % {med95}, 99.8 % {med998}")
+    med95, med998 = (np.median(a, axis=0) for a in q["thesis"])
     assert np.all(med95 <= 0.253) and np.all(med998 <= 0.38)
     assert np.all(med95 > 0.12)                         # not trivially small: the GPS is noisy
+    med95, med998 = (np.median(a, axis=0) for a in q["white"])
+    assert np.all(med95 <= 0.13) and np.all(med998 <= 0.175)
+    assert np.all(med998 < 0.7 * np.median(q["thesis"][1], axis=0))     # measured ratio <= 0.62
 
 
 @pytest.mark.slow
 def test_point_mass_error_quantiles_20_seeds():
-    q95, q998 = _quantiles(range(20), 120.0)
-    med95, med998 = np.median(q95, axis=0), np.median(q998, axis=0)
-    print(f"\n20 seeds x 118 s: 95 % median {med95} worst {q95.max(axis=0)}; "
-          f"99.8 % median {med998} worst {q998.max(axis=0)}")
-    assert np.all(med95 <= 0.253) and np.all(med998 <= 0.38)
+    """White-force Q, measured: 95 % median 0.089 / 0.082 / 0.077 m, 99.8 % median 0.116 m per axis,
+    99.8 % worst 0.265 / 0.271 / 0.181 m (the cold start): bounds ~15 % above."""
+    q = _quantiles(range(20), 120.0)
+    for k, (q95, q998) in q.items():
+        print(f"\n{k} Q, 20 seeds x 118 s: 95 % median {np.median(q95, axis=0)} worst {q95.max(axis=0)}; "
+              f"99.8 % median {np.median(q998, axis=0)} worst {q998.max(axis=0)}")
+    q95, q998 = q["thesis"]
+    assert np.all(np.median(q95, axis=0) <= 0.253) and np.all(np.median(q998, axis=0) <= 0.38)
     assert np.all(q998.max(axis=0) <= 0.45)
+    q95, q998 = q["white"]
+    assert np.all(np.median(q95, axis=0) <= 0.105) and np.all(np.median(q998, axis=0) <= 0.135)
+    assert np.all(q998.max(axis=0) <= 0.31)
+
+
+# Measured (benchmarks/bench_estimator_seeds.py, 20 seeds): thesis Q worst p99.8 0.345 m (seed 3, z);
+# white-force Q worst 0.136 m (seed 11, z), median over seeds 0.089 / 0.098 / 0.085 m.
+GPS_MEASURED = {3: ((0.075, 0.062, 0.108), (0.101, 0.090, 0.075)),
+                11: ((0.062, 0.075, 0.136), (0.096, 0.090, 0.075))}
+
+
+@pytest.mark.parametrize("seed", sorted(GPS_MEASURED))
+def test_gps_scenario_error_quantile_and_disturbance(seed):
+    """Thesis 5.5 flight (`gps`): p99.8 of |p - p_hat| per axis within ~20 % of the measured values
+    (goal 0.25 m; thesis 0.38 m), the 1 s mean of d_hat within 10 % (goal 0.11 N)."""
+    from sim.runner import run_scenario
+
+    s = run_scenario("gps", seed=seed).summary()
+    p998 = np.array([s["est_err"]["p998"][a] for a in "xyz"])
+    d_rms = np.array([s["dist_rms_1s_mean"][a] for a in "xyz"])
+    print(f"\ngps seed {seed}: p99.8 {p998} m, 1 s mean d RMS {d_rms} N")
+    q_meas, d_meas = (np.array(v) for v in GPS_MEASURED[seed])
+    assert s["stable"] and s["estimator"] == "lkfui"
+    assert np.all(p998 <= 1.2 * max(q_meas) + 0.005) and np.all(p998 <= 0.25)
+    assert np.all(d_rms <= 1.1 * d_meas) and np.all(d_rms <= 0.11)
+
+
+def test_est_q_parameters_keep_the_q_model_until_set_by_hand():
+    """EST_Q_POS / EST_Q_VEL show the LKFUI's Q; the registration's call with the default keeps the
+    white-force Q (so the pair flies the offline runner's filter); a new value switches to diag(q)."""
+    from sim.runner import build_flight, scenario_plan
+    from sim.scenario import load_scenario
+
+    plan = scenario_plan(load_scenario("gps"), "nlls", seed=0, rate_hz=None, gains=None, overrides=None,
+                         uncertainty=None, substep=None, estimator=None)
+    ap = build_flight(plan).autopilot.ap
+    q0 = ap.estimator.params.q_matrix
+    ap._set_est("q", 0, q0[0, 0])
+    ap._set_est("q", 3, q0[3, 3])
+    assert ap.estimator.params.q_model == "white_force" and np.array_equal(ap.estimator.params.q_matrix, q0)
+    ap._set_est("q", 0, 1e-3)
+    p = ap.estimator.params
+    assert p.q_model == "diag" and np.allclose(np.diag(p.q_matrix), [1e-3] * 3 + [q0[3, 3]] * 3, rtol=1e-12)

@@ -37,6 +37,20 @@ which is (5.7) for ``Delta = tau_s``; ``A(h tau_s) = A^h = A_Ts`` and
 * Covariance (5.25): ``P_k|k-1 = A(Delta) P_k-1|k-1 A(Delta)^T + (Delta/T_s) Q``
   with ``Delta`` the time since the last correction; for ``Delta = T_s`` this is
   (5.25) exactly, ``Q`` being added once per GPS period as in the thesis.
+* Process noise ``Q`` (:func:`process_noise`). The unknown force's mean over a
+  GPS period is the ``d`` that the constraint removes; only its variation
+  within the period is process noise. Modelled as a white force of 1-sigma
+  ``force_sigma_n`` per ``tau_s`` step (the known-force noise of section 5.5
+  plus the model error, measured), it adds :func:`white_force_q` per period
+  (``q_model: white_force``, the default). Of that ``Q`` the LKFUI sees only
+  the part outside the range of ``Gbar`` (``Q + Gbar S Gbar^T`` gives the same
+  gain and ``P_k|k``, because ``(I - L C) Gbar = 0``): ``diag(8.1e-8 m^2, 0)``
+  per axis for 0.5 N, against the thesis's ``diag(1e-3 m^2, 2e-3 (m/s)^2)``
+  (5.38) (``q_model: diag``). With that small ``Q`` the position is, in effect,
+  the trapezoidal integral of the GPS velocity fixes, anchored by the position
+  fixes: steady sigma 0.041 m instead of 0.124 m (:func:`steady_covariance`).
+  The classic KF has no ``d``, so its ``Q`` must cover the whole unknown force:
+  it always uses ``diag(q_diag)``.
 * Constraint (5.15)-(5.16) and disturbance estimate (5.36): over one GPS
   interval the unknown input enters the prior error through
   ``sum_j A^j G = Gbar`` (5.8), not through the one-step ``G`` of (5.7), so
@@ -75,7 +89,14 @@ Between fixes the estimate is predicted with (5.37). Through a gap, beyond
 the first ``T_s`` after the last fix, the single-fix ``d_hat`` (noisy: about
 0.75 N per axis with the thesis's sensors) is replaced by its mean over the
 last ``gap_disturbance_window_s`` (about 0.1 N): held over a 3 s outage the
-former alone drifts about 2 m per sigma. The status says how old the last fix
+former alone drifts about 2 m per sigma. That mean is the least-squares
+constant force over the window (:func:`window_weights`): the ``n`` single-fix
+``d_hat`` weighted ``6 k (n + 1 - k) / (n (n + 1) (n + 2))``, oldest first,
+which is the slope of a line fitted to the running sum of the unknown-input
+velocity increments. Their errors are differences of consecutive velocity-fix
+errors, so a flat mean keeps only the two end fixes' noise; the fit has
+``sqrt(6 n / ((n + 1)(n + 2)))`` times it (0.67 for ``n = 10``) and the same
+centroid, half a window back. The status says how old the last fix
 is and whether the filter is predicting through a gap. The reported
 covariance does not include the uncertainty of the disturbance estimate used
 in the prediction.
@@ -84,6 +105,7 @@ in the prediction.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -96,10 +118,11 @@ from dynamics.kinematics import body_thrust
 
 FILTERS = ("lkfui", "lkf")
 G_MATRICES = ("Ts", "tau_s")
+Q_MODELS = ("white_force", "diag")
 TIME_EPS_S = 1e-9   # s, tolerance when comparing times computed in different ways
 
 _KEYS = ("filter", "tau_s", "gps_period_s", "g_matrix", "mass_kg", "gravity_m_s2", "q_diag",
-         "r_diag", "p0_diag", "d0", "gap_factor", "history_s", "gap_disturbance_window_s")
+         "q_model", "force_sigma_n", "r_diag", "p0_diag", "d0", "gap_factor", "history_s", "gap_disturbance_window_s")
 
 _E3 = np.array([0.0, 0.0, 1.0])
 _I6 = np.eye(6)
@@ -124,6 +147,8 @@ class LkfuiParams:
     mass_kg: float
     gravity_m_s2: float
     q_diag: tuple[float, ...]
+    q_model: str
+    force_sigma_n: float
     r_diag: tuple[float, ...]
     p0_diag: tuple[float, ...]
     d0: tuple[float, float, float]
@@ -136,6 +161,11 @@ class LkfuiParams:
     def h(self) -> int:
         """Steps per GPS period, h = T_s / tau_s (section 5.3)."""
         return int(round(self.gps_period_s / self.tau_s))
+
+    @property
+    def q_matrix(self) -> np.ndarray:
+        """``Q`` (6, 6) of the filter named by ``filter``: see :func:`process_noise`."""
+        return process_noise(self, self.filter)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain mapping of every parameter (lists for vectors), without ``source``."""
@@ -221,6 +251,99 @@ def known_force_enu(R_IB: np.ndarray, alpha_R: float, alpha_L: float, f_R: float
 
 
 # ---------------------------------------------------------------------------- matrices
+def white_force_q(sigma_n: float, tau_s: float, h: int, mass: float) -> np.ndarray:
+    """Covariance that a white force adds to ``x = [p; v]`` over one GPS period.
+
+    A force ``w_j`` (1-sigma ``sigma_n`` per axis, independent per step),
+    held over each of the ``h`` steps of ``tau_s``, moves the state by
+    ``sum_j A^(h-1-j) G w_j`` ((5.6)-(5.8) with ``w`` in place of ``u``), whose
+    covariance per axis is, with ``s = sigma_n^2 / m^2``,
+
+        Q_pp = s tau^4 h (4 h^2 - 1) / 12,   Q_pv = s tau^3 h^2 / 2,   Q_vv = s tau^2 h.
+
+    For the LKFUI only the part of ``Q`` outside the range of ``Gbar`` matters
+    (``(I - L C) Gbar = 0``, so ``Q + Gbar S Gbar^T`` gives the same gain and
+    ``P_k|k``); that part is ``diag(s tau^4 h (h^2 - 1) / 12, 0)`` per axis,
+    the force's variation within the period.
+
+    Parameters
+    ----------
+    sigma_n : float
+        1-sigma force per axis and step, N.
+    tau_s : float
+        Step, s.
+    h : int
+        Steps per GPS period.
+    mass : float
+        Mass, kg.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6, 6)
+    """
+    s = sigma_n * sigma_n / (mass * mass)
+    Q = np.zeros((6, 6))
+    i3 = np.eye(3)
+    Q[:3, :3] = s * tau_s ** 4 * h * (4 * h * h - 1) / 12.0 * i3
+    Q[:3, 3:] = Q[3:, :3] = s * tau_s ** 3 * h * h / 2.0 * i3
+    Q[3:, 3:] = s * tau_s ** 2 * h * i3
+    return Q
+
+
+def window_weights(n: int) -> np.ndarray:
+    """Weights ``6 k (n + 1 - k) / (n (n + 1) (n + 2))``, ``k = 1 .. n`` (oldest first), summing to 1.
+
+    ``sum_k w_k d_k`` is the least-squares slope, times ``m / T_s``, of a line
+    through the running sum ``c_i = sum_(k <= i) delta_k`` (``c_0 = 0``) of the
+    ``n`` velocity increments ``delta_k = T_s d_k / m``: the constant force that
+    best fits the window.
+    """
+    k = np.arange(1, n + 1, dtype=float)
+    return 6.0 * k * (n + 1 - k) / (n * (n + 1) * (n + 2))
+
+
+def process_noise(params: "LkfuiParams", filter_name: str) -> np.ndarray:
+    """``Q`` of (5.25) per GPS period for ``filter_name`` (``lkfui`` or ``lkf``).
+
+    The LKFUI with ``q_model: white_force`` uses :func:`white_force_q` of
+    ``force_sigma_n``: the unknown force's mean over a period is the ``d`` the
+    constraint removes, its variation within the period is process noise. The
+    classic KF, which has no ``d``, and the LKFUI with ``q_model: diag`` use
+    ``diag(q_diag)`` (the thesis's (5.38)).
+    """
+    if filter_name == "lkfui" and params.q_model == "white_force":
+        return white_force_q(params.force_sigma_n, params.tau_s, params.h, params.mass_kg)
+    return np.diag(params.q_diag)
+
+
+@functools.lru_cache(maxsize=32)
+def _steady(params: "LkfuiParams", filter_name: str) -> np.ndarray:
+    T = params.gps_period_s
+    A, G = transition(T), input_matrix(T, params.mass_kg)
+    Q, R = process_noise(params, filter_name), np.diag(params.r_diag)
+    P = np.diag(params.p0_diag)
+    for _ in range(20000):
+        Pp = A @ P @ A.T + Q                                               # (5.25)
+        L, _ = constrained_gain(Pp, Pp + R, *((G, G) if filter_name == "lkfui" else (None, None)))
+        IKC = _I6 - L
+        Pn = IKC @ Pp @ IKC.T + L @ R @ L.T                                # (5.24), Joseph form
+        Pn = 0.5 * (Pn + Pn.T)
+        if np.abs(Pn - P).max() <= 1e-12 * np.abs(Pn).max():
+            return Pn
+        P = Pn
+    raise ValueError(f"steady_covariance: no steady state after 20000 periods ({params.source})")
+
+
+def steady_covariance(params: "LkfuiParams", filter_name: str | None = None) -> np.ndarray:
+    """Steady ``P_k|k`` with a full fix every ``T_s`` (the fixed point of (5.24)-(5.25)).
+
+    ``filter_name`` defaults to ``params.filter``. With the thesis's tuning the
+    LKFUI's is ``diag(0.124^2, 0.0333^2)`` per axis, with ``q_model:
+    white_force`` ``diag(0.041^2, 0.0333^2)``. Cached per parameter set.
+    """
+    return _steady(params, filter_name or params.filter).copy()
+
+
 def transition(dt: float) -> np.ndarray:
     """``A(dt)`` of (5.7); ``A(h tau_s) = A^h = A_Ts``."""
     A = np.eye(6)
@@ -287,7 +410,7 @@ class FilterState:
     d_recent : deque of ndarray
         The last ``d_hat`` values (``gap_disturbance_window_s``).
     d_mean : ndarray, shape (3,)
-        Their mean, used beyond the first ``T_s`` of a gap.
+        Their least-squares mean (:func:`window_weights`), used beyond the first ``T_s`` of a gap.
     history : deque of (t, x_prior, force)
         Prior chain at each step since ``t_anchor`` (at most ``history_s``
         back) and the known force ``u`` over the step ending at ``t``, for
@@ -369,8 +492,9 @@ class Estimate:
     disturbance : ndarray, shape (3,)
         ``d_hat_k-1|k`` of (5.36), N (zeros for the classic KF).
     disturbance_mean : ndarray, shape (3,)
-        Mean of ``d_hat`` over the last ``gap_disturbance_window_s``, N; held
-        through gaps (smoother, but lags a step by about half the window).
+        Least-squares mean of ``d_hat`` over the last ``gap_disturbance_window_s``
+        (:func:`window_weights`), N; held through gaps (smoother, but lags a
+        step by about half the window).
     covariance : ndarray, shape (6, 6)
         ``A P_k|k A^T + (Delta/T_s) Q`` since the last correction (5.25).
     status : EstimatorStatus
@@ -414,11 +538,12 @@ class Estimator:
         self._m = p.mass_kg
         self._g = p.gravity_m_s2
         self._ts = p.gps_period_s
-        self._Q = np.diag(p.q_diag)
+        self._Q = process_noise(p, self.name)
         self._R = np.diag(p.r_diag)
         self._G_tau = input_matrix(p.tau_s, self._m)
         self._hist_len = int(math.ceil(p.history_s / p.tau_s)) + 2
         self._d_len = max(1, int(round(p.gap_disturbance_window_s / p.gps_period_s)))
+        self._d_w = [window_weights(n) for n in range(self._d_len + 1)]
         self.reset(t0, position, velocity)
 
     # ------------------------------------------------------------------ public API
@@ -594,7 +719,7 @@ class Estimator:
             G_d = self._disturbance_matrix(gbar)
             s.d_hat = np.linalg.solve(G_d.T @ G_d, G_d.T @ (L @ nu))       # (5.36)
             s.d_recent.append(s.d_hat)
-            s.d_mean = np.mean(s.d_recent, axis=0)
+            s.d_mean = self._d_w[len(s.d_recent)] @ np.array(s.d_recent)
         # re-propagate the prior chain from tv to now (exact: the model is linear)
         shift_hist = deque(maxlen=self._hist_len)
         shift_hist.append((tv, x_post.copy(), np.zeros(3)))
@@ -677,4 +802,5 @@ def make_estimator(params: LkfuiParams | None = None, t0: float = 0.0, position=
 
 __all__ = ["LkfuiParams", "load_estimator", "known_force_enu", "transition", "input_matrix",
            "constrained_gain", "FilterState", "EstimatorStatus", "Estimate", "Estimator", "Lkfui",
-           "ClassicKf", "make_estimator", "FILTERS", "G_MATRICES"]
+           "ClassicKf", "make_estimator", "FILTERS", "G_MATRICES", "white_force_q", "process_noise",
+           "steady_covariance", "window_weights", "Q_MODELS"]

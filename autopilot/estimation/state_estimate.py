@@ -14,11 +14,9 @@ import numpy as np
 
 from dynamics.kinematics import euler_rates, rotation_body_to_world
 
-from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator
+from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator, steady_covariance
 
 ESTIMATORS = ("truth", "lkfui", "kf")
-# Steady-state variances of the filter with the thesis's sensors (m^2, (m/s)^2).
-KNOWN_START_VARIANCE = (0.0156, 0.0156, 0.0156, 0.0011, 0.0011, 0.0011)
 
 
 class StateEstimator:
@@ -41,6 +39,7 @@ class StateEstimator:
         self.params = params if params is not None else load_estimator()
         if kind != "truth":
             self.params = self.params.with_overrides({"filter": "lkfui" if kind == "lkfui" else "lkf"})
+            steady_covariance(self.params)      # computed (~0.1 s, cached) before the loop, not at its first frame
         self.filter = None
         self.last: Estimate | None = None
 
@@ -48,16 +47,17 @@ class StateEstimator:
         """Start the filter at a point.
 
         ``known=True`` (the spawn point, known as well as the filter's steady state):
-        P_0 is the steady-state covariance of the DGPS filter (sigma 0.125 m, 0.033 m/s)
-        instead of ``p0_diag``, so the first fixes do not yank the estimate (and the
-        controller) by their full noise.
+        P_0 is the steady-state covariance of the configured filter
+        (:func:`~autopilot.estimation.lkfui.steady_covariance`; LKFUI: sigma 0.041 m,
+        0.033 m/s, 0.124 m with the thesis's Q) instead of ``p0_diag``, so the first
+        fixes do not yank the estimate (and the controller) by their full noise.
         """
         if self.kind != "truth":
             self.filter = make_estimator(self.params, t0=t, position=np.asarray(position, float),
                                          velocity=np.asarray(velocity, float))
             if known:
                 self.filter.reset(t, np.asarray(position, float), np.asarray(velocity, float),
-                                  covariance=np.diag(KNOWN_START_VARIANCE))
+                                  covariance=steady_covariance(self.filter.params))
 
     def update(self, frame, thrust_applied, force_noise=None) -> np.ndarray:
         """x_hat at the time of ``frame`` (a :class:`mavlink_contract.sim_link.SensorFrame`).
