@@ -22,7 +22,8 @@ Two independent things describe what the vehicle is doing:
   3  PENDULUM   load carried as an inverted pendulum (4.85)-(4.90)
   4  DSTABLE    linear law with D-stability pole placement
   5  HINF       linear H-infinity law
- 6.. (plug-in)  a user's law (``--controller package.module:Class``), in order
+  6  NLSD       NLPT with load-swing damping about the reference's own swing
+ 7.. (plug-in)  a user's law (``--controller package.module:Class``), in order
 ==== ========== ==============================================================
 
 None of these is a MAVLink *standard* mode (``MAV_STANDARD_MODE``): they are
@@ -79,6 +80,7 @@ class CustomMode(IntEnum):
     PENDULUM = 3
     DSTABLE = 4
     HINF = 5
+    NLSD = 6
 
 
 class ModeInfo(NamedTuple):
@@ -98,11 +100,12 @@ MODES: tuple[ModeInfo, ...] = (
     ModeInfo(CustomMode.PENDULUM, "PENDULUM", "load carried as an inverted pendulum"),
     ModeInfo(CustomMode.DSTABLE, "DSTABLE", "linear law with D-stability pole placement"),
     ModeInfo(CustomMode.HINF, "HINF", "linear H-infinity law"),
+    ModeInfo(CustomMode.NLSD, "NLSD", "nonlinear path tracking with load-swing damping"),
 )
 MODE_BY_NUMBER: dict[int, ModeInfo] = {int(m.mode): m for m in MODES}
 MODE_BY_NAME: dict[str, ModeInfo] = {m.name: m for m in MODES}
 DEFAULT_MODE = CustomMode.NLPT
-FIRST_PLUGIN_MODE = 6       # plug-in laws are numbered from here, in the order a process registers them
+FIRST_PLUGIN_MODE = 7       # plug-in laws are numbered from here, in the order a process registers them
 
 
 def register_plugin_mode(name: str, description: str) -> ModeInfo:

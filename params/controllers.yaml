@@ -34,6 +34,12 @@ gain_sets:
       x: {kp: -4.5271, ki: -1.8246, kd: -3.7051}                # Table 4.3
       y: {kp: -4.5271, ki: -1.8246, kd: -3.7051}
       load: {kp: 2.4808, ki: 1.5201}                            # Table 4.3, sign flipped (model notes)
+    nlsd:                        # not in the thesis: the default set's NLSD outer loop (designed at 100 Hz);
+                                 # with these inner loops: ZOH damping 0.124 at 1 kHz, square MSE x 1.89e-3
+      x: {kp: -4.02926, ki: -1.20449, kd: -2.90529}
+      y: {kp: -4.02926, ki: -1.20449, kd: -2.90529}
+      swing: {kp: 4.53151, kd: 1.87360}
+      accel_limit: 2.0
     pendulum:
       x: {kp: -0.0315}                                          # Table 4.4, (4.90)
       y: {kp: -0.0315}
@@ -62,6 +68,16 @@ gain_sets:
       x: {kp: -1.4145, ki: -0.401, kd: -1.43156}
       y: {kp: -1.4145, ki: -0.401, kd: -1.43156}
       load: {kp: 2.26181, ki: 1.00193}
+    # NLSD (this project, not the thesis): NLPT plus load-swing damping about the swing the reference
+    # drives, d_ref (cascade.reference_load_offset). Pole placement of the design model
+    # (autopilot/control/swing_damping.py) at -0.4, -1.2 +- 1.2j, -2 +- 3j, refined on the exact 100 Hz
+    # ZOH loop at hover by swing_damping.design_gains (kp <= -4, poles below 15 rad/s left of -0.35):
+    # smallest damping 0.273 (`tiltrotor poles --controller nlsd`).
+    nlsd:
+      x: {kp: -4.02926, ki: -1.20449, kd: -2.90529}   # 1/s^2, 1/s^3, 1/s on e = x - x_ref
+      y: {kp: -4.02926, ki: -1.20449, kd: -2.90529}
+      swing: {kp: 4.53151, kd: 1.87360}               # 1/s^2 on d - d_ref (m), 1/s on d_dot - d_dot_ref (m/s)
+      accel_limit: 2.0   # m/s^2, bound on |feedback part of v|: keeps `recover` (q0 at pi/4) upright; 3 flips it
     pendulum:
       x: {kp: -0.101954, kd: -0.463659}
       y: {kp: -0.101954, kd: -0.463659}
@@ -79,3 +95,7 @@ gain_sets:
     base: default
     inner:
       z: {kp: -2.9256, ki: -0.9479, kd: -2.9782}               # Table 5.1
+    nlsd:                        # softer on the estimate: design-model placement -0.3, -0.9 +- 0.9j, -2 +- 3j
+      x: {kp: -1.52371, ki: -0.32202, kd: -1.80910}             # (swing_damping.pole_placement, not refined)
+      y: {kp: -1.52371, ki: -0.32202, kd: -1.80910}
+      swing: {kp: 1.69265, kd: 3.89090}

@@ -15,7 +15,7 @@ from autopilot.control.law import (BUILTIN_LAWS, CascadeLaw, ControlLaw, LinearL
                                    load_law_class)
 from autopilot.control.linear import LinearController
 from autopilot.control.reference import from_waypoints, square_path
-from dynamics.config import ParamError
+from dynamics.config import ParamError, params_path
 from dynamics.integrate import Plant
 from dynamics.state import State
 
@@ -124,13 +124,17 @@ def test_switching_through_shared_laws_is_the_autopilots_select_law(model, hover
     x0 = hover.x.copy()
     x0[8] = 0.1
 
+    # the linear laws' gain files the autopilot flies (params/autopilot.yaml): the sampled-loop H-inf default
+    # (1410 N/m) switched in mid-square tumbles the vehicle, which would test nothing but NaN
+    flown = {"dstable": str(params_path("gains_dstable_a1_c40_r80.yaml")),
+             "hinf": str(params_path("gains_hinf_a1_c40_r20.yaml"))}
     # today's core: one CascadeController, LinearControllers made on first use
     cascade = CascadeController(model, gains, "nlls")
     linear, mode, u_old = {}, "nlls", np.concatenate([cascade.state.thrust, [0.0, 0.0]])
     plant_old = Plant(model, State(x0))
     # the laws
     shared = {}
-    laws = {n: build_law(n, model, gains=gains, shared=shared) for n in BUILTIN_LAWS}
+    laws = {n: build_law(n, model, gains=gains, shared=shared, gain_files=flown) for n in BUILTIN_LAWS}
     active = laws["nlls"]
     active.reset(x0, traj.evaluate(0.0), None)
     u_new = np.concatenate([laws["nlls"].controller.state.thrust, [0.0, 0.0]])
@@ -141,7 +145,7 @@ def test_switching_through_shared_laws_is_the_autopilots_select_law(model, hover
         x_old, x_new = plant_old.state.x, plant_new.state.x
         if want != mode:                                     # _select_law
             if want in ("dstable", "hinf"):
-                linear.setdefault(want, LinearController(model, want)).bumpless_from(u_old, x_old, ref)
+                linear.setdefault(want, LinearController(model, want, flown[want])).bumpless_from(u_old, x_old, ref)
             elif mode in ("dstable", "hinf"):
                 cascade.state = replace(cascade.state, thrust=np.array(u_old[:2], float))
             mode = want
@@ -150,7 +154,7 @@ def test_switching_through_shared_laws_is_the_autopilots_select_law(model, hover
         ctl = cascade if mode not in linear else linear[mode]
         u_old = ctl.step(x_old, ref, DT, mode) if ctl is cascade else ctl.step(x_old, ref, DT)
         u_new = active.step(x_new, ref, model, DT)
-        assert np.array_equal(u_old, u_new), (k, mode)
+        assert np.all(np.isfinite(u_new)) and np.array_equal(u_old, u_new), (k, mode)
         plant_old.update(u_old, DT)
         plant_new.update(u_new, DT)
     assert isinstance(laws["nlpt"], CascadeLaw) and laws["nlpt"].controller is laws["pendulum"].controller
@@ -221,7 +225,7 @@ def test_plugin_module_in_the_current_directory(tmp_path, monkeypatch, model):
      "Hold\\(model\\) failed: RuntimeError: no gains"),
     ("import numpy as np\nraise ImportError('needs torch')\n", "{path}:Hold", "importing .* failed: ImportError"),
     ("x = 1\n", "{path}", "defines 0 classes with reset and step"),
-    (None, "nlls2", "unknown law \\(built-in: nlpt, nlls, pendulum, dstable, hinf"),
+    (None, "nlls2", "unknown law \\(built-in: nlpt, nlls, pendulum, nlsd, dstable, hinf"),
 ], ids=["no-module", "no-class", "no-file", "no-step", "no-name", "builtin-name", "bad-signature",
         "constructor-fails", "import-fails", "no-law-in-file", "unknown-name"])
 def test_plugin_errors_are_one_line_param_errors(tmp_path, model, text, spec, message):

@@ -31,7 +31,7 @@ from autopilot.gcs.link import MAVLINK_MSG_ID_PROTOCOL_VERSION  # noqa: E402
 from ground.missionfile import load_mission  # noqa: E402
 from mavlink_contract.geodesy import enu_to_geodetic, field_home  # noqa: E402
 from mavlink_contract.mission import MissionItem, items_equal  # noqa: E402
-from pair_helpers import ROOT, free_port, stop, tiltrotor, wait_for_text  # noqa: E402
+from pair_helpers import AIR, ROOT, free_port, stop, tiltrotor, wait_for_text  # noqa: E402
 
 AP = (1, 1)                                   # the autopilot's system and component id
 MSG_ID_COMPONENT_METADATA = 397               # not in pymavlink 2.4.50's dialects either
@@ -350,7 +350,8 @@ def test_connects_like_qgroundcontrol_within_2_s(gcs):
 
     assert hb.type == mavlink.MAV_TYPE_VTOL_TILTROTOR and hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
     assert hb.base_mode & CUSTOM and hb.custom_mode == NLLS and hb.mavlink_version == 3
-    assert hb.system_status == mavlink.MAV_STATE_ACTIVE and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    # no SITL yet: no sensor frame has shown the vehicle flying, so it stands by disarmed, as on the ground
+    assert hb.system_status == mavlink.MAV_STATE_STANDBY and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert ver is not None
     caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
             | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
@@ -362,7 +363,7 @@ def test_connects_like_qgroundcontrol_within_2_s(gcs):
     assert (pv.version, pv.min_version, pv.max_version) == (200, 200, 200)
     assert ack_modes.result == mavlink.MAV_RESULT_ACCEPTED
     assert {k: (m.custom_mode, m.mode_name) for k, m in modes.items()} == {
-        1: (1, "NLPT"), 2: (2, "NLLS"), 3: (3, "PENDULUM"), 4: (4, "DSTABLE"), 5: (5, "HINF")}
+        1: (1, "NLPT"), 2: (2, "NLLS"), 3: (3, "PENDULUM"), 4: (4, "DSTABLE"), 5: (5, "HINF"), 6: (6, "NLSD")}
     assert all(m.standard_mode == mavlink.MAV_STANDARD_MODE_NON_STANDARD for m in modes.values())
     assert ack_meta.result == mavlink.MAV_RESULT_UNSUPPORTED
     # the rest of QGC's start-up: extended state and home
@@ -685,7 +686,7 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
     ap, ap_log = _start_autopilot(tmp_path, "--sitl-port", str(sitl_port), "--mode", "NLPT",
                                   "--gcs", f"udpin:127.0.0.1:{gcs_port}")
     sitl_log = tmp_path / "sitl.log"
-    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "120", stderr=open(sitl_log, "w"))
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "120", *AIR, stderr=open(sitl_log, "w"))
     g = Gcs(remote=("127.0.0.1", gcs_port))
     wall0 = time.monotonic()
     try:

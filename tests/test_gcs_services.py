@@ -402,10 +402,10 @@ def test_qgc_connect_sequence_within_2s():
             m = wait_msg(gcs, "AVAILABLE_MODES", 1.0)
             assert m is not None
             got[m.mode_index] = m
-        assert sorted(got) == [1, 2, 3, 4, 5]
-        assert {m.number_modes for m in got.values()} == {5}
+        assert sorted(got) == [1, 2, 3, 4, 5, 6]
+        assert {m.number_modes for m in got.values()} == {6}
         assert {m.custom_mode: m.mode_name for m in got.values()} == \
-            {1: "NLPT", 2: "NLLS", 3: "PENDULUM", 4: "DSTABLE", 5: "HINF"}
+            {1: "NLPT", 2: "NLLS", 3: "PENDULUM", 4: "DSTABLE", 5: "HINF", 6: "NLSD"}
 
         command_long(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_CURRENT_MODE)
         assert ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE).result == mavlink.MAV_RESULT_ACCEPTED

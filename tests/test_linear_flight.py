@@ -1,8 +1,15 @@
 """The chapter-3 linear laws flown by the offline runner (thesis 3.4 and 4.4.2).
 
+The default H-infinity gain file ``params/gains_hinf.yaml`` is the sampled-loop design at
+100 Hz (``tiltrotor design hinf --discrete``, issue 15); the continuous thesis design is the named
+set ``params/gains_hinf_thesis.yaml``. The default D-stable file ``params/gains_dstable.yaml``
+stays the continuous thesis design (also ``gains_dstable_thesis.yaml``): its sampled loop is
+stable at 100 Hz and it flies ``harsh``, which the discrete D-stable design
+``params/gains_dstable_discrete.yaml`` does not (it diverges at the first 2 N step).
+
 Which H-infinity gain flies where (docs/linear_results.md):
 
-- ``params/gains_hinf.yaml`` (thesis region Re s < -2.4, cone 18 deg, |s| < 80): its
+- ``params/gains_hinf_thesis.yaml`` (thesis region Re s < -2.4, cone 18 deg, |s| < 80): its
   continuous closed loop is in the region, but under the 100 Hz zero-order hold the
   sampled loop is *linearly unstable* (largest |z| = 1.66; gains up to 4.3e3 N/m). It
   diverges at 100 Hz on every scenario, cleanly reported. At 200 Hz the sampled loop
@@ -32,6 +39,9 @@ from sim.scenario import load_scenario
 
 HINF_100 = str(params_path("gains_hinf_a1_c40_r40.yaml"))      # the H-infinity variant that flies at 100 Hz
 DSTABLE_MILD = str(params_path("gains_dstable_a1_c40_r80.yaml"))
+DSTABLE_THESIS = str(params_path("gains_dstable_thesis.yaml"))  # continuous thesis-region designs
+DSTABLE_DISCRETE = str(params_path("gains_dstable_discrete.yaml"))   # the 100 Hz sampled-loop D-stable design
+HINF_THESIS = str(params_path("gains_hinf_thesis.yaml"))
 
 HOLD_PEAK = 0.05        # m, peak error within 5 s of a step edge
 HOLD_BACK = 0.015       # m, error from 3 s to 5 s after the edge
@@ -83,11 +93,11 @@ def _zoh_max_abs_z(model, K, rate_hz):
 
 def test_thesis_hinf_is_unstable_under_the_100hz_hold(model):
     """Continuous design in the region, sampled loop unstable at 100 Hz, stable at 200 Hz."""
-    hinf = load_gains(None, model.params, kind="hinf")
+    hinf = load_gains(HINF_THESIS, model.params, kind="hinf")
     assert np.abs(hinf.K).max() > 4e3
     assert _zoh_max_abs_z(model, hinf.K, 100) > 1.5
     assert _zoh_max_abs_z(model, hinf.K, 200) < 1.0
-    for g in (load_gains(None, model.params, kind="dstable"), load_gains(HINF_100, model.params, kind="hinf")):
+    for g in (load_gains(DSTABLE_THESIS, model.params, kind="dstable"), load_gains(HINF_100, model.params, kind="hinf")):
         assert _zoh_max_abs_z(model, g.K, 100) < 0.99
     variant = load_gains(HINF_100, model.params, kind="hinf")
     assert variant.region["radius"] == 40.0 and variant.region["alpha"] == 1.0
@@ -96,13 +106,13 @@ def test_thesis_hinf_is_unstable_under_the_100hz_hold(model):
 
 # ------------------------------------------------------------------ disturbed (3.4, 4.4.2)
 def test_dstable_flies_disturbed_and_holds_the_steps():
-    res = fly("disturbed", "dstable")
+    res = fly("disturbed", "dstable", DSTABLE_THESIS)
     assert res.stable and res.t_end == pytest.approx(85.0)
     assert res.scores["saturation_s"] == 0.0
     assert_holds_steps(res)
 
 
-@pytest.mark.parametrize("gains,rate", [(None, 200.0), (HINF_100, 100.0)], ids=["thesis@200Hz", "r40@100Hz"])
+@pytest.mark.parametrize("gains,rate", [(HINF_THESIS, 200.0), (HINF_100, 100.0)], ids=["thesis@200Hz", "r40@100Hz"])
 def test_hinf_flies_disturbed_and_holds_the_steps(gains, rate):
     res = fly("disturbed", "hinf", gains, rate)
     assert res.stable and res.t_end == pytest.approx(85.0)
@@ -111,7 +121,7 @@ def test_hinf_flies_disturbed_and_holds_the_steps(gains, rate):
 
 
 def test_thesis_hinf_at_100hz_diverges_cleanly_on_disturbed():
-    res = fly("disturbed", "hinf")
+    res = fly("disturbed", "hinf", HINF_THESIS)
     assert_diverged_cleanly(res, 85.0)
     # The sampled loop is unstable (|z| = 1.66), so the time to diverge is set by the smallest perturbation:
     # the float32 precision of the SITL link. Measured: attitude beyond 1.5 rad at t = 9.85 s (17.13 s with
@@ -121,7 +131,7 @@ def test_thesis_hinf_at_100hz_diverges_cleanly_on_disturbed():
 
 def test_tables_3_1_3_2_hinf_tracks_better_at_higher_effort():
     """Thesis: H-inf MSE x, y, psi below D-stable, IAVU of every input above (thesis gains, 200 Hz)."""
-    d, h = fly("disturbed", "dstable"), fly("disturbed", "hinf", None, 200.0)
+    d, h = fly("disturbed", "dstable", DSTABLE_THESIS), fly("disturbed", "hinf", HINF_THESIS, 200.0)
     for k in ("x", "y", "psi"):
         assert h.scores["mse"][k] < d.scores["mse"][k]
     for k in ("fR", "fL", "tauR", "tauL"):
@@ -134,7 +144,7 @@ def test_hinf_variant_at_100hz_against_dstable():
     Measured MSE y: H-inf r40 1.176e-5, D-stable 9.41e-6 (ratio 1.25): no ordering on y
     is claimed, each is bounded ~28 % above its measured value and the ratio below 1.6.
     """
-    d, h = fly("disturbed", "dstable"), fly("disturbed", "hinf", HINF_100)
+    d, h = fly("disturbed", "dstable", DSTABLE_THESIS), fly("disturbed", "hinf", HINF_100)
     assert h.scores["mse"]["x"] < d.scores["mse"]["x"]
     assert h.scores["mse"]["psi"] < d.scores["mse"]["psi"]
     assert h.scores["mse"]["y"] < 1.5e-5 and d.scores["mse"]["y"] < 1.2e-5
@@ -145,7 +155,7 @@ def test_hinf_variant_at_100hz_against_dstable():
 
 def test_tables_4_7_4_8_hinf_against_nlls():
     """Thesis: H-inf tracks x, y better, NLLS tracks z better, H-inf needs far more input variation."""
-    n, h = fly("disturbed", "nlls"), fly("disturbed", "hinf", None, 200.0)
+    n, h = fly("disturbed", "nlls"), fly("disturbed", "hinf", HINF_THESIS, 200.0)
     assert n.stable
     for k in ("x", "y"):
         assert h.scores["mse"][k] < 0.1 * n.scores["mse"][k]
@@ -155,8 +165,8 @@ def test_tables_4_7_4_8_hinf_against_nlls():
 
 
 # ------------------------------------------------------------------ beyond the linear range (4.4.2)
-@pytest.mark.parametrize("controller,gains,rate", [("dstable", None, 100.0), ("dstable", DSTABLE_MILD, 100.0),
-                                                   ("hinf", None, 100.0), ("hinf", None, 200.0),
+@pytest.mark.parametrize("controller,gains,rate", [("dstable", DSTABLE_THESIS, 100.0), ("dstable", DSTABLE_MILD, 100.0),
+                                                   ("hinf", HINF_THESIS, 100.0), ("hinf", HINF_THESIS, 200.0),
                                                    ("hinf", HINF_100, 100.0)])
 def test_linear_laws_diverge_cleanly_on_recover(controller, gains, rate):
     res = fly("recover", controller, gains, rate)
@@ -179,10 +189,10 @@ def test_fast_and_harsh_with_the_linear_laws_at_100hz():
     the scenario); the milder D-stable variant flies `fast` but diverges at the first 2 N step
     of `harsh`, as the thesis's linear law did."""
     for name, dur in (("fast", 65.0), ("harsh", 85.0)):
-        for ctl, g in (("dstable", None), ("hinf", HINF_100)):
+        for ctl, g in (("dstable", DSTABLE_THESIS), ("hinf", HINF_100)):
             res = fly(name, ctl, g)
             assert res.stable and res.t_end == pytest.approx(dur), (name, ctl, g)
-        assert_diverged_cleanly(fly(name, "hinf"), dur)
+        assert_diverged_cleanly(fly(name, "hinf", HINF_THESIS), dur)
     assert fly("fast", "dstable", DSTABLE_MILD).stable
     mild = fly("harsh", "dstable", DSTABLE_MILD)
     assert_diverged_cleanly(mild, 85.0)
@@ -192,11 +202,11 @@ def test_fast_and_harsh_with_the_linear_laws_at_100hz():
 @pytest.mark.slow
 def test_thesis_hinf_at_200hz_flies_fast_and_harsh():
     for name in ("fast", "harsh"):
-        assert fly(name, "hinf", None, 200.0).stable
+        assert fly(name, "hinf", HINF_THESIS, 200.0).stable
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller,gains,rate", [("dstable", None, 100.0), ("hinf", None, 200.0),
+@pytest.mark.parametrize("controller,gains,rate", [("dstable", DSTABLE_THESIS, 100.0), ("hinf", HINF_THESIS, 200.0),
                                                    ("hinf", HINF_100, 100.0), ("nlls", None, 100.0)])
 def test_disturbed_with_30_percent_uncertainty(controller, gains, rate):
     res = fly("disturbed", controller, gains, rate, uncertainty=0.3, seed=0)
@@ -212,7 +222,7 @@ def _offset_run(kind, gains, rate, **initial):
     return res, res.law.controller
 
 
-@pytest.mark.parametrize("kind,gains", [("dstable", None), ("hinf", HINF_100)], ids=["dstable", "hinf-r40"])
+@pytest.mark.parametrize("kind,gains", [("dstable", DSTABLE_THESIS), ("hinf", HINF_100)], ids=["dstable", "hinf-r40"])
 def test_input_peaks_from_5_and_20_cm(kind, gains):
     """Measured at 100 Hz: from 5 cm in y both converge, though the thrust command already dips
     below zero (D-stable -13.7 N, r40 -11.7 N, saturated for 0.02 s); from 20 cm in y both
@@ -230,6 +240,60 @@ def test_input_peaks_from_5_and_20_cm(kind, gains):
 
 
 def test_thesis_hinf_diverges_from_a_5_cm_offset_even_at_200hz():
-    res, c = _offset_run("hinf", None, 200.0, x=0.05)
+    res, c = _offset_run("hinf", HINF_THESIS, 200.0, x=0.05)
     assert_diverged_cleanly(res, 10.0)
     assert np.abs(c.raw_max[:2]).max() > 1e3 or np.abs(c.raw_min[:2]).max() > 1e3
+
+
+# ------------------------------------------------------------------ sampled-loop designs (issue 15)
+def test_the_100hz_sampled_loop_designs_are_in_the_z_region(model):
+    from autopilot.control.lmi import discretize
+    eq = hover_equilibrium(model)
+    dm = discretize(extend_with_integrals(linearize(model, eq.x, eq.u)), 100.0)   # accumulators, as flown
+    assert not load_gains(None, model.params, kind="dstable").discrete             # the default: the thesis's
+    for kind, path in (("dstable", DSTABLE_DISCRETE), ("hinf", None)):
+        g = load_gains(path, model.params, kind=kind)
+        assert g.discrete and g.rate_hz == 100.0
+        z = np.abs(np.linalg.eigvals(dm.A + dm.B_u @ g.K)).max()
+        assert z < 0.9763              # inside |z| < e^(-2.4 T); measured 0.9746 (dstable), 0.9755 (hinf)
+
+
+def test_sampled_loop_designs_fly_disturbed_and_fast_at_100hz():
+    """Measured (100 Hz, truth): D-stable disturbed MSE x 2.96e-5, y 3.13e-6, psi 1.41e-2; fast
+    x 5.89e-5; H-inf disturbed x 1.70e-6, y 1.27e-6, psi 2.30e-5; fast x 6.15e-6. Bounds ~30 % above."""
+    bounds = {("dstable", "disturbed"): {"x": 3.9e-5, "y": 4.1e-6, "psi": 1.9e-2},
+              ("dstable", "fast"): {"x": 7.7e-5},
+              ("hinf", "disturbed"): {"x": 2.2e-6, "y": 1.7e-6, "psi": 3.0e-5},
+              ("hinf", "fast"): {"x": 8.0e-6}}
+    for (ctl, name), b in bounds.items():
+        res = fly(name, ctl, DSTABLE_DISCRETE if ctl == "dstable" else None)
+        assert res.stable and res.t_end == pytest.approx(85.0 if name == "disturbed" else 65.0), (ctl, name)
+        assert res.scores["saturation_s"] == 0.0
+        for k, v in b.items():
+            assert res.scores["mse"][k] < v, (ctl, name, k, res.scores["mse"][k])
+    assert_holds_steps(fly("disturbed", "hinf"))
+
+
+def test_sampled_loop_designs_on_harsh_at_100hz():
+    """H-inf flies the 2 N steps of `harsh` (measured MSE x 1.03e-5); the D-stable design, whose
+    only objective is the region, diverges at the first step (t = 10.53 s), as the milder
+    continuous variant does."""
+    h = fly("harsh", "hinf")
+    assert h.stable and h.t_end == pytest.approx(85.0)
+    assert h.scores["mse"]["x"] < 1.4e-5
+    d = fly("harsh", "dstable", DSTABLE_DISCRETE)
+    assert_diverged_cleanly(d, 85.0)
+    assert 10.0 < d.t_end < 12.0
+
+
+def test_sampled_loop_gain_flown_at_another_rate_warns(model):
+    from autopilot.control.cascade import RefPoint
+    eq = hover_equilibrium(model)
+    c = LinearController(model, "hinf")
+    with pytest.warns(RuntimeWarning, match="designed for 100 Hz flown at 200 Hz"):
+        c.step(eq.x.copy(), RefPoint(pos=eq.q[:3].copy(), psi=0.0), 1 / 200)
+    c = LinearController(model, "hinf")
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        c.step(eq.x.copy(), RefPoint(pos=eq.q[:3].copy(), psi=0.0), 1 / 100)

@@ -8,7 +8,7 @@ import pytest
 
 from autopilot.control import lmi
 from autopilot.control.linear_gains import gains_path, load_gains, save_gains
-from dynamics.config import ParamError
+from dynamics.config import ParamError, params_path
 from dynamics.linearize import extend_with_integrals, linearize
 
 
@@ -102,7 +102,10 @@ def test_bad_gain_file(tmp_path):
 # ----------------------------------------------------------------------------- shipped gains
 @pytest.mark.parametrize("kind", ["dstable", "hinf"])
 def test_shipped_gains(kind, params, lin24):
-    g = load_gains(gains_path(kind), params)
+    """The continuous thesis designs, kept as the named sets ``gains_<kind>_thesis.yaml``."""
+    from dynamics.config import params_path
+    g = load_gains(params_path(f"gains_{kind}_thesis.yaml"), params)
+    assert not g.discrete
     region = lmi.Region.from_dict(g.region)
     assert region == lmi.THESIS_REGION
     poles = np.linalg.eigvals(lin24.A + lin24.B_u @ g.K)
@@ -157,3 +160,174 @@ def test_design_cmd_json(tmp_path, capsys):
     assert d["in_region"] is True and d["hinf"] is None and len(d["K"]) == 4 and len(d["K"][0]) == 24
     assert set(d) >= {"K", "poles", "in_region", "hinf", "solve_s"}
     assert out.exists()
+
+
+# ----------------------------------------------------------------------------- sampled loop (issue 15)
+RATE = 100.0
+
+
+@pytest.fixture(scope="module")
+def dm(lin24):
+    return lmi.discretize(lin24, RATE)
+
+
+def _random_schur(rng, n, m, p):
+    A = rng.normal(size=(n, n))
+    A *= rng.uniform(0.3, 0.995) / np.max(np.abs(np.linalg.eigvals(A)))
+    return A, rng.normal(size=(n, m)), rng.normal(size=(p, n)), 0.3 * rng.normal(size=(p, m))
+
+
+def _cayley_norm(A, B, C, D):
+    """Third, independent check: the bilinear map z = (1 + s)/(1 - s) keeps ||.||_inf."""
+    n = A.shape[0]
+    Ai = np.linalg.inv(A + np.eye(n))
+    return lmi.hinf_norm((A - np.eye(n)) @ Ai, math.sqrt(2) * Ai @ B, math.sqrt(2) * C @ Ai, D - C @ Ai @ B)
+
+
+def test_discrete_norms_agree(rng):
+    for _ in range(8):
+        n, m, p = rng.integers(2, 9), rng.integers(1, 4), rng.integers(1, 4)
+        A, B, C, D = _random_schur(rng, n, m, p)
+        h = lmi.dhinf_norm(A, B, C, D)
+        sw, th = lmi.dhinf_sweep(A, B, C, D)
+        assert 0 <= th <= math.pi
+        assert sw <= h * (1 + 1e-6) and h == pytest.approx(sw, rel=1e-6)
+        assert h == pytest.approx(_cayley_norm(A, B, C, D), rel=1e-5)
+    # z / (z - 0.5): peak 2 at theta = 0; unstable -> inf
+    assert lmi.dhinf_norm(np.array([[0.5]]), np.eye(1), np.array([[0.5]]), np.eye(1)) == pytest.approx(2.0, rel=1e-6)
+    assert lmi.dhinf_norm(np.array([[1.01]]), np.eye(1), np.eye(1)) == math.inf
+
+
+def test_discretize_is_the_zoh_with_accumulators(lin24, dm):
+    from scipy.linalg import expm
+    T = 1 / RATE
+    assert np.allclose(dm.A[:20, :20], expm(lin24.A[:20, :20] * T), rtol=1e-10, atol=1e-12)
+    # i_{k+1} = i_k + T [x, y, z, psi]_k, exactly what LinearController.step does
+    assert np.array_equal(dm.A[20:, 20:], np.eye(4))
+    assert np.allclose(dm.A[20:, :20], T * lin24.A[20:, :20])
+    assert np.all(dm.B_u[20:] == 0) and np.all(dm.B_d[20:] == 0)
+    assert np.allclose(dm.F, (dm.A - np.eye(24)) / T) and np.allclose(dm.G_u, dm.B_u / T)
+
+
+def test_zregion_approximation_of_the_thesis_region():
+    """D1 is exact, D2 matched on the real axis, D3 a cone at z = 1: 'inner' keeps ln(z)/T in
+    the thesis region, 'matched' (the thesis's 18 deg) does not, far from z = 1."""
+    inner = lmi.ZRegion.from_s_region(lmi.THESIS_REGION, RATE, "inner")
+    matched = lmi.ZRegion.from_s_region(lmi.THESIS_REGION, RATE, "matched")
+    T = 1 / RATE
+    assert inner.r_decay == pytest.approx(math.exp(-2.4 * T)) and inner.rho == pytest.approx(1 - math.exp(-0.8))
+    assert math.degrees(inner.cone) == pytest.approx(11.92, abs=0.01)      # measured 11.924 deg
+    assert math.degrees(matched.cone) == pytest.approx(18.0)
+
+    def sample(zr):
+        pts = lmi._zregion_samples(zr.r_decay, zr.rho, zr.cone)
+        return lmi.z_to_s(pts * (1 - 1e-9), RATE)
+    assert lmi.region_margins(sample(inner), lmi.THESIS_REGION).min() > -1e-6
+    worst = lmi.region_margins(sample(matched), lmi.THESIS_REGION).min(axis=1).min()
+    assert worst < -1.0          # the matched cone leaves the thesis cone by more than 1 rad/s
+    # a pole of the sampled loop and its image
+    s = complex(-10.0, 2.0)
+    assert inner.contains(np.exp(np.array([s]) * T)) and lmi.in_region(np.array([s]), lmi.THESIS_REGION)
+
+
+def test_rescaled_brl_is_the_discrete_norm(rng):
+    """(dhinf_lmi) is an exact form of the discrete bounded-real lemma: its optimum is the norm."""
+    T = 0.01
+    for _ in range(2):
+        n, m, p = 4, 2, 3
+        Fc = rng.normal(size=(n, n))
+        Fc -= (np.max(np.linalg.eigvals(Fc).real) + 0.5) * np.eye(n)
+        A = np.eye(n) + T * Fc + 0.5 * T * T * Fc @ Fc
+        Bw, C, D = T * rng.normal(size=(n, m)), rng.normal(size=(p, n)), 0.3 * rng.normal(size=(p, m))
+        prog = lmi._DualSDP()
+        prog.sym("Q", n)
+        prog.scalar("mu")
+        F = (A - np.eye(n)) / T
+        res = prog.solve(lambda v: [lmi.dhinf_lmi(F, np.zeros((n, 1)), Bw / T, C, np.zeros((p, 1)), D, v["Q"],
+                                                  np.zeros((1, n)), v["mu"], T)], lambda v: v["mu"])
+        assert res["status"] == "optimal"
+        assert math.sqrt(res["values"]["mu"]) == pytest.approx(lmi.dhinf_norm(A, Bw, C, D), rel=1e-5)
+
+
+def _sampled(g, dm):
+    Acl = dm.A + dm.B_u @ g.K
+    return Acl, np.linalg.eigvals(Acl)
+
+
+@pytest.mark.parametrize("kind", ["dstable", "hinf"])
+def test_shipped_discrete_gains(kind, params, dm):
+    """The shipped sampled-loop designs at 100 Hz (H-inf's is the default file; D-stable's is
+    ``gains_dstable_discrete.yaml``, the default staying the thesis design), verified without the solver."""
+    g = load_gains(params_path("gains_dstable_discrete.yaml") if kind == "dstable" else gains_path(kind), params)
+    assert g.discrete and g.rate_hz == RATE
+    region = lmi.Region.from_dict(g.region)
+    assert region == lmi.THESIS_REGION
+    zr = lmi.ZRegion.from_s_region(region, RATE, g.z_region["cone_rule"])
+    for key in ("r_decay", "rho", "cone_rad", "rate_hz"):           # the stored region is the thesis one's image
+        assert zr.as_dict()[key] == pytest.approx(g.z_region[key], rel=1e-9)
+    Acl, z = _sampled(g, dm)
+    assert zr.contains(z)
+    assert zr.margins(z).min() > 3e-4              # measured 1.68e-3 (dstable), 7.5e-4 (hinf)
+    assert lmi.in_region(lmi.z_to_s(z, RATE), region)          # the inner cone keeps ln(z)/T in the region
+    if kind == "hinf":
+        assert g.status in ("optimal", "optimal_inaccurate")   # recorded, never hidden
+        w = lmi.HinfWeights.from_dict(g.weights)
+        C, D = w.Cz + w.Duz @ g.K, w.Dwz
+        h = lmi.dhinf_norm(Acl, dm.B_d, C, D)
+        sw, _ = lmi.dhinf_sweep(Acl, dm.B_d, C, D)
+        assert h == pytest.approx(sw, rel=1e-6) and h == pytest.approx(g.hinf, rel=1e-6)
+        assert h == pytest.approx(g.hinf_sweep, rel=1e-6)
+        assert h <= g.gamma_tilde * (1 + 1e-6)                 # the LMI certificate bounds the norm
+    else:
+        assert g.status == "optimal"
+
+
+def test_dstable_discrete_design_end_to_end(lin24, dm):
+    d = lmi.design_dstable_discrete(lin24, lmi.THESIS_REGION, RATE)
+    assert d.status == "optimal" and d.discrete and d.rate_hz == RATE
+    z = np.linalg.eigvals(dm.A + dm.B_u @ d.K)
+    assert d.z_region.contains(z) and d.in_region
+    assert lmi.in_region(lmi.z_to_s(z, RATE), lmi.THESIS_REGION)
+    s = d.summary()
+    assert s["discrete"] is True and s["rate_hz"] == RATE and s["s_in_region"] is True
+
+
+def test_design_cmd_discrete_bad_arguments(capsys):
+    from tiltrotor import design_cmd
+    assert design_cmd.main(["dstable", "--rate", "200", "--no-write"]) == 2
+    assert "--rate" in capsys.readouterr().err
+    assert design_cmd.main(["dstable", "--noise-aware", "--no-write"]) == 2
+    assert "--noise-aware" in capsys.readouterr().err
+    assert design_cmd.main(["dstable", "--discrete", "--rate", "-5", "--no-write"]) == 2
+
+
+@pytest.mark.slow
+def test_design_cmd_discrete_json(tmp_path, capsys, params):
+    from tiltrotor import design_cmd
+    out = tmp_path / "g.yaml"
+    assert design_cmd.main(["dstable", "--discrete", "--rate", "100", "--json", "--out", str(out)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["discrete"] is True and d["rate_hz"] == 100.0 and d["in_region"] is True and d["status"] == "optimal"
+    assert set(d) >= {"K", "poles", "in_region", "hinf", "solve_s", "z_region", "s_poles"}
+    g = load_gains(out, params)
+    assert g.discrete and g.rate_hz == 100.0 and np.allclose(g.K, d["K"])
+
+
+def test_noise_bound_peaks_and_lmis():
+    """NoiseBound.peaks is c sqrt(K_i E cov E^T K_i^T); its LMIs hold exactly when the bound does."""
+    cov = np.diag([0.124 ** 2] * 3 + [0.0333 ** 2] * 3)
+    nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), cov, np.array([6.0, 6.0, 0.6, 0.6]), c=3.0)
+    K = np.zeros((4, 24))
+    K[0, 0], K[0, 10], K[1, 1] = 10.0, 4.0, -20.0
+    p = nb.peaks(K)
+    assert p[0] == pytest.approx(3 * math.hypot(10 * 0.124, 4 * 0.0333)) and p[1] == pytest.approx(3 * 20 * 0.124)
+    assert p[2] == p[3] == 0.0
+    n = 24
+    E = np.zeros((n, 6))
+    E[[0, 1, 2, 10, 11, 12], range(6)] = 1.0
+    W = nb.c ** 2 * E @ cov @ E.T
+    Q = W + 1e-9 * np.eye(n)                                # the smallest Q holding the error ellipsoid
+    lam = np.linalg.norm(W, 2)                              # _noise_lmis works on (Q, Y) / lam
+    for scale, holds in ((0.99 * 6.0 / p[1], True), (1.01 * 6.0 / p[1], False)):
+        L = lmi._noise_lmis(nb, np.eye(n), np.eye(4), Q / lam, scale * K @ Q / lam, n)
+        assert bool(max(np.linalg.eigvalsh(M).max() for M in L) <= 1e-9) == holds

@@ -9,6 +9,16 @@ bisection) and writes K with its design inputs and the vehicle fingerprint to
 
     python -m tiltrotor.design_cmd dstable --json
     python -m tiltrotor.design_cmd hinf --region 1,40,80      # milder variant
+
+``--discrete`` designs for the sampled loop at ``--rate`` (default ``autopilot.rate_hz``): the
+24-state model discretised with the zero-order hold, the integral states as the law's
+accumulators, the region carried to the z-plane (``autopilot.control.lmi.ZRegion``) and, for
+``hinf``, the discrete bounded-real lemma; the gain is verified on the sampled loop (z
+eigenvalues in the z-region, ||H||_inf by symplectic bisection and by a frequency sweep up
+to Nyquist). ``--noise-aware`` adds the bound on the control response to the LKFUI's
+estimation error (``NoiseBound``). Default files: ``params/gains_<kind>.yaml`` for the
+discrete design (the set the linear modes fly), ``params/gains_<kind>_lkfui.yaml`` for the
+noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
 """
 
 from __future__ import annotations
@@ -36,16 +46,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default thesis 2.4,18,80)")
     parser.add_argument("--psi", type=float, default=0.0, metavar="RAD", help="yaw of the hover equilibrium")
     parser.add_argument("--no-write", action="store_true", help="design and verify only")
+    parser.add_argument("--discrete", action="store_true",
+                        help="design for the sampled loop (ZOH, discrete accumulators, z-plane region)")
+    parser.add_argument("--rate", type=float, metavar="HZ",
+                        help="sampled-loop rate for --discrete (default autopilot.rate_hz)")
+    parser.add_argument("--cone", choices=("inner", "matched"), default="inner",
+                        help="z-plane cone at z = 1: 'inner' stays inside the exact image of the s-region "
+                             "(default), 'matched' takes the thesis angle")
+    parser.add_argument("--noise-aware", action="store_true",
+                        help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
+    parser.add_argument("--noise-sigma", default="0.124,0.0333", metavar="POS,VEL",
+                        help="LKFUI steady error sigma per axis, m and m/s (default 0.124,0.0333)")
+    parser.add_argument("--noise-du", default="6,0.6", metavar="THRUST,TORQUE",
+                        help="allowed 3-sigma command response, N per rotor and N m per servo (default 6,0.6)")
     add_vehicle_arguments(parser)
 
 
-def _default_out(kind: str, region, custom: bool) -> Path:
+def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise: bool = False,
+                 rate: float | None = None, default_rate: float | None = None) -> Path:
     from dynamics.config import params_path
 
-    if not custom:
-        return params_path(f"gains_{kind}.yaml")
-    tag = f"a{region.alpha:g}_c{math.degrees(region.cone):g}_r{region.radius:g}".replace(".", "p")
-    return params_path(f"gains_{kind}_{tag}.yaml")
+    tags = []
+    if custom:
+        tags.append(f"a{region.alpha:g}_c{math.degrees(region.cone):g}_r{region.radius:g}".replace(".", "p"))
+    if not discrete:
+        if not custom:
+            tags.append("thesis")
+    else:
+        if noise:
+            tags.append("lkfui")
+        if rate is not None and rate != default_rate:
+            tags.append(f"{rate:g}hz".replace(".", "p"))
+    return params_path("_".join([f"gains_{kind}"] + tags) + ".yaml")
+
+
+def _noise_bound(args, lmi):
+    import numpy as np
+    from dynamics.config import ParamError
+
+    try:
+        sp, sv = (float(v) for v in args.noise_sigma.split(","))
+        dt, dq = (float(v) for v in args.noise_du.split(","))
+    except ValueError:
+        raise ParamError("--noise-sigma/--noise-du", None, "must be two numbers each, e.g. 0.124,0.0333 and 6,0.6") \
+            from None
+    if min(sp, sv, dt, dq) <= 0:
+        raise ParamError("--noise-sigma/--noise-du", None, "must be positive")
+    return lmi.NoiseBound(states=(0, 1, 2, 10, 11, 12), cov=np.diag([sp ** 2] * 3 + [sv ** 2] * 3),
+                          du=np.array([dt, dt, dq, dq]))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,20 +118,40 @@ def run(args: argparse.Namespace) -> int:
     if not is_controllable(lin.A, lin.B_u):
         print("tiltrotor design: the 24-state linearisation is not controllable (PBH test, 3.3)", file=sys.stderr)
         return 1
+    from configuration import load_config
+
+    default_rate = float(load_config(files=("autopilot",), command="design").autopilot.rate_hz)
+    rate = args.rate if args.rate is not None else default_rate
+    if args.rate is not None and not args.discrete:
+        raise ParamError("--rate", None, "only with --discrete (the continuous design has no rate)")
+    if args.noise_aware and not args.discrete:
+        raise ParamError("--noise-aware", None, "only with --discrete")
+    if not rate > 0:
+        raise ParamError("--rate", None, f"must be positive, got {rate:g}")
+    noise = _noise_bound(args, lmi) if args.noise_aware else None
     try:
-        if args.kind == "dstable":
+        if args.discrete and args.kind == "dstable":
+            design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise)
+        elif args.discrete:
+            design = lmi.design_hinf_discrete(lin, region, lmi.thesis_weights(), rate, args.cone, noise)
+        elif args.kind == "dstable":
             design = lmi.design_dstable(lin, region)
         else:
             design = lmi.design_hinf(lin, region, lmi.thesis_weights())
-    except lmi.LMIError as exc:
+    except (lmi.LMIError, ValueError) as exc:
         print(f"tiltrotor design {args.kind}: {exc}", file=sys.stderr)
         return 1
 
     out = None
     if design.in_region and not args.no_write:
-        out = Path(args.out) if args.out else _default_out(args.kind, region, bool(args.region))
+        out = Path(args.out) if args.out else _default_out(args.kind, region, bool(args.region), args.discrete,
+                                                           args.noise_aware, rate, default_rate)
         argv = ["tiltrotor", "design", args.kind] + (["--region", args.region] if args.region else []) + \
             [f"--set={o}" for o in args.overrides] + ([f"--psi={args.psi:g}"] if args.psi else [])
+        if args.discrete:
+            argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else [])
+        if args.noise_aware:
+            argv += ["--noise-aware", f"--noise-sigma={args.noise_sigma}", f"--noise-du={args.noise_du}"]
         save_gains(out, design, params, eq, command=shlex.join(argv))
 
     if args.json:
@@ -96,11 +164,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.kind}: region Re(s) < -{region.alpha:g}, cone {math.degrees(region.cone):g} deg, "
               f"|s| < {region.radius:g}")
         print(f"  solver: {design.status}, {design.solve_s:.1f} s in {len(design.stages)} stages")
-        print(f"  poles: Re in [{re.min():.3g}, {re.max():.3g}], max |s| {abs(design.poles).max():.3g}, "
-              f"in region: {design.in_region}")
+        if design.discrete:
+            zr = design.z_region
+            print(f"  sampled loop at {rate:g} Hz: |z| < {zr.r_decay:.5g}, |z - 1| < {zr.rho:.4g}, cone at z = 1 "
+                  f"{math.degrees(zr.cone):.3g} deg ({zr.cone_rule}); max |z| {abs(design.poles).max():.5g}, "
+                  f"in region: {design.in_region}")
+        else:
+            print(f"  poles: Re in [{re.min():.3g}, {re.max():.3g}], max |s| {abs(design.poles).max():.3g}, "
+                  f"in region: {design.in_region}")
         if design.hinf is not None:
-            print(f"  ||H||_inf verified {design.hinf:.4g} (LMI bound gamma~ {design.gamma_tilde:.4g}; "
-                  f"thesis < 34.11)")
+            extra = f", sweep {design.hinf_sweep:.4g}" if design.discrete else ""
+            print(f"  ||H||_inf verified {design.hinf:.4g}{extra} (LMI bound gamma~ {design.gamma_tilde:.4g})")
+        if design.noise is not None:
+            print("  3-sigma command response to the estimation error: " +
+                  ", ".join(f"{v:.3g}" for v in design.noise.peaks(design.K)))
         print("  max |K| per input: " + ", ".join(f"{v:.3g}" for v in abs(design.K).max(axis=1)))
         print(f"  written: {out}" if out else "  not written" + ("" if design.in_region else
                                                                   " (poles outside the region)"))

@@ -14,7 +14,7 @@ THESIS_4_81 = [-96.34, -30.01 - 105.16j, -30.01 + 105.16j, -25.528, -19.87, -11.
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller", default="nlpt", choices=("nlpt", "nlls", "pendulum"))
+    parser.add_argument("--controller", default="nlpt", choices=("nlpt", "nlls", "pendulum", "nlsd"))
     parser.add_argument("--rate", type=float, dest="rate_hz", help="control rate in Hz (default 100)")
     parser.add_argument("--gains", help="gain set: default or thesis")
     parser.add_argument("--continuous", action="store_true",

@@ -27,7 +27,7 @@ from .gains import GainSet
 
 # Integrators each mode uses, in CascadeState field names.
 INTEGRATORS = {"nlpt": ("z", "psi", "x", "y"), "nlls": ("z", "psi", "x", "y", "load_x", "load_y"),
-               "pendulum": ("z", "psi", "d_x", "d_y")}
+               "pendulum": ("z", "psi", "d_x", "d_y"), "nlsd": ("z", "psi", "x", "y")}
 
 
 @dataclass(frozen=True)

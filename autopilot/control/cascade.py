@@ -4,8 +4,10 @@ Level 3 (4.53)-(4.80): x, y (and the load) -> phi_ref, theta_ref
 Level 2 (4.39)-(4.52): theta, psi          -> alpha_R,ref, alpha_L,ref
 Level 1 (4.27)-(4.37): z, phi, alpha_R, alpha_L -> u = [f_R, f_L, tau_aR, tau_aL]
 
-Modes differ only in level 3: NLPT (4.79)-(4.80), NLLS (4.83)-(4.84) and the
-inverted pendulum PENDULUM (4.85)-(4.90).
+Modes differ only in level 3: NLPT (4.79)-(4.80), NLLS (4.83)-(4.84), the
+inverted pendulum PENDULUM (4.85)-(4.90) and NLSD, this project's NLPT with
+load-swing damping about the swing the reference itself drives
+(:func:`reference_load_offset`; design in :mod:`autopilot.control.swing_damping`).
 
 The law is a pure function, :func:`cascade_step`, of the state estimate, the
 reference, the nominal model, the gains and an explicit :class:`CascadeState`
@@ -46,7 +48,7 @@ from dynamics.model import TiltrotorModel
 
 from .gains import GainSet, OuterGains
 
-MODES = ("nlpt", "nlls", "pendulum")
+MODES = ("nlpt", "nlls", "pendulum", "nlsd")
 
 _I_LEVEL1 = [2, 3, 6, 7]     # z, phi, alpha_R, alpha_L
 _I_LEVEL3 = [0, 1, 8, 9]     # x, y, gamma_1, gamma_2
@@ -150,12 +152,36 @@ def load_relative(q: np.ndarray, qd: np.ndarray, l: float, R: np.ndarray, W: np.
     return R @ d4, R @ (cross + d4_dot)
 
 
+def reference_load_offset(ref, l: float, gravity: float) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal load offset d_ref (m) and its rate (m/s) that the reference's own motion drives (NLSD).
+
+    The load hangs from the vehicle like a pendulum; the load position is a flat output, so a
+    vehicle flying the reference with acceleration a, jerk j, snap s carries its load at
+    d = -l w / |w|, w = a + g e_z (the cable along the specific force, as at hover, where it
+    hangs plumb), plus the pendulum's lag: per axis d_ddot + (g/l) d = -a gives, to second
+    order, d = -(l/g) a + (l/g)^2 s (|w| in place of g). d_dot_ref is the time derivative of
+    -l w / |w| (the snap term's rate, which needs the fifth derivative, is left out).
+    A reference without ``jerk`` or ``snap`` counts them as zero.
+    """
+    acc = np.asarray(ref.acc, float)
+    jerk = np.asarray(getattr(ref, "jerk", np.zeros(3)), float)
+    snap = np.asarray(getattr(ref, "snap", np.zeros(3)), float)
+    w = np.array([acc[0], acc[1], acc[2] + gravity])
+    nw = float(np.linalg.norm(w))
+    d_ref = -l * w / nw
+    d_dot_ref = -l * (jerk / nw - w * float(w @ jerk) / nw ** 3)
+    lg = l / nw
+    return d_ref[:2] + lg * lg * snap[:2], d_dot_ref[:2]
+
+
 def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d, d_dot, l: float,
                        gravity: float) -> tuple[np.ndarray, dict]:
     """Level-3 acceleration demand v = [v_x, v_y] of the mode and its integrand rates.
 
     NLPT (4.79)-(4.80), NLLS (4.83)-(4.84), PENDULUM (4.85)-(4.90) with
-    d_ref = a l^2 / (g d_z) (4.89).
+    d_ref = a l^2 / (g d_z) (4.89). NLSD: the NLPT demand plus ``swing`` gains on the load
+    offset and its rate about :func:`reference_load_offset`, the whole feedback part bounded
+    in norm by ``accel_limit`` (no integrand rates while bounded: conditional integration).
     """
     e = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1]])
     e_dot = np.array([qd[0] - ref.vel[0], qd[1] - ref.vel[1]])
@@ -172,6 +198,13 @@ def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d
         v = g.d.kd * d_dot[:2] + g.d.kp * e_d + g.d.ki * integ
         return v, {"d_x": e_d[0], "d_y": e_d[1]}
     integ = np.array([cs.x, cs.y])
+    if mode == "nlsd":
+        d_ref, d_dot_ref = reference_load_offset(ref, l, gravity)
+        fb = kd * e_dot + kp * e + ki * integ + g.swing.kp * (d[:2] - d_ref) + g.swing.kd * (d_dot[:2] - d_dot_ref)
+        n = float(np.hypot(fb[0], fb[1]))
+        if n > g.accel_limit:
+            return acc + fb * (g.accel_limit / n), {}
+        return acc + fb, {"x": e[0], "y": e[1]}
     v = acc + kd * e_dot + kp * e + ki * integ
     rates = {"x": e[0], "y": e[1]}
     if mode == "nlls":
@@ -451,7 +484,7 @@ class CascadeController:
     gains : GainSet
         Gains of :mod:`autopilot.control.gains`.
     mode : str
-        ``"nlpt"``, ``"nlls"`` or ``"pendulum"``.
+        ``"nlpt"``, ``"nlls"``, ``"pendulum"`` or ``"nlsd"``.
     initial_thrust : array of 2, optional
         Thrusts assumed applied before the first step (default: the hover equilibrium's).
     """

@@ -41,13 +41,18 @@ class OuterGains:
     NLPT (4.79)-(4.80): ``x``, ``y`` PID. NLLS (4.83)-(4.84): plus ``load`` PI on the
     load velocity relative to the vehicle, d_dot = d/dt(R_IB d4). PENDULUM
     (4.85)-(4.90): ``x``, ``y`` give the acceleration demand a = ff + kp e + kd de/dt,
-    ``d`` is the PID on the load offset d^I - d_ref.
+    ``d`` is the PID on the load offset d^I - d_ref. NLSD (this project): the NLPT ``x``, ``y``
+    PID plus ``swing`` (kp on d - d_ref, kd on d_dot - d_dot_ref, world frame, about the offset
+    the reference drives) with the feedback part of the demand bounded by ``accel_limit`` (m/s^2).
+    A gain set may leave NLSD out (it then cannot fly it).
     """
 
     x: PID
     y: PID
     load: PID = field(default_factory=PID)
     d: PID = field(default_factory=PID)
+    swing: PID = field(default_factory=PID)
+    accel_limit: float = float("inf")
     inner: "InnerGains | None" = None
 
 
@@ -77,7 +82,8 @@ class GainSet:
             raise ParamError("controllers", f"gain_sets.{self.name}", f"no gains for mode {mode!r}") from None
 
 
-MODES = ("nlpt", "nlls", "pendulum")
+MODES = ("nlpt", "nlls", "pendulum", "nlsd")
+REQUIRED_MODES = ("nlpt", "nlls", "pendulum")
 
 
 def _pid(src: str, key: str, value: Any, allowed: tuple[str, ...] = ("kp", "ki", "kd")) -> PID:
@@ -126,14 +132,17 @@ def _resolve_base(src: str, name: str, sets: Mapping, seen: tuple = ()) -> Any:
 
 def _gain_set(src: str, name: str, raw: Any, defaults: Mapping[str, Any]) -> GainSet:
     key = f"gain_sets.{name}"
-    sec = _section(src, key, raw, ("inner",) + MODES, ("max_tilt", "thrust_floor", "integrator_limit",
+    sec = _section(src, key, raw, ("inner",) + REQUIRED_MODES, ("nlsd", "max_tilt", "thrust_floor", "integrator_limit",
                                                         "level3_solution", "thrust_filter_tau",
                                                         "level2_inertia"))
     inner = _inner(src, f"{key}.inner", sec["inner"])
     modes = {}
-    for mode in MODES:
-        m = _section(src, f"{key}.{mode}", sec[mode], ("x", "y"), ("load", "d", "inner"))
-        outer = {k: _pid(src, f"{key}.{mode}.{k}", v) for k, v in m.items() if k != "inner"}
+    for mode in (m for m in MODES if m in sec):
+        m = _section(src, f"{key}.{mode}", sec[mode], ("x", "y"), ("load", "d", "swing", "accel_limit", "inner"))
+        outer = {k: _pid(src, f"{key}.{mode}.{k}", v, ("kp", "kd") if k == "swing" else ("kp", "ki", "kd"))
+                 for k, v in m.items() if k not in ("inner", "accel_limit")}
+        if "accel_limit" in m:
+            outer["accel_limit"] = as_float(src, f"{key}.{mode}.accel_limit", m["accel_limit"], positive=True)
         if "inner" in m:
             outer["inner"] = _inner(src, f"{key}.{mode}.inner", m["inner"])
         modes[mode] = OuterGains(**outer)

@@ -20,7 +20,8 @@ Mode switches reach a law only through ``reset``; which law flies is the
 caller's (the autopilot's flight mode), never the law's. The built-in laws are
 NLPT, NLLS, PENDULUM (the cascade of chapter 4, one shared
 :class:`~autopilot.control.cascade.CascadeController` so switching among them
-is bumpless, 4.79-4.90) and DSTABLE, HINF (the LMI laws of chapter 3,
+is bumpless, 4.79-4.90), NLSD (the same cascade, NLPT with load-swing damping,
+:mod:`~autopilot.control.swing_damping`) and DSTABLE, HINF (the LMI laws of chapter 3,
 :class:`~autopilot.control.linear.LinearController`). :func:`build_law` makes
 any of them, or a user's class named ``package.module:Class`` or
 ``path/to/file.py:Class``, constructed as ``Class(model)`` and checked against
@@ -83,7 +84,7 @@ class CascadeLaw:
 
     Parameters
     ----------
-    name : {"nlpt", "nlls", "pendulum"}
+    name : {"nlpt", "nlls", "pendulum", "nlsd"}
     controller : CascadeController
         The cascade and its state, shared by the laws built with the same ``shared``.
     """
@@ -91,6 +92,7 @@ class CascadeLaw:
     def __init__(self, name: str, controller: CascadeController):
         if name not in CASCADE_LAWS:
             raise ValueError(f"unknown cascade law {name!r} (known: {', '.join(CASCADE_LAWS)})")
+        controller.gains.outer(name)          # ParamError now if the gain set has no gains for it
         self.name = name
         self.controller = controller
         self._trim = hover_equilibrium(controller.model).u[:2].copy()
@@ -168,7 +170,7 @@ def build_law(spec: str, model: TiltrotorModel, *, gains: GainSet | str | None =
     Parameters
     ----------
     spec : str
-        A built-in law (``nlpt``, ``nlls``, ``pendulum``, ``dstable``, ``hinf``, any case),
+        A built-in law (``nlpt``, ``nlls``, ``pendulum``, ``nlsd``, ``dstable``, ``hinf``, any case),
         ``package.module:Class`` (imported from ``sys.path`` and the current directory) or
         ``path/to/file.py:Class``; ``:Class`` may be left out when the module defines exactly
         one class that follows the protocol. A plug-in is constructed as ``Class(model)``.

@@ -13,9 +13,16 @@ The unsaturated command of each step is kept (``last_raw``) with its running
 extremes (``raw_min``, ``raw_max``): the input peaks the linear law asks for,
 e.g. the negative thrust the thesis-region gains command from a 20 cm offset
 (docs/linear_results.md).
+
+A sampled-loop design (``tiltrotor design --discrete``) was made for the command u_k =
+K [x_k; i_k] followed by i_{k+1} = i_k + T e_k, which is what :meth:`LinearController.step`
+does; flown at a period other than its design rate's it is no longer the designed loop,
+and the first such step warns once (RuntimeWarning naming the file and both rates).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -54,6 +61,7 @@ class LinearController:
         self.last_raw = self.last_u.copy()
         self.raw_min = np.full(4, np.inf)
         self.raw_max = np.full(4, -np.inf)
+        self._rate_checked = False
 
     @property
     def mode(self) -> str:
@@ -82,7 +90,17 @@ class LinearController:
         KI = self.K[:, 20:24]
         self.integ = np.linalg.lstsq(KI, np.asarray(u_prev, float) - u0, rcond=None)[0]
 
+    def _check_rate(self, dt: float) -> None:
+        self._rate_checked = True
+        g = self.gains
+        if g.discrete and abs(dt * g.rate_hz - 1.0) > 1e-6:
+            warnings.warn(f"{g.source}: sampled-loop {self.kind} gains designed for {g.rate_hz:g} Hz flown at "
+                          f"{1.0 / dt:g} Hz; redesign with `tiltrotor design {self.kind} --discrete --rate "
+                          f"{1.0 / dt:g}`", RuntimeWarning, stacklevel=3)
+
     def step(self, x: np.ndarray, ref, dt: float, mode: str | None = None) -> np.ndarray:
+        if not self._rate_checked:
+            self._check_rate(dt)
         u_R, x_ref24, err = self._parts(x, ref)
         raw = linear_control(self.K, np.concatenate([x, self.integ]), x_ref24, u_R)
         u = self.model.params.saturate(raw)

@@ -3,7 +3,9 @@
 A gain file holds K (4 x 24) of du = K dx for x = [q, q_dot, int dx, int dy, int dz, int dpsi]
 (3.32), the design inputs (region, H-infinity weights), the verification (closed-loop
 poles, gamma~, ||H||_inf), the solver record, the equilibrium it was designed at and
-the fingerprint of the vehicle parameters. Loading refuses gains designed for other
+the fingerprint of the vehicle parameters. A sampled-loop design (``discrete: true``) also
+holds its rate, its z-region, the z-plane poles (``poles``) with their ln(z)/T
+(``poles_s``), the sweep value of its sampled-loop norm and its noise bound, if any. Loading refuses gains designed for other
 vehicle parameters: an LMI gain is only valid for the linearisation it came from.
 """
 
@@ -69,6 +71,11 @@ class LinearGains:
     q_R: np.ndarray
     u_R: np.ndarray
     source: str = "<memory>"
+    discrete: bool = False
+    rate_hz: float | None = None
+    z_region: dict | None = None
+    hinf_sweep: float | None = None
+    noise: dict | None = None
 
     def check_vehicle(self, params) -> None:
         """Raise ParamError unless ``params`` has the fingerprint the gains were designed for."""
@@ -116,6 +123,7 @@ def save_gains(path: str | Path, design, params, equilibrium=None, *, command: s
         "gamma_tilde": _f(design.gamma_tilde),
         "hinf": _f(design.hinf),
         "in_region": bool(design.in_region),
+        "discrete": bool(getattr(design, "discrete", False)),
         "solver": {"name": "clarabel", "clarabel": getattr(clarabel, "__version__", "?"),
                    "cvxpy": cvxpy.__version__, "status": design.status,
                    "solve_s": round(float(design.solve_s), 3), "stages": design.stages},
@@ -126,7 +134,19 @@ def save_gains(path: str | Path, design, params, equilibrium=None, *, command: s
         "K": [[float(v) for v in row] for row in np.asarray(design.K)],
         "poles": [[float(p.real), float(p.imag)] for p in design.poles],
     }
-    header = (f"# LMI state-feedback gain du = K dx (thesis ch. 3), written by `tiltrotor design {design.kind}`.\n"
+    if data["discrete"]:
+        from .lmi import z_to_s
+
+        extra = {"rate_hz": float(design.rate_hz), "z_region": design.z_region.as_dict(),
+                 "hinf_sweep": _f(design.hinf_sweep),
+                 "noise": None if design.noise is None else {
+                     **design.noise.as_dict(), "peaks": [float(v) for v in design.noise.peaks(design.K)]},
+                 "poles_s": [[float(p.real), float(p.imag)] for p in z_to_s(design.poles, design.rate_hz)]}
+        keys = list(data)
+        at = keys.index("discrete") + 1
+        data = {**{k: data[k] for k in keys[:at]}, **extra, **{k: data[k] for k in keys[at:]}}
+    how = f" --discrete --rate {design.rate_hz:g}" if data["discrete"] else ""
+    header = (f"# LMI state-feedback gain du = K dx (thesis ch. 3), written by `tiltrotor design {design.kind}{how}`.\n"
               f"# x = [q, q_dot, int dx, int dy, int dz, int dpsi] (3.32); u = K (x - x_R) + u_R (3.41).\n"
               f"# Valid only for the vehicle with the fingerprint below; regenerate, do not edit.\n")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -172,7 +192,10 @@ def load_gains(path: str | Path | None = None, params=None, *, kind: str = "dsta
         status=str(solver.get("status", "?")), solve_s=float(solver.get("solve_s", math.nan)),
         fingerprint=str(raw["vehicle_fingerprint"]), date=str(raw.get("date", "")),
         q_R=np.asarray(eq.get("q", np.zeros(10)), float), u_R=np.asarray(eq.get("u", np.zeros(4)), float),
-        source=src)
+        source=src, discrete=bool(raw.get("discrete", False)), rate_hz=_f(raw.get("rate_hz")),
+        z_region=raw.get("z_region"), hinf_sweep=_f(raw.get("hinf_sweep")), noise=raw.get("noise"))
+    if gains.discrete and not (gains.rate_hz and gains.rate_hz > 0):
+        raise ParamError(src, "rate_hz", "a discrete design needs its positive design rate in Hz")
     if params is not None:
         gains.check_vehicle(params)
     return gains

@@ -38,6 +38,15 @@ bounded-real lemma scaled by gamma~, so it certifies ||H||_inf < gamma~ itself
 (not sqrt(gamma~) as the thesis writes; checked against a frequency sweep).
 With the certificate Q shared with the D-region LMIs the bound is conservative,
 so :class:`Design` carries both gamma~ and the verified closed-loop norm.
+
+Sampled loop
+------------
+:func:`design_dstable_discrete` and :func:`design_hinf_discrete` design for the loop the
+autopilot flies: the ZOH model with the integral states as accumulators (:func:`discretize`),
+the region carried to the z-plane (:class:`ZRegion`), the discrete bounded-real lemma
+(:func:`dhinf_lmi`), all written on F = (A - I)/T (:func:`synthesize_discrete`). They are
+verified on the sampled loop: the z eigenvalues in the z-region and ||H||_inf by symplectic
+bisection (:func:`dhinf_norm`) and a sweep up to Nyquist (:func:`dhinf_sweep`).
 """
 
 from __future__ import annotations
@@ -58,6 +67,9 @@ __all__ = [
     "dregion_lmis", "hinf_lmi", "balance", "max_margin", "feasible", "recentre", "synthesize",
     "design_dstable", "design_hinf", "in_region", "region_margins", "hinf_norm",
     "sigma_max_sweep", "closed_loop", "linear_feedforward", "linear_control",
+    "DiscreteModel", "discretize", "ZRegion", "inner_cone", "z_to_s", "zregion_lmis", "dhinf_lmi", "NoiseBound",
+    "synthesize_discrete", "design_dstable_discrete", "design_hinf_discrete", "dhinf_norm", "dhinf_sweep",
+    "dsigma_max_sweep",
 ]
 
 
@@ -424,14 +436,34 @@ class Design:
     weights: HinfWeights | None = None
     kind: str = "dstable"
     stages: list = field(default_factory=list)
+    discrete: bool = False
+    rate_hz: float | None = None
+    z_region: "ZRegion | None" = None
+    hinf_sweep: float | None = None
+    noise: "NoiseBound | None" = None
 
     def summary(self) -> dict[str, Any]:
-        """The ``--json`` view: K, poles ([re, im] pairs), in_region, hinf, solve_s and extras."""
-        return {"kind": self.kind, "K": np.asarray(self.K).tolist(),
-                "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-                "in_region": bool(self.in_region), "hinf": None if self.hinf is None else float(self.hinf),
-                "gamma_tilde": None if self.gamma_tilde is None else float(self.gamma_tilde),
-                "solve_s": float(self.solve_s), "status": self.status, "region": self.region.as_dict()}
+        """The ``--json`` view: K, poles ([re, im] pairs), in_region, hinf, solve_s and extras.
+
+        For a sampled-loop design (``discrete``) the poles are the eigenvalues z of A + B_u K
+        at ``rate_hz``, ``s_poles`` their ln(z)/T, ``hinf`` the symplectic-bisection norm and
+        ``hinf_sweep`` the frequency-sweep one.
+        """
+        d = {"kind": self.kind, "K": np.asarray(self.K).tolist(),
+             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+             "in_region": bool(self.in_region), "hinf": None if self.hinf is None else float(self.hinf),
+             "gamma_tilde": None if self.gamma_tilde is None else float(self.gamma_tilde),
+             "solve_s": float(self.solve_s), "status": self.status, "region": self.region.as_dict(),
+             "discrete": bool(self.discrete)}
+        if self.discrete:
+            s = z_to_s(self.poles, self.rate_hz)
+            d.update(rate_hz=float(self.rate_hz), z_region=self.z_region.as_dict(),
+                     s_poles=[[float(p.real), float(p.imag)] for p in s],
+                     s_in_region=bool(in_region(s, self.region)),
+                     hinf_sweep=None if self.hinf_sweep is None else float(self.hinf_sweep),
+                     noise=None if self.noise is None else {**self.noise.as_dict(),
+                                                            "peaks": self.noise.peaks(self.K).tolist()})
+        return d
 
 
 def closed_loop(A, Bu, Bw, Cz, Duz, Dwz, K):
@@ -700,3 +732,679 @@ def linear_control(K: np.ndarray, x24: np.ndarray, x_ref24: np.ndarray, u_R: np.
     dx[5] = wrap_angle(float(dx[5]))      # the yaw error, in [-pi, pi)
     u = np.asarray(K, float) @ dx + np.asarray(u_R, float)
     return params.saturate(u) if params is not None else u
+
+
+# ============================================================================ sampled loop
+# Discrete-time synthesis at the autopilot's rate (issue 15). The 24-state model of (3.32)
+# is discretised with the zero-order hold, the integral states being the accumulators the
+# law flies (autopilot.control.linear: i_{k+1} = i_k + T e_k, u_k = K [x_k; i_k]).
+@dataclass(frozen=True)
+class DiscreteModel:
+    """x_{k+1} = A x_k + B_u u_k + B_d d_k at ``rate_hz`` (ZOH on u and d, accumulators on 20:24).
+
+    ``F = (A - I) / T`` and ``G_u = B_u / T``, ``G_d = B_d / T`` are the rescaled matrices the
+    synthesis works with: z = 1 + T f maps every z-plane condition to one on F with margins
+    of order 1 instead of order T (module notes of :func:`synthesize_discrete`).
+    """
+
+    A: np.ndarray
+    B_u: np.ndarray
+    B_d: np.ndarray
+    rate_hz: float
+
+    @property
+    def T(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def F(self) -> np.ndarray:
+        return (self.A - np.eye(self.A.shape[0])) * self.rate_hz
+
+    @property
+    def G_u(self) -> np.ndarray:
+        return self.B_u * self.rate_hz
+
+    @property
+    def G_d(self) -> np.ndarray:
+        return self.B_d * self.rate_hz
+
+
+def discretize(lin24, rate_hz: float) -> DiscreteModel:
+    """ZOH discretisation of the 24-state model (3.32) with the integrals as discrete accumulators.
+
+    Parameters
+    ----------
+    lin24 : dynamics.linearize.LinearModel
+        ``extend_with_integrals(linearize(...))``; rows 20:24 of its A select the integrated errors.
+    rate_hz : float
+        Control rate (the hold period is T = 1 / rate_hz).
+
+    Returns
+    -------
+    DiscreteModel
+        A = [[Phi, 0], [T S, I]], B_u = [Gamma_u; 0], B_d = [Gamma_d; 0] with (Phi, Gamma) the
+        exact ZOH of the 20-state plant and S the selection of x, y, z, psi: the law's
+        ``integ += err * dt`` after the command u_k = K [x_k; integ_k].
+    """
+    if not rate_hz > 0:
+        raise ValueError(f"rate must be positive, got {rate_hz}")
+    T = 1.0 / rate_hz
+    n0 = 20
+    A0, Bu0, Bd0 = lin24.A[:n0, :n0], lin24.B_u[:n0], lin24.B_d[:n0]
+    m, nw = Bu0.shape[1], Bd0.shape[1]
+    M = np.zeros((n0 + m + nw, n0 + m + nw))
+    M[:n0, :n0], M[:n0, n0:n0 + m], M[:n0, n0 + m:] = A0, Bu0, Bd0
+    E = sla.expm(M * T)
+    k = lin24.A.shape[0] - n0
+    A = np.eye(n0 + k)
+    A[:n0, :n0] = E[:n0, :n0]
+    A[n0:, :n0] = T * lin24.A[n0:, :n0]
+    Bu = np.vstack([E[:n0, n0:n0 + m], np.zeros((k, m))])
+    Bd = np.vstack([E[:n0, n0 + m:], np.zeros((k, nw))])
+    return DiscreteModel(A, Bu, Bd, float(rate_hz))
+
+
+@dataclass(frozen=True)
+class ZRegion:
+    """z-plane region of the sampled loop: three LMI regions intersected.
+
+    - D1 ``|z| < r_decay`` = e^(-alpha T): exactly Re(s) < -alpha under z = e^(sT);
+    - D2 ``|z - 1| < rho`` = 1 - e^(-r T): the thesis disk |s| < r, matched on the real axis
+      (z = e^(-rT) on the boundary); inside the cone it lies within the exact image;
+    - D3 a cone with apex z = 1 and half-angle ``cone`` about the negative real axis,
+      |Im z| < tan(cone) (1 - Re z). The exact image of the thesis cone (a damping bound) is
+      bounded by logarithmic spirals, not an LMI region: ``cone_rule = "matched"`` takes the
+      thesis angle (tangent to the spirals at z = 1, so poles far from z = 1 may be slightly
+      under-damped in s), ``"inner"`` the largest cone for which D1 & D2 & D3 lies inside the
+      exact image of the s-region (:func:`inner_cone`), so that s = ln(z)/T is in the thesis region.
+
+    Every condition is imposed on f = (z - 1)/T (:class:`DiscreteModel`), where D1 is the disk
+    |f + 1/T| < r_decay/T, D2 the disk |f| < rho/T and D3 the same cone at f = 0.
+    """
+
+    r_decay: float
+    rho: float
+    cone: float
+    rate_hz: float
+    s_region: Region | None = None
+    cone_rule: str = "custom"
+
+    def __post_init__(self):
+        if not (0 < self.r_decay < 1 and 0 < self.rho <= 1 and 0 < self.cone < math.pi / 2):
+            raise ValueError(f"bad z-region r_decay={self.r_decay}, rho={self.rho}, cone={self.cone}")
+
+    @classmethod
+    def from_s_region(cls, region: Region, rate_hz: float, cone_rule: str = "inner") -> "ZRegion":
+        """The z-region corresponding to the thesis's s-region at ``rate_hz`` (class notes)."""
+        T = 1.0 / rate_hz
+        r1, rho = math.exp(-region.alpha * T), 1.0 - math.exp(-region.radius * T)
+        if cone_rule == "matched":
+            cone = region.cone
+        elif cone_rule == "inner":
+            cone = inner_cone(region, rate_hz)
+        else:
+            raise ValueError(f"cone_rule must be 'inner' or 'matched', got {cone_rule!r}")
+        return cls(r1, rho, cone, float(rate_hz), region, cone_rule)
+
+    def tightened(self, fraction: float) -> "ZRegion":
+        """Shrunk by ``fraction`` of each margin in f = (z - 1)/T (used to make the LMIs strict)."""
+        return ZRegion(1 - (1 - self.r_decay) * (1 + fraction), self.rho * (1 - fraction),
+                       self.cone * (1 - fraction), self.rate_hz, self.s_region, self.cone_rule)
+
+    def margins(self, z: np.ndarray) -> np.ndarray:
+        """Distances (in z) of each eigenvalue inside D1, D2, D3; positive = inside."""
+        z = np.atleast_1d(np.asarray(z, complex))
+        return np.column_stack([self.r_decay - np.abs(z), self.rho - np.abs(z - 1),
+                                (1 - z.real) * math.sin(self.cone) - np.abs(z.imag) * math.cos(self.cone)])
+
+    def contains(self, z: np.ndarray, tol: float = 0.0) -> bool:
+        m = self.margins(z)
+        return bool(m.size and np.all(m > tol))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"r_decay": float(self.r_decay), "rho": float(self.rho), "cone_rad": float(self.cone),
+                "cone_deg": float(math.degrees(self.cone)), "rate_hz": float(self.rate_hz),
+                "cone_rule": self.cone_rule}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], s_region: Region | None = None) -> "ZRegion":
+        return cls(float(d["r_decay"]), float(d["rho"]), float(d["cone_rad"]), float(d["rate_hz"]), s_region,
+                   str(d.get("cone_rule", "custom")))
+
+
+def _zregion_samples(r1: float, rho: float, cone: float, k: int = 4000) -> np.ndarray:
+    """Points on the boundary of D1 & D2 & D3 (upper half; the region is symmetric)."""
+    th = np.linspace(0, math.pi, k)
+    pts = np.concatenate([r1 * np.exp(1j * th), 1 - rho * np.exp(-1j * th),
+                          1 + np.linspace(0, 1, k)[:, None].ravel() * rho * np.exp(1j * (math.pi - cone))])
+    inside = ((np.abs(pts) <= r1 + 1e-12) & (np.abs(pts - 1) <= rho + 1e-12)
+              & ((1 - pts.real) * math.sin(cone) - np.abs(pts.imag) * math.cos(cone) >= -1e-12))
+    return pts[inside]
+
+
+def inner_cone(region: Region, rate_hz: float) -> float:
+    """Largest cone half-angle at z = 1 whose z-region lies inside e^(T x region) (bisection).
+
+    A point z is in the image iff s = ln(z)/T (principal branch, |Im s| < pi/T) satisfies
+    the three constraints of ``region``; the region's boundary is checked on a dense sample.
+    """
+    T = 1.0 / rate_hz
+    r1, rho = math.exp(-region.alpha * T), 1.0 - math.exp(-region.radius * T)
+
+    def ok(c):
+        z = _zregion_samples(r1, rho, c)
+        return bool(np.all(region_margins(np.log(z) / T, region).min(axis=1) > -1e-9 * region.radius))
+
+    lo, hi = 1e-4, region.cone * 1.5
+    if not ok(lo):
+        raise ValueError("no cone at z = 1 fits inside the image of the region at this rate")
+    for _ in range(40):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def z_to_s(z: np.ndarray, rate_hz: float) -> np.ndarray:
+    """s = ln(z) / T, the continuous-time equivalent of sampled-loop eigenvalues."""
+    return np.log(np.asarray(z, complex)) * rate_hz
+
+
+# ---------------------------------------------------------------------------- dual SDP
+class _DualSDP:
+    """Small SDP front end: affine LMIs in named matrix variables, solved through the conic dual.
+
+    The primal is min c^T x s.t. F_j(x) = F_j0 + sum_i x_i F_ji <= 0 (each j). The coefficients
+    are read off by evaluating the LMI callable at unit vectors (the LMIs are written once,
+    in numpy). Clarabel is fed the dual, max sum_j <F_j0, Z_j> s.t. sum_j <F_ji, Z_j> = -c_i,
+    Z_j >= 0, whose equality multipliers are x: the primal has few variables (~400) and
+    large PSD slacks, the dual the reverse, and Clarabel's KKT system is far cheaper there.
+    """
+
+    def __init__(self):
+        self.blocks: list = []
+        self.N = 0
+
+    def sym(self, name: str, n: int) -> None:
+        self.blocks.append((name, "sym", n, self.N))
+        self.N += n * (n + 1) // 2
+
+    def full(self, name: str, r: int, c: int) -> None:
+        self.blocks.append((name, "full", (r, c), self.N))
+        self.N += r * c
+
+    def scalar(self, name: str) -> None:
+        self.blocks.append((name, "scalar", None, self.N))
+        self.N += 1
+
+    def unpack(self, x: np.ndarray) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for name, kind, shape, off in self.blocks:
+            if kind == "scalar":
+                out[name] = float(x[off])
+            elif kind == "full":
+                r, c = shape
+                out[name] = np.asarray(x[off:off + r * c], float).reshape(r, c)
+            else:
+                iu = np.triu_indices(shape)
+                M = np.zeros((shape, shape))
+                M[iu] = x[off:off + len(iu[0])]
+                out[name] = M + M.T - np.diag(np.diag(M))
+        return out
+
+    def solve(self, lmis, objective, solver: str = "CLARABEL", form: str = "dual") -> dict[str, Any]:
+        """Solve; returns ``status``, ``solve_s`` and ``values`` (dict, None on failure).
+
+        ``form="dual"`` feeds Clarabel the conic dual (class notes); ``"primal"`` the LMIs
+        themselves, with the same coefficients and scaling (slower, but more robust where
+        the disturbance and output blocks span many decades, as in the bounded-real lemma).
+        """
+        import cvxpy as cp
+        import scipy.sparse as sps
+
+        N = self.N
+        zero = self.unpack(np.zeros(N))
+        F0 = [np.asarray(L, float) for L in lmis(zero)]
+        c0 = float(objective(zero))
+        c = np.zeros(N)
+        trip: list[list] = [[] for _ in F0]
+        for i in range(N):
+            e = np.zeros(N)
+            e[i] = 1.0
+            v = self.unpack(e)
+            c[i] = float(objective(v)) - c0
+            for j, (L, L0) in enumerate(zip(lmis(v), F0)):
+                d = (np.asarray(L, float) - L0).ravel()
+                nz = np.flatnonzero(np.abs(d) > 1e-15 * max(1.0, float(np.abs(d).max())))
+                trip[j].append((np.full(nz.size, i), nz, d[nz]))
+        mats = []
+        for j, L0 in enumerate(F0):
+            s = L0.shape[0]
+            r, col, val = (np.concatenate(a) for a in zip(*trip[j]))
+            Aj = sps.csr_matrix((val, (r, col)), shape=(N, s * s))
+            # diagonal congruence D F_j D (an exact equivalence): Clarabel can only scale a PSD
+            # cone as a whole, so rows of very different size are evened out here
+            diag = np.arange(s) * (s + 1)
+            dk = np.sqrt(np.asarray(Aj[:, diag].multiply(Aj[:, diag]).sum(axis=0)).ravel() + np.diag(L0) ** 2)
+            dk = 1.0 / np.sqrt(np.maximum(dk, 1e-6 * max(float(dk.max()), 1e-300)))
+            mats.append((s, Aj @ sps.diags(np.outer(dk, dk).ravel()), L0 * np.outer(dk, dk)))
+        if form == "primal":
+            x = cp.Variable(N)
+            cons = []
+            for s, Aj, L0 in mats:
+                if s == 1:
+                    cons.append(Aj.T @ x + L0.ravel() <= 0)
+                else:
+                    M = cp.reshape(Aj.T @ x, (s, s), order="F") + L0
+                    cons.append((M + M.T) / 2 << 0)
+            prob = cp.Problem(cp.Minimize(c @ x), cons)
+        else:
+            expr, obj = 0, 0
+            for s, Aj, L0 in mats:
+                if s == 1:
+                    Z = cp.Variable(nonneg=True)
+                    vz = cp.reshape(Z, (1,), order="F")
+                else:
+                    Z = cp.Variable((s, s), PSD=True)
+                    vz = cp.vec(Z, order="F")
+                expr = expr + Aj @ vz
+                obj = obj + L0.ravel() @ vz
+            con = expr == -c
+            prob = cp.Problem(cp.Maximize(obj), [con])
+        t0 = time.perf_counter()
+        status = _solve(prob, solver)
+        out: dict[str, Any] = {"status": status, "solve_s": time.perf_counter() - t0, "values": None}
+        if status not in ("optimal", "optimal_inaccurate"):
+            return out
+        if form == "primal":
+            cands = [np.asarray(x.value, float)] if x.value is not None else []
+        else:
+            y = None if con.dual_value is None else np.asarray(con.dual_value, float).ravel()
+            cands = [] if y is None else [y, -y]     # cvxpy's sign convention for equality multipliers
+        best = None
+        for xv in cands:
+            vals = self.unpack(xv)
+            worst = max(float(np.linalg.eigvalsh(_symv(L)).max()) for L in lmis(vals))
+            if best is None or worst < best[0]:
+                best = (worst, vals)
+        if best is not None:
+            out["values"], out["max_eig"] = best[1], best[0]
+        return out
+
+
+# ---------------------------------------------------------------------------- sampled-loop norm
+def dsigma_max_sweep(A, B, C, D, thetas: np.ndarray) -> np.ndarray:
+    """Largest singular value of C (e^(j theta) I - A)^-1 B + D at each theta = omega T."""
+    n = A.shape[0]
+    w, V = np.linalg.eig(A)
+    Vi_B = np.linalg.solve(V, B)
+    CV = C @ V
+    out = np.empty(len(thetas))
+    for i, th in enumerate(thetas):
+        G = (CV / (np.exp(1j * th) - w)) @ Vi_B + D if n else D
+        out[i] = np.linalg.svd(G, compute_uv=False)[0]
+    return out
+
+
+def dhinf_sweep(A, B, C, D, points: int = 20000) -> tuple[float, float]:
+    """Sampled-loop ||H||_inf by a dense frequency sweep up to Nyquist, refined at the peak.
+
+    theta = omega T on a grid uniform in log below 1e-3 and linear up to pi, then a golden
+    section on the best bracket. Returns ``(norm, theta_peak)``; a lower bound of the norm.
+    """
+    A, B, C = (np.asarray(M, float) for M in (A, B, C))
+    D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.asarray(D, float)
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1:
+        return math.inf, math.nan
+    th = np.unique(np.concatenate([[0.0], np.logspace(-6, -3, points // 10), np.linspace(1e-3, math.pi, points)]))
+    s = dsigma_max_sweep(A, B, C, D, th)
+    k = int(np.argmax(s))
+    lo, hi = th[max(k - 1, 0)], th[min(k + 1, len(th) - 1)]
+    f = lambda x: float(dsigma_max_sweep(A, B, C, D, np.array([x]))[0])
+    g = (math.sqrt(5) - 1) / 2
+    a, b = lo, hi
+    c1, c2 = b - g * (b - a), a + g * (b - a)
+    f1, f2 = f(c1), f(c2)
+    for _ in range(60):
+        if f1 > f2:
+            b, c2, f2 = c2, c1, f1
+            c1 = b - g * (b - a)
+            f1 = f(c1)
+        else:
+            a, c1, f1 = c1, c2, f2
+            c2 = a + g * (b - a)
+            f2 = f(c2)
+    best = max((s[k], th[k]), (f1, c1), (f2, c2))
+    return float(best[0]), float(best[1])
+
+
+def dhinf_norm(A, B, C, D=None, rtol: float = 1e-6, max_iter: int = 200) -> float:
+    """Sampled-loop ||C (zI - A)^-1 B + D||_inf by bisection on the symplectic pencil.
+
+    gamma is a singular value of G(e^(j theta)) iff e^(j theta) is a generalized eigenvalue
+    of the pencil z L - M with, for R = gamma^2 I - D^T D, A_g = A + B R^-1 D^T C,
+    L = [[I, -B R^-1 B^T], [0, A_g^T]], M = [[A_g, 0], [-C^T (I + D R^-1 D^T) C, I]]
+    (the discrete Hamiltonian system of x_{k+1} = A x_k + B w_k and its adjoint). As in
+    :func:`hinf_norm`, the lower bound rises to the peak of sigma_max at the midpoints of the
+    unit-circle eigenvalues' angles until none is left. Returns ``inf`` when |eig(A)| >= 1.
+    """
+    A, B, C = (np.asarray(M, float) for M in (A, B, C))
+    D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.asarray(D, float)
+    n = A.shape[0]
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1:
+        return math.inf
+    poles = np.linalg.eigvals(A)
+    cand = np.unique(np.concatenate([[0.0, math.pi], np.abs(np.angle(poles))]))
+    lb = float(np.max(dsigma_max_sweep(A, B, C, D, cand)))
+    eye_u, eye_y, eye_n = np.eye(D.shape[1]), np.eye(D.shape[0]), np.eye(n)
+    for _ in range(max_iter):
+        g = lb * (1 + 2 * rtol)
+        Rinv = np.linalg.inv(g * g * eye_u - D.T @ D)
+        Ag = A + B @ Rinv @ D.T @ C
+        L = np.block([[eye_n, -B @ Rinv @ B.T], [np.zeros((n, n)), Ag.T]])
+        M = np.block([[Ag, np.zeros((n, n))], [-C.T @ (eye_y + D @ Rinv @ D.T) @ C, eye_n]])
+        ev = sla.eigvals(M, L)
+        ev = ev[np.isfinite(ev)]
+        on = ev[np.abs(np.abs(ev) - 1) < 1e-8]
+        th = np.unique(np.abs(np.angle(on)))
+        if th.size == 0:
+            return lb
+        mids = (th[:-1] + th[1:]) / 2 if th.size > 1 else th
+        new = float(np.max(dsigma_max_sweep(A, B, C, D, np.concatenate([mids, th]))))
+        if new <= lb * (1 + rtol):
+            return lb
+        lb = new
+    return lb
+
+
+# ---------------------------------------------------------------------------- discrete LMIs
+def zregion_lmis(F: np.ndarray, G: np.ndarray, Q: np.ndarray, Y: np.ndarray, zr: ZRegion) -> list:
+    """D1, D2, D3 of :class:`ZRegion` for F_cl = F + G K, Y = K Q, written on f = (z - 1)/T.
+
+    D1 |z| < r1 is the disk |f + a| < a r1 (a = 1/T), i.e. F_cl Q F_cl^T / a + He(F_cl Q)
+    + a (1 - r1^2) Q < 0, by a Schur complement [[He(X) + a(1 - r1^2) Q, X], [X^T, -a Q]] < 0
+    with X = F_cl Q: the continuous half-plane LMI (3.19) plus an O(T) term. D2 |z - 1| < rho
+    is (3.20) with centre 0 and radius rho/T on F_cl, D3 the cone (3.21) on F_cl. All three
+    are exactly the z-plane conditions (congruences and Schur complements), but with margins
+    of order 1 where the z-plane LMIs as printed have margins of order T.
+    """
+    a = zr.rate_hz
+    X = F @ Q + G @ Y
+    He, Sk = X + X.T, X - X.T
+    r2 = zr.rho * a
+    sp, cq = math.sin(zr.cone), math.cos(zr.cone)
+    d1 = np.block([[He + a * (1 - zr.r_decay ** 2) * Q, X], [X.T, -a * Q]])
+    d2 = np.block([[-r2 * Q, X], [X.T, -r2 * Q]])
+    d3 = np.block([[sp * He, cq * Sk], [-cq * Sk, sp * He]])
+    return [d1, d2, d3]
+
+
+def dhinf_lmi(F, Gu, Gw, Cz, Duz, Dwz, Q, Y, mu, T):
+    """Discrete bounded-real lemma on the rescaled model; < 0 implies sampled ||H||_inf < sqrt(mu).
+
+    From the dual BRL [[-Q, A Q, B_w, 0], [., -Q, 0, Q C^T], [., ., -I, D^T], [., ., ., -mu I]] < 0
+    with A = I + T F_cl, B_w = T G_w, by the congruence rows (1 + 2, 2) / sqrt(T) and
+    Q -> T Q (all exact):
+
+        [[He(X),      sqrt(T) X,  G_w,  (C Q)^T        ],
+         [sqrt(T) X^T, -Q,        0,    sqrt(T) (C Q)^T],
+         [G_w^T,       0,         -I,   D_wz^T          ],
+         [C Q,   sqrt(T) C Q,     D_wz, -mu I           ]]
+
+    with X = F Q + G_u Y, C Q = C_z Q + D_uz Y: the continuous lemma plus O(sqrt T) couplings.
+    """
+    n, nw, nz = F.shape[0], Gw.shape[1], Cz.shape[0]
+    h = math.sqrt(T)
+    X = F @ Q + Gu @ Y
+    CQ = Cz @ Q + Duz @ Y
+    Z = np.zeros
+    return np.block([[X + X.T, h * X, Gw, CQ.T],
+                     [h * X.T, -Q, Z((n, nw)), h * CQ.T],
+                     [Gw.T, Z((nw, n)), -np.eye(nw), Dwz.T],
+                     [CQ, h * CQ, Dwz, -mu * np.eye(nz)]])
+
+
+@dataclass(frozen=True)
+class NoiseBound:
+    """Bound on the control response to the estimation error (noise-aware designs).
+
+    The LKFUI's steady error e (covariance ``cov`` on the states ``states`` of x) enters the
+    law as u = K (x + E e). Imposed: c^2 E cov E^T <= Q and [[du_i^2, Y_i], [Y_i^T, Q]] >= 0,
+    i.e. |K_i E e| <= du_i for every e in the ellipsoid e^T cov^-1 e <= c^2 (the peak of the
+    feed-through K E, the high-frequency limit of e -> u, over c-sigma errors).
+    """
+
+    states: tuple
+    cov: np.ndarray
+    du: np.ndarray
+    c: float = 3.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"states": list(self.states), "sigma": np.sqrt(np.diag(self.cov)).tolist(),
+                "du": np.asarray(self.du, float).tolist(), "c": float(self.c)}
+
+    def peaks(self, K: np.ndarray) -> np.ndarray:
+        """max |K_i E e| over the c-sigma ellipsoid, per input (the bound that was imposed)."""
+        KE = np.asarray(K)[:, list(self.states)]
+        return self.c * np.sqrt(np.einsum("ij,jk,ik->i", KE, self.cov, KE))
+
+
+def _noise_lmis(nb: NoiseBound, Ti: np.ndarray, Rm: np.ndarray, Q, Y, n: int) -> list:
+    E = np.zeros((n, len(nb.states)))
+    for j, s in enumerate(nb.states):
+        E[s, j] = 1.0
+    Et = Ti @ E
+    W = nb.c ** 2 * Et @ nb.cov @ Et.T
+    lam = max(float(np.linalg.norm(W, 2)), 1e-300)     # (Q, Y) -> lam (Q, Y): the same bound, Q ~ I
+    out = [W / lam - Q]
+    for i, du in enumerate(np.asarray(nb.du, float)):
+        yi = (Rm @ Y)[i:i + 1]
+        out.append(-np.block([[np.array([[du ** 2 / lam]]), yi], [yi.T, Q]]))
+    return out
+
+
+def _dlqr_coordinates(dm: DiscreteModel, r_decay: float, S: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """x = T_0 x~ with T_0 = diag(S) chol(P^-1), P the DARE solution of the r-scaled balanced pair."""
+    Sb = np.diag(S)
+    Ab = np.linalg.solve(Sb, dm.A @ Sb)
+    Bb = np.linalg.solve(Sb, dm.B_u @ np.diag(R))
+    P = sla.solve_discrete_are(Ab / r_decay, Bb / r_decay, np.eye(len(S)), np.eye(len(R)))
+    return Sb @ recentre(np.linalg.inv(_symv(P)))
+
+
+def _balanced_coordinates(Acl, Bw, Ccl) -> np.ndarray:
+    """Balanced realisation of the closed loop d -> z (equal diagonal Gramians): x = T x~."""
+    n = Acl.shape[0]
+    Wc = sla.solve_discrete_lyapunov(Acl, Bw @ Bw.T + 1e-12 * np.eye(n))
+    Wo = sla.solve_discrete_lyapunov(Acl.T, Ccl.T @ Ccl + 1e-12 * np.eye(n))
+    Lc, Lo = recentre(Wc), recentre(Wo)
+    _, s, Vt = np.linalg.svd(Lo.T @ Lc)
+    return Lc @ Vt.T @ np.diag(s ** -0.5)
+
+
+def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None = None,
+                        noise: NoiseBound | None = None, *, tighten: float = 2e-3, rounds: int = 4,
+                        min_rounds: int = 2, hinf_margin: float = 1e-2, hinf_rounds: int = 1,
+                        solver: str = "CLARABEL", verbose: bool = False) -> dict[str, Any]:
+    """Sampled-loop D-stable / H-infinity synthesis on the rescaled model (section notes below).
+
+    Stages (each solved through the conic dual, :class:`_DualSDP`):
+
+    1. coordinates: diagonal balancing (:func:`balance`) of (F, G_u), then the Cholesky factor
+       of the inverse DARE solution of the r_decay-scaled pair (a decay-alpha LQR), so that the
+       first problem is posed where an in-D1 certificate is I;
+    2. max-margin: every z-region LMI (:func:`zregion_lmis`) <= -t I, trace Q <= n (not Q <= I:
+       the margin is then limited by the LMIs, not by the normalisation), max t; recentred on
+       chol(Q) and repeated (at least ``min_rounds`` times: the first certificate is barely
+       inside, the recentred problem centres the gain) until the solver reports ``optimal``
+       with the gain in the region;
+    3. H-infinity: min mu subject to (:func:`dhinf_lmi`) and the region LMIs <= -hinf_margin I,
+       in the balanced realisation of the current closed loop d -> z (equal Gramians: the
+       disturbance columns of B_d span seven decades, through the servo inertias, and no
+       other coordinates gave Clarabel a solvable problem), the disturbance and output scaled
+       by scalars so that their blocks are of the size of F's; posed in the primal form
+       (the dual fails numerically here); repeated from each new gain's balanced realisation
+       while the status is not ``optimal`` or the gain does not verify.
+
+    ``noise`` adds :class:`NoiseBound` to every stage. Returns ``K`` (u = K x on the original
+    24 states), ``gamma`` (the certified bound, None for D-stable), ``status``, ``solve_s``, ``stages``.
+    """
+    n, m = dm.B_u.shape
+    zr = zregion.tightened(tighten)
+    F, Gu = dm.F, dm.G_u
+    S, R = balance(F, Gu)
+    Rm = np.diag(R)
+    Tm = _dlqr_coordinates(dm, zr.r_decay, S, R)
+    stages: list[dict[str, Any]] = []
+
+    def record(name, res, **extra):
+        rec = {"stage": name, "status": res["status"], "solve_s": round(res["solve_s"], 3)}
+        rec.update({k: (None if v is None else float(v)) for k, v in extra.items()})
+        stages.append(rec)
+        if verbose:
+            print(rec, flush=True)
+
+    def gain(vals, Tm):
+        return Rm @ vals["Y"] @ np.linalg.inv(vals["Q"]) @ np.linalg.inv(Tm)
+
+    def inside(K):
+        return zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ K))
+
+    best_K, status = None, "not_solved"
+    for k in range(rounds):
+        Ti = np.linalg.inv(Tm)
+        Fc, Gc = Ti @ F @ Tm, Ti @ Gu @ Rm
+        cap = float(n)
+        prog = _DualSDP()
+        prog.sym("Q", n)
+        prog.full("Y", m, n)
+        prog.scalar("t")
+
+        with_noise = noise is not None and k >= min_rounds
+
+        def lmis(v, Fc=Fc, Gc=Gc, Ti=Ti, cap=cap, with_noise=with_noise):
+            L = [M + v["t"] * np.eye(M.shape[0]) for M in zregion_lmis(Fc, Gc, v["Q"], v["Y"], zr)]
+            if not with_noise:
+                L.append(np.array([[np.trace(v["Q"]) - cap]]))
+            else:           # the error ellipsoid fixes the scale of Q; a trace cap would fight it
+                L += _noise_lmis(noise, Ti, Rm, v["Q"], v["Y"], n)
+            return L
+
+        res = prog.solve(lmis, lambda v: -v["t"], solver)
+        vals = res["values"]
+        if vals is None:
+            record(f"max-margin {k + 1}", res)
+            break
+        K = gain(vals, Tm)
+        ok = inside(K)
+        record(f"max-margin {k + 1}" + (" (noise bound)" if with_noise else ""), res, t=vals["t"])
+        status = res["status"]
+        if ok and (with_noise or noise is None):
+            best_K = K
+        Tm = Tm @ recentre(vals["Q"])
+        if ok and status == "optimal" and vals["t"] > 0 and k >= min_rounds - 1 and (with_noise or noise is None):
+            break
+    if best_K is None:
+        raise LMIError(f"no gain in the z-region (last status {status})")
+    out = {"K": best_K, "gamma": None, "status": status, "stages": stages}
+    if hinf is not None:
+        Bw, Cz, Duz, Dwz = hinf
+        Gw = Bw * dm.rate_hz
+        K0 = best_K
+        g0 = dhinf_norm(dm.A + dm.B_u @ K0, Bw, Cz + Duz @ K0, Dwz)
+        status = "not_solved"
+        best = None
+        K = K0
+        for k in range(hinf_rounds):
+            Tm = _balanced_coordinates(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K)
+            Ti = np.linalg.inv(Tm)
+            Fc, Gc, Gwc, Czc, Duc = Ti @ F @ Tm, Ti @ Gu @ Rm, Ti @ Gw, Cz @ Tm, Duz @ Rm
+            nf = np.linalg.norm(Fc, 2)
+            sw = np.linalg.norm(Gwc, 2) / math.sqrt(nf)
+            sz = math.sqrt(nf) / max(np.linalg.norm(Czc, 2), 1e-300)
+            mus = (g0 * sz / sw) ** 2
+            prog = _DualSDP()
+            prog.sym("Q", n)
+            prog.full("Y", m, n)
+            prog.scalar("mu")
+
+            def lmis(v, Fc=Fc, Gc=Gc, Gwc=Gwc, Czc=Czc, Duc=Duc, Ti=Ti, sw=sw, sz=sz, mus=mus):
+                L = [M + hinf_margin * np.eye(M.shape[0]) for M in zregion_lmis(Fc, Gc, v["Q"], v["Y"], zr)]
+                L.append(dhinf_lmi(Fc, Gc, Gwc / sw, sz * Czc, sz * Duc, Dwz * (sz / sw), v["Q"], v["Y"],
+                                   mus * v["mu"], dm.T))
+                if noise is not None:
+                    L += _noise_lmis(noise, Ti, Rm, v["Q"], v["Y"], n)
+                return L
+
+            res = prog.solve(lmis, lambda v: v["mu"], solver, form="primal")
+            vals = res["values"]
+            if vals is None:
+                record(f"min gamma {k + 1}", res)
+                break
+            K = gain(vals, Tm)
+            bound = math.sqrt(max(mus * vals["mu"], 0.0)) * sw / sz
+            h = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
+            ok = inside(K) and h <= bound * (1 + 1e-6)
+            record(f"min gamma {k + 1}", res, gamma=bound, hinf=h)
+            status = res["status"]
+            if ok and (best is None or h < best[1]):
+                best = (K, h, bound)
+            if not ok:
+                K = best[0] if best is not None else K0
+            g0 = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
+            if ok and status == "optimal":
+                break
+        if best is None:
+            raise LMIError(f"no verified H-infinity gain in the z-region (last status {status})")
+        out.update(K=best[0], gamma=best[2], status=status)
+    out["solve_s"] = sum(s["solve_s"] for s in stages)
+    return out
+
+
+def _finish_discrete(dm: DiscreteModel, region: Region, zr: ZRegion, out, kind, weights=None, hinf_data=None,
+                     noise=None) -> Design:
+    K = out["K"]
+    Acl = dm.A + dm.B_u @ K
+    z = np.linalg.eigvals(Acl)
+    z = z[np.lexsort((z.imag, -np.abs(z)))]
+    ok = zr.contains(z)
+    hn = hs = None
+    if hinf_data is not None:
+        Bw, Cz, Duz, Dwz = hinf_data
+        hn = dhinf_norm(Acl, Bw, Cz + Duz @ K, Dwz)
+        hs = dhinf_sweep(Acl, Bw, Cz + Duz @ K, Dwz)[0]
+    if out["status"] != "optimal":
+        warnings.warn(f"LMI solver status {out['status']!r} in the final stage; the gain was verified "
+                      f"independently (in region: {ok})", RuntimeWarning, stacklevel=3)
+    return Design(K=K, poles=z, in_region=ok, gamma_tilde=out["gamma"], hinf=hn, solve_s=out["solve_s"],
+                  status=out["status"], region=region, weights=weights, kind=kind, stages=out["stages"],
+                  discrete=True, rate_hz=dm.rate_hz, z_region=zr, hinf_sweep=hs, noise=noise)
+
+
+def design_dstable_discrete(lin24, region: Region = THESIS_REGION, rate_hz: float = 100.0,
+                            cone_rule: str = "inner", noise: NoiseBound | None = None, **kw) -> Design:
+    """Sampled-loop D-stable gain at ``rate_hz``: the z-region of ``region`` (:class:`ZRegion`).
+
+    The model is :func:`discretize` (ZOH, accumulators); the LMIs are (3.19)-(3.21) carried to
+    the z-plane (:func:`zregion_lmis`); ``noise`` adds the :class:`NoiseBound`.
+    """
+    dm = discretize(lin24, rate_hz)
+    zr = ZRegion.from_s_region(region, rate_hz, cone_rule)
+    out = synthesize_discrete(dm, zr, None, noise, **kw)
+    return _finish_discrete(dm, region, zr, out, "dstable", noise=noise)
+
+
+def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWeights | None = None,
+                         rate_hz: float = 100.0, cone_rule: str = "inner", noise: NoiseBound | None = None,
+                         **kw) -> Design:
+    """Sampled-loop D-stable H-infinity gain: z-region LMIs with the discrete bounded-real lemma.
+
+    The weights (3.39)-(3.40) act on the sampled performance output z_k = C_z x_k + D_uz u_k
+    + D_wz d_k with the disturbance held over each period (ZOH, B_d of :func:`discretize`).
+    ``hinf`` is verified by :func:`dhinf_norm` and ``hinf_sweep`` by :func:`dhinf_sweep`.
+    """
+    w = weights or thesis_weights()
+    dm = discretize(lin24, rate_hz)
+    zr = ZRegion.from_s_region(region, rate_hz, cone_rule)
+    data = (dm.B_d, w.Cz, w.Duz, w.Dwz)
+    out = synthesize_discrete(dm, zr, data, noise, **kw)
+    return _finish_discrete(dm, region, zr, out, "hinf", w, data, noise)
