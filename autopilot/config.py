@@ -33,6 +33,9 @@ class AutopilotConfig:
     acceptance_radius_m: float
     turn_time_s: float
     rtl_altitude_m: float
+    landed_height_m: float
+    servo_hold_kp: float
+    servo_hold_kd: float
 
     def with_overrides(self, overrides) -> "AutopilotConfig":
         """A copy with some keys replaced, validated like the file."""

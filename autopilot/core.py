@@ -87,7 +87,9 @@ class Autopilot:
         self._select_law(self.mode, initial=True)
         self.estimator = StateEstimator(cfg.estimator, model.params.beta, estimator_params)
         self.force_noise = force_noise
-        self.armed = True                 # the vehicle spawns airborne, motors running
+        self.armed = False                # until the first frame: armed if it shows the vehicle flying
+        self._armed_known = False         # an arm/disarm command or the first frame settled it
+        self._law_reset_due = False       # armed on the ground: the law starts afresh at the next step
         self.activity = FlightActivity.HOLD
         self.failsafe = ""
         self.mission: tuple[MissionItem, ...] = ()
@@ -216,6 +218,9 @@ class Autopilot:
         if self._traj is None:          # the first frame: hold the surveyed spawn point if told, else the estimate
             start = frame.truth if frame.truth is not None else self.x_hat
             self._traj = from_waypoints([start[:3].copy()], yaw="fixed", psi0=float(start[5]), start_time=t)
+            if not self._armed_known:   # flying (spawn in the air) or landed, from where the vehicle is
+                self.armed = bool(start[2] > self.cfg.landed_height_m)
+                self._armed_known = True
         self._gps_failsafe(t)
         self._apply_pending(t)
         ref = self._reference(t)
@@ -224,8 +229,11 @@ class Autopilot:
                           vel=np.array([0.0, 0.0, -self.cfg.descend_rate_m_s]))
         self.ref = ref
         if not self.armed:
-            self.u = np.zeros(4)
+            self.u = self._disarmed_command()
             return self.u
+        if self._law_reset_due:
+            self._law_reset_due = False
+            self.law().reset(self.x_hat, ref, None)
         try:
             u = np.asarray(self.law().step(self.x_hat, ref, self.model, self.dt), dtype=float).reshape(4)
         except Exception as exc:          # a plug-in's bug too: hold the last command, say why
@@ -236,6 +244,12 @@ class Autopilot:
             u = self.u
         self.u = self.model.params.saturate(u)
         return self.u
+
+    def _disarmed_command(self) -> np.ndarray:
+        """Motors off; the tilt servos, powered as on a real vehicle, hold alpha = 0 (a PD on the measured angle)."""
+        u = np.zeros(4)
+        u[2:] = -self.cfg.servo_hold_kp * self.x_hat[6:8] - self.cfg.servo_hold_kd * self.x_hat[16:18]
+        return self.model.params.saturate(u)
 
     def _gps_failsafe(self, t: float) -> None:
         if self.estimator.kind == "truth":
@@ -268,7 +282,10 @@ class Autopilot:
         return True
 
     def arm(self, force: bool):
+        if not self.armed:
+            self._law_reset_due = True    # motors were off: the law starts from its trim, not from zero thrust
         self.armed = True
+        self._armed_known = True
         return True
 
     def disarm(self, force: bool):
@@ -276,6 +293,7 @@ class Autopilot:
             self.say(mavlink.MAV_SEVERITY_WARNING, "disarm refused in flight (use force)")
             return False
         self.armed = False
+        self._armed_known = True
         self.activity = FlightActivity.IDLE
         return True
 
@@ -367,9 +385,9 @@ class Autopilot:
         reg.add("NLLS_LD_KP", g.outer("nlls").load.kp, 0.0, 1e3, "NLLS load-velocity kp (4.83)", gain(("nlls", "load", "kp")))
         reg.add("NLLS_LD_KI", g.outer("nlls").load.ki, 0.0, 1e3, "NLLS load-velocity ki (4.83)", gain(("nlls", "load", "ki")))
         p = self.estimator.params
-        reg.add("EST_Q_POS", p.q_diag[0], 1e-8, 10.0, "LKFUI process noise, position (m^2)",
+        reg.add("EST_Q_POS", p.q_matrix[0, 0], 1e-8, 10.0, "LKFUI process noise, position (m^2)",
                 lambda v: self._set_est("q", 0, v))
-        reg.add("EST_Q_VEL", p.q_diag[3], 1e-8, 10.0, "LKFUI process noise, velocity ((m/s)^2)",
+        reg.add("EST_Q_VEL", p.q_matrix[3, 3], 1e-8, 10.0, "LKFUI process noise, velocity ((m/s)^2)",
                 lambda v: self._set_est("q", 3, v))
         reg.add("EST_R_POS", p.r_diag[0], 1e-6, 100.0, "LKFUI GPS position noise (m^2)",
                 lambda v: self._set_est("r", 0, v))
@@ -394,14 +412,16 @@ class Autopilot:
     def _set_est(self, which: str, start: int, v: float) -> None:
         p = self.estimator.params
         key = "q_diag" if which == "q" else "r_diag"
-        diag = list(getattr(p, key))
+        diag = list(np.diag(p.q_matrix)) if which == "q" else list(p.r_diag)
+        if diag[start:start + 3] == [float(v)] * 3:
+            return                                  # unchanged (the registration's call): keep the Q model
         diag[start:start + 3] = [float(v)] * 3
-        new = p.with_overrides({key: diag})
+        new = p.with_overrides({key: diag, **({"q_model": "diag"} if which == "q" else {})})   # Q set by hand
         self.estimator.params = new
         f = self.estimator.filter
         if f is not None:
             f.params = new
-            f._Q, f._R = np.diag(new.q_diag), np.diag(new.r_diag)
+            f._Q, f._R = new.q_matrix, np.diag(new.r_diag)
 
     def _set_gain(self, path: tuple, v: float) -> None:
         g = self.gainset

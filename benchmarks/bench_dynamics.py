@@ -36,7 +36,7 @@ def per_call_us(fn, n: int) -> float:
 
 
 def main() -> None:
-    model = TiltrotorModel(load_vehicle())
+    model = TiltrotorModel(load_vehicle(overrides={"tether": "rod"}))      # the thesis's model
     eq = hover_equilibrium(model)
     rng = np.random.default_rng(0)
     q, qd = rng.normal(size=10), rng.normal(size=10)

@@ -198,7 +198,7 @@ def _build(ns: str, ld: Loaded, loaded: dict[str, Loaded]):
 
 
 def load_config(overrides=None, files: Iterable[str] = NAMESPACES, *, command: str | None = None,
-                scenario=None, check: bool = True) -> Configuration:
+                scenario=None, check: bool = True, preset: str | None = None) -> Configuration:
     """Load every file of ``files`` with its overrides, derive, and check them together.
 
     Parameters
@@ -210,7 +210,11 @@ def load_config(overrides=None, files: Iterable[str] = NAMESPACES, *, command: s
     command : str, optional
         ``sim``, ``sitl``, ``autopilot``, ``launch``, ... (selects ``files``).
     scenario : Scenario or str, optional
-        Its ``vehicle:`` overrides apply before ``--set`` (source ``scenario FILE``).
+        Its ``vehicle:`` overrides (``tether: rod`` unless it says otherwise) and its
+        ``spawn`` (``air`` unless it says otherwise) apply before ``--set`` (source ``scenario FILE``).
+    preset : str, optional
+        A preset (``realistic`` or a file, :mod:`configuration.presets`) applied after the
+        scenario and before ``--set``; each value's source is ``preset FILE:LINE``.
     check : bool
         Run :func:`check_consistency`.
 
@@ -228,8 +232,13 @@ def load_config(overrides=None, files: Iterable[str] = NAMESPACES, *, command: s
     if scenario is not None:
         from sim.scenario import Scenario, load_scenario
         sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-        if sc.vehicle:
-            layers["vehicle"].append((f"scenario {display_path(sc.source)}", dict(sc.vehicle)))
+        # a scenario flies the thesis's rod from a hover spawn unless it says otherwise
+        layers["vehicle"].append((f"scenario {display_path(sc.source)}", {"tether": "rod", **sc.vehicle}))
+        layers["sitl"].append((f"scenario {display_path(sc.source)}", {"spawn": sc.spawn}))
+    if preset:
+        from .presets import preset_layers
+        for ns, lays in preset_layers(preset, files).items():
+            layers[ns].extend(lays)
     for ns, ov in per.items():
         if ov:
             layers[ns].append(("--set", ov))

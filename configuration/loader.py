@@ -121,6 +121,8 @@ def coerce(key: Key, value: Any, src: str) -> Any:
         return as_vector(src, name, value, key.length, **sign)
     elif t == "windows":
         return _windows(src, name, value)
+    elif t == "points":
+        return _points(src, name, value)
     elif t == "path":
         path = Path(str(value))
         if not path.is_absolute():
@@ -153,6 +155,12 @@ def _windows(src: str, name: str, raw: Any) -> tuple[tuple[float, float], ...]:
             raise ParamError(src, key, f"t1 must be >= t0, got [{t0}, {t1}]")
         out.append((t0, t1))
     return tuple(out)
+
+
+def _points(src: str, name: str, raw: Any) -> tuple[tuple[float, float, float], ...]:
+    if not isinstance(raw, (list, tuple)) or not raw:
+        raise ParamError(src, name, f"expected a non-empty list of [x, y, z] points, got {raw!r}")
+    return tuple(as_vector(src, f"{name}[{i}]", p, 3) for i, p in enumerate(raw))
 
 
 def plain(value: Any) -> Any:

@@ -52,7 +52,7 @@ class Key:
     name : str
     type : str
         ``float``, ``int``, ``bool``, ``str``, ``choice``, ``vector``, ``windows``
-        (list of [t0, t1]), ``path`` (an existing file, relative to the project
+        (list of [t0, t1]), ``points`` (list of [x, y, z]), ``path`` (an existing file, relative to the project
         root) or ``tree`` (a nested mapping validated by its own loader).
     unit : str
     check : str or tuple, optional
@@ -126,6 +126,12 @@ def _check_thrust(v: dict[str, Any], src: str) -> None:
         raise ParamError(src, "thrust_max", "must exceed thrust_min")
 
 
+def _check_friction(v: dict[str, Any], src: str) -> None:
+    if v["friction_kinetic"] > v["friction_static"]:
+        raise ParamError(src, "friction_kinetic", f"must not exceed friction_static ({v['friction_static']:g}), "
+                                                  f"got {v['friction_kinetic']:g}")
+
+
 def _check_gps_failsafe(v: dict[str, Any], src: str) -> None:
     from dynamics.config import ParamError
 
@@ -168,7 +174,28 @@ VEHICLE = FileSpec("vehicle", "vehicle.yaml", "vehicle", (
     Key("thrust_min", "float", "N", "nonnegative", ref="section 2.6"),
     Key("thrust_max", "float", "N", "positive", ref="section 2.6"),
     Key("servo_torque_max", "float", "N m", "positive", ref="section 2.6"),
-), moved={}, checks=(_check_thrust,))
+    # the plant beyond the thesis's model (dynamics/tether.py, dynamics/contact.py)
+    Key("tether", "choice", choices=("rod", "cable"), default="rod", ref="(2.1)",
+        doc="rod: the thesis's massless rigid rod; cable: inextensible, goes slack"),
+    Key("restitution", "float", "1", ("in", 0.0, 1.0), default=0.0, doc="cable re-tautening restitution (0: inelastic)"),
+    Key("load_drag", "float", "N s^2/m^2", "nonnegative", default=0.0, doc="quadratic air drag of the free load"),
+    Key("gear_points", "points", "m", default=((0.15, 0.2, -0.15), (0.15, -0.2, -0.15), (-0.15, 0.2, -0.15),
+                                                (-0.15, -0.2, -0.15)), doc="landing-gear contact points in B"),
+    Key("ground_stiffness", "float", "N/m", "positive", default=2000.0, doc="normal stiffness per gear point"),
+    Key("ground_damping", "float", "N s/m", "nonnegative", default=10.0, doc="normal damping per gear point"),
+    Key("anchor_stiffness", "float", "N/m", "positive", default=1000.0, doc="tangential stiction spring per gear point"),
+    Key("anchor_damping", "float", "N s/m", "nonnegative", default=5.0, doc="tangential stiction damper per gear point"),
+    Key("load_ground_stiffness", "float", "N/m", "positive", default=500.0, doc="normal stiffness under the load"),
+    Key("load_ground_damping", "float", "N s/m", "nonnegative", default=2.0, doc="normal damping under the load"),
+    Key("load_anchor_stiffness", "float", "N/m", "positive", default=250.0, doc="tangential stiction spring, load"),
+    Key("load_anchor_damping", "float", "N s/m", "nonnegative", default=1.0, doc="tangential stiction damper, load"),
+    Key("friction_static", "float", "1", "nonnegative", default=0.8, doc="Coulomb static friction coefficient"),
+    Key("friction_kinetic", "float", "1", "nonnegative", default=0.6, doc="Coulomb kinetic friction coefficient"),
+    Key("rotor_time_constant", "float", "s", "nonnegative", default=0.0, doc="first-order rotor thrust lag (0: ideal)"),
+    Key("thrust_slew_rate", "float", "N/s", "nonnegative", default=0.0, doc="rotor thrust slew limit (0: none)"),
+    Key("servo_speed_max", "float", "rad/s", "nonnegative", default=0.0,
+        doc="tilt-servo no-load speed of its torque-speed line (0: ideal)"),
+), moved={}, checks=(_check_thrust, _check_friction))
 
 # ---------------------------------------------------------------------------- sensors.yaml
 GPS = FileSpec("gps", "sensors.yaml", "sensor", (
@@ -208,7 +235,15 @@ SITL = FileSpec("sitl", "sitl.yaml", "SITL", (
         ref="mavlink_contract.sim_link.SITL_PORT", doc="UDP port on 127.0.0.1 the SITL listens on"),
     Key("rate_hz", "float", "Hz", "positive", doc="frame rate of the simulator (must equal autopilot.rate_hz)"),
     Key("substep", "float", "s", "positive", doc="RK4 substep of the plant (capped at the frame period)"),
-    Key("spawn_altitude_m", "float", "m", "positive", doc="spawn height above home, airborne in hover"),
+    Key("spawn", "choice", choices=("ground", "air"), default="ground",
+        doc="ground: landed, disarmed, load on the ground; air: in hover at spawn_altitude_m"),
+    Key("spawn_altitude_m", "float", "m", "positive", doc="spawn height above home with spawn: air"),
+    Key("spawn_load_offset_m", "vector", "m", length=2, default=(0.0, 0.0),
+        doc="spawn: ground: load's x, y on the ground relative to the hinge"),
+    Key("crash_touchdown_speed_m_s", "float", "m/s", "positive", default=1.5,
+        doc="a gear point touching down faster than this is a crash"),
+    Key("crash_tilt_deg", "float", "deg", ("in", 0.0, 180.0), default=60.0,
+        doc="tilt of the body z axis beyond this while on the ground is a crash"),
     Key("uncertainty", "float", "1", ("in)", 0.0, 1.0), default=0.0, ref="sections 3.4, 4.4.2",
         doc="true masses and inertias drawn within +-this fraction of nominal"),
     Key("seed", "int", "", ("in", 0, 2**63 - 1), default=0, doc="seeds the draw, the DGPS and the sensor noise"),
@@ -238,6 +273,12 @@ AUTOPILOT = FileSpec("autopilot", "autopilot.yaml", "autopilot", (
     Key("acceptance_radius_m", "float", "m", "positive", doc="default waypoint acceptance radius"),
     Key("turn_time_s", "float", "s", "positive", doc="yaw turn at a corner"),
     Key("rtl_altitude_m", "float", "m", "positive", doc="altitude above home for RTL"),
+    Key("landed_height_m", "float", "m", "positive", default=0.5,
+        doc="a first position estimate below this height above home is a landed start: disarmed"),
+    Key("servo_hold_kp", "float", "N m/rad", "nonnegative", default=0.05,
+        doc="disarmed: tilt servos held at alpha = 0 by this stiffness (powered servos, motors off)"),
+    Key("servo_hold_kd", "float", "N m s/rad", "nonnegative", default=0.0037,
+        doc="disarmed: the servos' hold damping (critical for the rotor group's 7e-5 kg m^2)"),
 ), moved={"spawn_altitude_m": "the spawn altitude lives in params/sitl.yaml (sitl.spawn_altitude_m); "
                               "the autopilot is not told where the vehicle spawns"},
     checks=(_check_gps_failsafe,))
@@ -263,7 +304,12 @@ ESTIMATOR = FileSpec("estimator", "estimator.yaml", "estimator", (
                         lambda c: sum(c["vehicle"][k] for k in ("m1", "m2", "m3", "m4")))),
     Key("gravity_m_s2", "float", "m/s^2", "nonnegative", doc="gravity removed from the known force",
         default=Derived("vehicle.g", ("vehicle.g",), lambda c: c["vehicle"]["g"])),
-    Key("q_diag", "vector", "m^2, (m/s)^2", "nonnegative", length=6, ref="(5.25), (5.38)", doc="process noise Q"),
+    Key("q_diag", "vector", "m^2, (m/s)^2", "nonnegative", length=6, ref="(5.25), (5.38)",
+        doc="process noise Q (5.38): the classic KF's, the LKFUI's with q_model diag"),
+    Key("q_model", "choice", choices=("white_force", "diag"), ref="(5.8), (5.25)",
+        doc="LKFUI's Q: of a white force of force_sigma_n, or diag(q_diag)"),
+    Key("force_sigma_n", "float", "N", "nonnegative", ref="section 5.5",
+        doc="1-sigma white unknown force per axis and step (known-force noise + model error)"),
     Key("r_diag", "vector", "m^2, (m/s)^2", "positive", length=6, ref="(5.26), section 5.5",
         doc="GPS noise R", default=Derived("(gps.pos_sigma3_m / 3)^2 x3, (gps.vel_sigma3_m_s / 3)^2 x3",
                                            ("gps.pos_sigma3_m", "gps.vel_sigma3_m_s"), _r_diag)),

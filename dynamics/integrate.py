@@ -1,13 +1,26 @@
-"""Fixed-step RK4 integration of (2.66) under a held input (zero-order hold)."""
+"""Fixed-step RK4 integration of (2.66) under a held input (zero-order hold), with the cable and the ground.
+
+:class:`Plant` advances the thesis's 10-DOF model while the cable is taut (or
+the tether is the rod) and :class:`dynamics.tether.FreeLoadVehicle` while it is
+slack; the transitions are events located inside the RK4 substep by regula
+falsi (Illinois), so the model switches where the tension crosses zero or the
+load's distance reaches l, not at the next substep. Ground contact
+(:mod:`dynamics.contact`) adds its generalized forces to both models.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from .actuators import ActuatorDynamics
+from .contact import GROUND_Z, GroundContact
 from .model import TiltrotorModel
 from .state import State
+from .tether import (FreeLoadVehicle, cable_angles, cable_tension, load_jacobian, load_position_velocity, retaut,
+                     slack_state, taut_energy)
 
 
 def rk4_step(model: TiltrotorModel, x: np.ndarray, u: np.ndarray, h: float,
@@ -39,37 +52,354 @@ def advance(model: TiltrotorModel, x: np.ndarray, u: np.ndarray, dt: float, subs
     return x
 
 
+MAX_EVENTS_PER_SUBSTEP = 8
+
+
+def _rk4(f, x: np.ndarray, h: float) -> np.ndarray:
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def locate_event(phi, s_ok: float, s_bad: float, phi_ok: float, phi_bad: float, tol: float = 1e-12) -> float:
+    """The last s with phi(s) >= 0 on [s_ok, s_bad] where phi(s_ok) >= 0 > phi(s_bad) (Illinois regula falsi).
+
+    Returns the feasible end of the final bracket, so the state there still
+    satisfies the mode it leaves (tension >= 0, distance <= l).
+    """
+    side = 0
+    for _ in range(60):
+        if s_bad - s_ok <= tol * max(1.0, s_bad):
+            break
+        s = (s_ok * phi_bad - s_bad * phi_ok) / (phi_bad - phi_ok)
+        if not s_ok < s < s_bad:
+            s = 0.5 * (s_ok + s_bad)
+        v = phi(s)
+        if v >= 0.0:
+            s_ok, phi_ok = s, v
+            if side == 1:
+                phi_bad *= 0.5
+            side = 1
+        else:
+            s_bad, phi_bad = s, v
+            if side == -1:
+                phi_ok *= 0.5
+            side = -1
+    return s_ok
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    """A discrete event of the plant: ``kind`` slack | taut | bounce, at time ``t``, with the energy change (J)."""
+
+    t: float
+    kind: str
+    energy_change: float
+    impulse: float = 0.0
+
+
 class Plant:
     """The integrated vehicle: one :meth:`update` advances time under a held input.
 
-    Inputs are saturated to the actuator limits of section 2.6 before they act,
-    as on the real vehicle (instantaneous actuators with saturation).
+    Inputs are saturated to the actuator limits of section 2.6 before they act
+    and pass the actuator dynamics of :mod:`dynamics.actuators` (ideal by
+    default: the thesis's instantaneous actuators).
 
     Parameters
     ----------
     model : TiltrotorModel
-        Dynamics with the true (possibly perturbed) parameters.
+        Dynamics with the true (possibly perturbed) parameters; ``params.tether``
+        picks the rod (the thesis's model only) or the cable.
     state : State
-        Initial state.
+        Initial state (taut).
     substep : float
         RK4 substep in seconds (default 0.01 s: one step per 100 Hz control period).
+    ground : bool
+        Whether the ground (z = 0) is there (the SITL's plant); off, nothing ever touches.
     """
 
-    def __init__(self, model: TiltrotorModel, state: State, substep: float = 0.01):
+    def __init__(self, model: TiltrotorModel, state: State, substep: float = 0.01, *, ground: bool = False):
         if substep <= 0:
             raise ValueError(f"substep must be positive, got {substep}")
+        p = model.params
         self.model = model
+        self.params = p
         self.state = state.copy()
         self.substep = float(substep)
         self.time = 0.0
         self._steps = 0
         self.last_input = np.zeros(4)
+        self.cable = p.tether == "cable"
+        self.free = FreeLoadVehicle(p) if self.cable else None
+        self.contact = GroundContact(p) if ground else None
+        self._reach = max(self.contact.reach, p.l) if ground else 0.0
+        actuators = ActuatorDynamics(p)
+        self.actuators = None if actuators.ideal else actuators
+        self.taut = True
+        self._y: np.ndarray | None = None          # slack state [q8, p4, q_dot_8, v4] while slack
+        self._gamma2 = float(state.x[9])
+        self.events: list[PlantEvent] = []
+        self.energy_gain_max = 0.0                 # largest energy increase at any event (J)
+        self._d = np.zeros(10)
 
+    # ------------------------------------------------------------------ set-up
+    def set_slack(self, q8, qd8, p4, v4) -> None:
+        """Start slack: the vehicle's 8 coordinates and rates, the load's position and velocity (world)."""
+        self._y = np.concatenate([np.asarray(q8, float), np.asarray(p4, float), np.asarray(qd8, float),
+                                  np.asarray(v4, float)])
+        self.taut = False
+        self._publish_slack()
+
+    def rest_on_ground(self) -> None:
+        """Anchor every point that touches the ground now (a body placed at rest on it, not a touchdown)."""
+        if self.contact is not None:
+            self._end_substep(self.time)
+            self.contact.gear.take_touchdowns()
+            self.contact.load.take_touchdowns()
+
+    def reset_actuators(self, u: np.ndarray) -> None:
+        """The rotors' thrust state (spawn: the hover trim in the air, zero on the ground)."""
+        if self.actuators is not None:
+            self.actuators.reset(np.asarray(u, float))
+
+    # ------------------------------------------------------------------ one period
     def update(self, u: np.ndarray, dt: float, d: np.ndarray | None = None) -> State:
         """Apply ``u`` (saturated) and the generalized disturbance ``d`` for ``dt`` seconds."""
+        if dt <= 0:
+            raise ValueError(f"dt must be positive, got {dt}")
         u_applied = self.model.params.saturate(np.asarray(u, dtype=float))
         self.last_input = u_applied
-        self.state = State(advance(self.model, self.state.x, u_applied, dt, self.substep, d))
+        self._d = np.zeros(10) if d is None else d
+        n = max(1, math.ceil(dt / self.substep - 1e-9))
+        h = dt / n
+        if not self.cable and self.contact is None and self.actuators is None:
+            self.state = State(advance(self.model, self.state.x, u_applied, dt, self.substep, d))
+        else:
+            for i in range(n):
+                u_eff = u_applied
+                if self.actuators is not None:
+                    u_eff = self.actuators.substep(u_applied, h, self.state.x[16:18])
+                if self.taut and not self.cable and not self._contact_possible(self.state.x, h):
+                    self.state = State(rk4_step(self.model, self.state.x, u_eff, h, d))
+                else:
+                    self._substep(u_eff, h, self.time + i * h)
         self._steps += 1
         self.time += dt
         return self.state
+
+    def _contact_possible(self, x: np.ndarray, h: float) -> bool:
+        if self.contact is None:
+            return False
+        return x[2] - self._reach - abs(x[12]) * h - 0.05 <= GROUND_Z
+
+    # ------------------------------------------------------------------ the models
+    def _taut_forces(self, x: np.ndarray):
+        """Contact generalized force (10) on the taut model and the ground's force on the load (or None)."""
+        q, qd = x[:10], x[10:]
+        extra = None
+        f_load = None
+        if self.contact is not None and q[2] - self._reach <= GROUND_Z:
+            gear = self.contact.gear_generalized_force(q, qd)
+            if gear is not None:
+                extra = np.zeros(10)
+                extra[:6] = gear
+            if q[2] - self.params.l <= GROUND_Z:
+                p4, v4 = load_position_velocity(q, qd, self.params.l)
+                f_load = self.contact.load_force(p4, v4)
+                if f_load is not None:
+                    extra = np.zeros(10) if extra is None else extra
+                    extra += load_jacobian(q, self.params.l).T @ f_load
+        return extra, f_load
+
+    def _taut_derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        extra, _ = self._taut_forces(x)
+        d = self._d if extra is None else self._d + extra
+        return self.model.state_derivative(x, u, d)
+
+    def _tension(self, x: np.ndarray, u: np.ndarray, with_offset: bool = False):
+        extra, f_load = self._taut_forces(x)
+        d = self._d if extra is None else self._d + extra
+        qdd = self.model.forward_dynamics(x[:10], x[10:], u, d)
+        return cable_tension(x[:10], x[10:], qdd, self.params, f_load, with_offset)
+
+    def _slack_derivative(self, y: np.ndarray, u: np.ndarray) -> np.ndarray:
+        q8, p4, qd8, v4 = y[:8], y[8:11], y[11:19], y[19:22]
+        tau = self.model.generalized_input(q8, u)[:8] + self._d[:8]
+        f_load = None
+        if self.contact is not None:
+            gear = self.contact.gear_generalized_force(q8, qd8)
+            if gear is not None:
+                tau[:6] += gear
+            f_load = self.contact.load_force(p4, v4)
+        out = np.empty(22)
+        out[:8] = qd8
+        out[8:11] = v4
+        out[11:19] = self.free.vehicle_acceleration(q8, qd8, tau)
+        out[19:22] = self.free.load_acceleration(v4, f_load)
+        return out
+
+    def _slack_gap(self, y: np.ndarray) -> float:
+        """l - |p4 - hinge| (>= 0 while the cable is slack)."""
+        return self.params.l - float(np.linalg.norm(y[8:11] - y[:3]))
+
+    # ------------------------------------------------------------------ events
+    def _substep(self, u: np.ndarray, h: float, t0: float) -> None:
+        """One RK4 substep of length ``h`` with the transitions located inside it."""
+        left = h
+        x_now = self.state.x
+        touching = self._contact_possible(x_now, h) or (self.contact is not None and (
+            self.contact.gear.touching or self.contact.load.touching))
+        before = self._contact_rates() if touching else None
+        for _ in range(MAX_EVENTS_PER_SUBSTEP):
+            if left <= 1e-15:
+                break
+            if self.taut:
+                left = self._taut_until_event(u, left, t0 + h - left, touching)
+            else:
+                left = self._slack_until_event(u, left, t0 + h - left)
+        if left > 1e-15:     # event budget spent: finish the substep in the current mode
+            if self.taut:
+                self.state = State(_rk4(lambda z: self._taut_derivative(z, u), self.state.x, left))
+            else:
+                self._y = _rk4(lambda z: self._slack_derivative(z, u), self._y, left)
+        if touching or self._contact_possible(self.state.x, 0.0):
+            self._end_substep(t0 + h, before)
+
+    def _taut_until_event(self, u: np.ndarray, h: float, t: float, contact: bool = True) -> float:
+        x0 = self.state.x
+        f = lambda z: self._taut_derivative(z, u)      # noqa: E731
+        x1 = _rk4(f, x0, h) if contact else rk4_step(self.model, x0, u, h, self._d)
+        if self.cable:
+            t1 = self._tension(x1, u)
+            if t1 < 0.0:
+                t0 = self._tension(x0, u)     # only now: a new input may make it negative from the start
+                if t0 < 0.0:
+                    self._go_slack(x0, t)
+                    return h
+                s = locate_event(lambda s: self._tension(_rk4(f, x0, s), u), 0.0, h, t0, t1)
+                self._go_slack(_rk4(f, x0, s) if s > 0 else x0, t + s)
+                return h - s
+        self.state = State(x1)
+        self._gamma2 = float(x1[9])
+        return 0.0
+
+    def _slack_until_event(self, u: np.ndarray, h: float, t: float) -> float:
+        y0 = self._y
+        f = lambda z: self._slack_derivative(z, u)     # noqa: E731
+        y1 = _rk4(f, y0, h)
+        g1 = self._slack_gap(y1)
+        if g1 < 0.0:
+            g0 = max(0.0, self._slack_gap(y0))
+            s = locate_event(lambda s: self._slack_gap(_rk4(f, y0, s)), 0.0, h, g0, g1)
+            self._go_taut(_rk4(f, y0, s) if s > 0 else y0, u, t + s)
+            return h - s
+        self._y = y1
+        self._publish_slack()
+        return 0.0
+
+    def _go_slack(self, x: np.ndarray, t: float) -> None:
+        e0 = taut_energy(self.model, x)
+        self._y = slack_state(x, self.params.l)
+        self.taut = False
+        self._gamma2 = float(x[9])
+        self._record(PlantEvent(t, "slack", self.free.energy(self._y) - e0))
+        self._publish_slack()
+
+    def _go_taut(self, y: np.ndarray, u: np.ndarray, t: float) -> None:
+        e0 = self.free.energy(y)
+        x, bounced = retaut(self.model, self.free, y, self._gamma2, self.params.restitution)
+        impulse = float(np.linalg.norm(self.params.m4 * (load_position_velocity(x[:10], x[10:], self.params.l)[1]
+                                                         - y[19:22])))
+        if bounced is not None:
+            self._y = bounced
+            self._record(PlantEvent(t, "bounce", self.free.energy(bounced) - e0, impulse))
+            self._publish_slack()
+            return
+        if self._tension(x, u) < 0.0:          # the cable would push at once: stay slack, moving with it
+            self._y = slack_state(x, self.params.l)
+            self._record(PlantEvent(t, "bounce", self.free.energy(self._y) - e0, impulse))
+            self._publish_slack()
+            return
+        self.taut = True
+        self._y = None
+        self.state = State(x)
+        self._gamma2 = float(x[9])
+        self._record(PlantEvent(t, "taut", taut_energy(self.model, x) - e0, impulse))
+
+    def _record(self, ev: PlantEvent) -> None:
+        self.events.append(ev)
+        self.energy_gain_max = max(self.energy_gain_max, ev.energy_change)
+
+    def _contact_rates(self):
+        """The vehicle's rates (8) and the load's velocity (3) now, or None without a ground."""
+        if self.contact is None:
+            return None
+        if self.taut:
+            x = self.state.x
+            return x[10:18], load_position_velocity(x[:10], x[10:], self.params.l)[1]
+        return self._y[11:19], self._y[19:22]
+
+    def _end_substep(self, t: float, before=None) -> None:
+        if self.contact is None:
+            return
+        if self.taut:
+            x = self.state.x
+            q8, qd8 = x[:8], x[10:18]
+            p4, v4 = load_position_velocity(x[:10], x[10:], self.params.l)
+        else:
+            y = self._y
+            q8, qd8, p4, v4 = y[:8], y[11:19], y[8:11], y[19:22]
+        qd_before, v4_before = before if before is not None else (None, None)
+        de = self.contact.end_substep(q8, qd8, p4, v4, qd_before, v4_before)
+        if de > 0.0:
+            self._record(PlantEvent(t, "anchor", de))
+
+    def _publish_slack(self) -> None:
+        """The 20-vector view of the slack state: the vehicle's part, gamma of the cable's direction."""
+        y = self._y
+        gamma, gamma_dot = cable_angles(y[:8], y[11:19], y[8:11], y[19:22], self._gamma2)
+        self._gamma2 = float(gamma[1])
+        x = np.empty(20)
+        x[:8], x[8:10], x[10:18], x[18:20] = y[:8], gamma, y[11:19], gamma_dot
+        self.state = State(x)
+
+    # ------------------------------------------------------------------ what the SITL reads
+    def load_position_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """The load's world position and velocity (m, m/s)."""
+        if not self.taut:
+            return self._y[8:11].copy(), self._y[19:22].copy()
+        x = self.state.x
+        return load_position_velocity(x[:10], x[10:], self.params.l)
+
+    def tension(self, u: np.ndarray | None = None) -> float:
+        """The cable's (or rod's) tension under ``u`` (default: the last input) (N); 0 while slack.
+
+        Negative only for the rod, in compression.
+        """
+        return self.tension_and_load(u)[0]
+
+    def tension_and_load(self, u: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """:meth:`tension` and the load's world position (m), in one evaluation (the log's columns)."""
+        if not self.taut:
+            return 0.0, self._y[8:11].copy()
+        u = self.last_input if u is None else self.model.params.saturate(np.asarray(u, float))
+        if self.actuators is not None:
+            u = np.concatenate([self.actuators.thrust, u[2:]])
+        x = self.state.x
+        t, (rx, ry, rz) = self._tension(x, u, with_offset=True)
+        return t, np.array([x[0] + rx, x[1] + ry, x[2] + rz])
+
+    def energy(self) -> float:
+        """Kinetic plus potential energy of vehicle and load (J), plus the contact springs' when touching."""
+        if self.taut:
+            x = self.state.x
+            e = taut_energy(self.model, x)
+            p4 = load_position_velocity(x[:10], x[10:], self.params.l)[0]
+        else:
+            e = self.free.energy(self._y)
+            p4 = self._y[8:11]
+        if self.contact is not None:
+            e += self.contact.spring_energy(self.state.x[:6], p4)
+        return e

@@ -39,7 +39,8 @@ _PERM2 = (_PERM[:, None] * 10 + _PERM[None, :])
 _LOWER = np.tril_indices(10, -1)
 
 
-def _build_pinocchio_model(p: VehicleParams, gravity: float) -> pin.Model:
+def _build_pinocchio_model(p: VehicleParams, gravity: float, with_load: bool = True) -> pin.Model:
+    """The thesis's kinematic tree; ``with_load=False`` drops the load's joints (the slack-cable vehicle)."""
     model = pin.Model()
     identity = pin.SE3.Identity()
     jx = model.addJoint(0, pin.JointModelPX(), identity, "x")
@@ -53,9 +54,10 @@ def _build_pinocchio_model(p: VehicleParams, gravity: float) -> pin.Model:
     model.appendBodyToJoint(jar, pin.Inertia(p.m2, np.zeros(3), np.diag(p.I2)), identity)
     jal = model.addJoint(jphi, pin.JointModelRY(), pin.SE3(rot_x(p.beta), np.array(p.d3)), "alpha_L")
     model.appendBodyToJoint(jal, pin.Inertia(p.m3, np.zeros(3), np.diag(p.I3)), identity)
-    jg2 = model.addJoint(jphi, pin.JointModelRY(), identity, "gamma_2")
-    jg1 = model.addJoint(jg2, pin.JointModelRX(), identity, "gamma_1")
-    model.appendBodyToJoint(jg1, pin.Inertia(p.m4, np.array([0.0, 0.0, -p.l]), np.diag(p.I4)), identity)
+    if with_load:
+        jg2 = model.addJoint(jphi, pin.JointModelRY(), identity, "gamma_2")
+        jg1 = model.addJoint(jg2, pin.JointModelRX(), identity, "gamma_1")
+        model.appendBodyToJoint(jg1, pin.Inertia(p.m4, np.array([0.0, 0.0, -p.l]), np.diag(p.I4)), identity)
     model.gravity.linear = np.array([0.0, 0.0, -gravity])
     # Joint limits are irrelevant for dynamics; keep them wide so no algorithm clips q.
     model.lowerPositionLimit[:] = -1e9

@@ -24,6 +24,11 @@ def _readonly(values) -> np.ndarray:
     return a
 
 
+# The thesis's model (Table 2.1, eq. 2.68, section 2.6): what controllers are designed on.
+MODEL_KEYS = ("m1", "m2", "m3", "m4", "d1", "d2", "d3", "I1", "I2", "I3", "I4", "l", "g", "k_tau", "b", "beta", "mu",
+              "thrust_min", "thrust_max", "servo_torque_max")
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Physical parameters of the tilt-rotor with suspended load (SI units).
@@ -33,6 +38,9 @@ class VehicleParams:
     ``I_i`` principal inertias in each body's own frame C_i (Table 2.1).
     ``mu`` is the diagonal of the friction matrix of (2.68), applied as the
     generalized force ``-mu * qdot`` (see model notes: friction opposes motion).
+    The keys after ``servo_torque_max`` are the plant's beyond the thesis's model
+    (tether, ground contact, actuator dynamics); :data:`MODEL_KEYS` are the
+    thesis's, the ones controllers are designed on and :meth:`fingerprint` covers.
     """
 
     m1: float
@@ -55,6 +63,24 @@ class VehicleParams:
     thrust_min: float
     thrust_max: float
     servo_torque_max: float
+    tether: str = "rod"
+    restitution: float = 0.0
+    load_drag: float = 0.0
+    gear_points: tuple[tuple[float, float, float], ...] = ((0.15, 0.2, -0.15), (0.15, -0.2, -0.15),
+                                                           (-0.15, 0.2, -0.15), (-0.15, -0.2, -0.15))
+    ground_stiffness: float = 2000.0
+    ground_damping: float = 10.0
+    anchor_stiffness: float = 1000.0
+    anchor_damping: float = 5.0
+    load_ground_stiffness: float = 500.0
+    load_ground_damping: float = 2.0
+    load_anchor_stiffness: float = 250.0
+    load_anchor_damping: float = 1.0
+    friction_static: float = 0.8
+    friction_kinetic: float = 0.6
+    rotor_time_constant: float = 0.0
+    thrust_slew_rate: float = 0.0
+    servo_speed_max: float = 0.0
     source: str = dataclasses.field(default="<code>", compare=False)
 
     @property
@@ -97,8 +123,9 @@ class VehicleParams:
         return out
 
     def fingerprint(self) -> str:
-        """Short SHA-256 of the parameter values, to tie designed gains to a vehicle."""
-        blob = json.dumps({k: np.round(np.asarray(v, float), 12).tolist() for k, v in self.as_dict().items()},
+        """Short SHA-256 of the model's values (:data:`MODEL_KEYS`), to tie designed gains to a vehicle."""
+        values = self.as_dict()
+        blob = json.dumps({k: np.round(np.asarray(values[k], float), 12).tolist() for k in MODEL_KEYS},
                           sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

@@ -13,7 +13,8 @@ CSV
     header ``t,x,...,gamma_2,x_dot,...,gamma_2_dot,f_R,f_L,tau_alpha_R,
     tau_alpha_L,x_ref,y_ref,z_ref,psi_ref,d_x,d_y,d_z`` (the columns of
     ``sim.runner.RunResult.write_csv``), optionally followed by
-    ``x_est,y_est,z_est`` and/or ``dx_est,dy_est,dz_est``. Readers skip every
+    ``x_est,y_est,z_est``, ``dx_est,dy_est,dz_est`` and/or the SITL's cable
+    and ground columns ``tension,taut,load_x,load_y,load_z,on_ground``. Readers skip every
     ``#`` line, so the runner's comment-free CSV reads too. Values are printed
     with ``%.9g``; NaN prints as ``nan``. :class:`CsvLogWriter` hands rows to
     the OS every 0.5 s of log time, so a killed writer leaves all but its last
@@ -46,7 +47,7 @@ from dynamics.kinematics import COORDINATE_NAMES, INPUT_NAMES, euler_rates
 
 __all__ = [
     "FlightLog", "FlightLogError", "CsvLogWriter", "read_csv", "read_npz", "read_log", "from_tlog",
-    "CSV_COLUMNS", "EST_POS_COLUMNS", "EST_DIST_COLUMNS", "STATE_COLUMNS", "DEFAULT_SERVO_RANGES",
+    "CSV_COLUMNS", "EST_POS_COLUMNS", "EST_DIST_COLUMNS", "TETHER_COLUMNS", "STATE_COLUMNS", "DEFAULT_SERVO_RANGES",
     "TLOG_NAMED_VALUES",
 ]
 
@@ -58,6 +59,9 @@ CSV_COLUMNS = ("t",) + STATE_COLUMNS + tuple(INPUT_NAMES) + REF_COLUMNS + DIST_C
 #: Optional CSV columns: estimated position (m) and estimated disturbance (N).
 EST_POS_COLUMNS = ("x_est", "y_est", "z_est")
 EST_DIST_COLUMNS = ("dx_est", "dy_est", "dz_est")
+#: Optional CSV columns of the SITL's cable and ground: the tension (N, 0 while slack), taut (1/0), the load's world
+#: position (m) and whether a gear point touches the ground (1/0).
+TETHER_COLUMNS = ("tension", "taut", "load_x", "load_y", "load_z", "on_ground")
 
 #: Physical range of SERVO_OUTPUT_RAW channels 1..4 (f_R, f_L in N; tau_R, tau_L in N m),
 #: mapped linearly from 1000..2000 us.
@@ -109,6 +113,8 @@ class FlightLog:
         Estimated position, world ENU, m.
     est_dist : (N, 3) ndarray or None
         Estimated disturbance force, world ENU, N.
+    tether : (N, 6) ndarray or None
+        The cable and the ground (:data:`TETHER_COLUMNS`), from the SITL.
     meta : dict
         JSON-serialisable description (``scenario``, ``controller``, ``seed``,
         ``rate_hz``, ...).
@@ -125,6 +131,7 @@ class FlightLog:
     dist: np.ndarray
     est_pos: np.ndarray | None = None
     est_dist: np.ndarray | None = None
+    tether: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -139,6 +146,8 @@ class FlightLog:
             self.est_pos = _as_2d("est_pos", self.est_pos, n, 3)
         if self.est_dist is not None:
             self.est_dist = _as_2d("est_dist", self.est_dist, n, 3)
+        if self.tether is not None:
+            self.tether = _as_2d("tether", self.tether, n, len(TETHER_COLUMNS))
         self.meta = dict(self.meta or {})
 
     # --- views ---------------------------------------------------------------
@@ -164,6 +173,8 @@ class FlightLog:
             cols += EST_POS_COLUMNS
         if self.est_dist is not None:
             cols += EST_DIST_COLUMNS
+        if self.tether is not None:
+            cols += TETHER_COLUMNS
         return cols
 
     def to_array(self) -> np.ndarray:
@@ -173,6 +184,8 @@ class FlightLog:
             parts.append(self.est_pos)
         if self.est_dist is not None:
             parts.append(self.est_dist)
+        if self.tether is not None:
+            parts.append(self.tether)
         return np.hstack(parts)
 
     def column(self, name: str) -> np.ndarray:
@@ -199,6 +212,7 @@ class FlightLog:
                    dist=take(DIST_COLUMNS),
                    est_pos=take(EST_POS_COLUMNS) if has_pos else None,
                    est_dist=take(EST_DIST_COLUMNS) if has_dist else None,
+                   tether=take(TETHER_COLUMNS) if TETHER_COLUMNS[0] in idx else None,
                    meta=dict(meta or {}))
 
     # --- files -------------------------------------------------------------------
@@ -214,7 +228,8 @@ class FlightLog:
             printf format of every value (default ``%.9g``, as the runner).
         """
         with CsvLogWriter(path, self.meta, est_pos=self.est_pos is not None,
-                          est_dist=self.est_dist is not None, fmt=fmt, flush=False) as w:
+                          est_dist=self.est_dist is not None, tether=self.tether is not None, fmt=fmt,
+                          flush=False) as w:
             w.write_array(self.to_array())
 
     def write_npz(self, path) -> None:
@@ -225,6 +240,8 @@ class FlightLog:
             arrays["est_pos"] = self.est_pos
         if self.est_dist is not None:
             arrays["est_dist"] = self.est_dist
+        if self.tether is not None:
+            arrays["tether"] = self.tether
         with open(path, "wb") as f:
             np.savez_compressed(f, **arrays)
 
@@ -269,8 +286,8 @@ class CsvLogWriter:
         Output file (overwritten).
     meta : mapping, optional
         Written as JSON on the first (``#``) line.
-    est_pos, est_dist : bool
-        Add the ``x_est, y_est, z_est`` / ``dx_est, dy_est, dz_est`` columns.
+    est_pos, est_dist, tether : bool
+        Add the ``x_est, y_est, z_est`` / ``dx_est, dy_est, dz_est`` / :data:`TETHER_COLUMNS` columns.
     fmt : str
         printf format of every value.
     flush : bool
@@ -287,10 +304,11 @@ class CsvLogWriter:
     """
 
     def __init__(self, path, meta: Mapping | None = None, *, est_pos: bool = False, est_dist: bool = False,
-                 fmt: str = _FMT, flush: bool = True, flush_s: float = 0.5):
+                 tether: bool = False, fmt: str = _FMT, flush: bool = True, flush_s: float = 0.5):
         self.path = os.fspath(path)
-        self.columns = CSV_COLUMNS + (EST_POS_COLUMNS if est_pos else ()) + (EST_DIST_COLUMNS if est_dist else ())
-        self._est_pos, self._est_dist = est_pos, est_dist
+        self.columns = (CSV_COLUMNS + (EST_POS_COLUMNS if est_pos else ()) + (EST_DIST_COLUMNS if est_dist else ())
+                        + (TETHER_COLUMNS if tether else ()))
+        self._est_pos, self._est_dist, self._tether = est_pos, est_dist, tether
         self._fmt = fmt
         self._flush = flush
         self.flush_s = float(flush_s)
@@ -301,10 +319,11 @@ class CsvLogWriter:
         self._f.write(",".join(self.columns) + "\n")
         self._f.flush()
 
-    def write(self, t: float, x, u, ref_pos, ref_psi: float, dist, est_pos=None, est_dist=None) -> None:
-        """Append one sample (est_pos / est_dist required iff the columns were requested)."""
+    def write(self, t: float, x, u, ref_pos, ref_psi: float, dist, est_pos=None, est_dist=None, tether=None) -> None:
+        """Append one sample (est_pos / est_dist / tether required iff the columns were requested)."""
         parts = [[t], np.ravel(x), np.ravel(u), np.ravel(ref_pos), [ref_psi], np.ravel(dist)]
-        for wanted, v, name in ((self._est_pos, est_pos, "est_pos"), (self._est_dist, est_dist, "est_dist")):
+        for wanted, v, name in ((self._est_pos, est_pos, "est_pos"), (self._est_dist, est_dist, "est_dist"),
+                                (self._tether, tether, "tether")):
             if wanted:
                 if v is None:
                     raise FlightLogError(f"{self.path}: {name} missing in a row of a log with {name} columns")
@@ -364,11 +383,11 @@ def _check_columns(p: str, cols: list[str]) -> None:
     if missing:
         shown = ", ".join(missing[:6]) + (f" (+{len(missing) - 6} more)" if len(missing) > 6 else "")
         raise FlightLogError(f"{p}: missing column(s) {shown}")
-    known = set(CSV_COLUMNS) | set(EST_POS_COLUMNS) | set(EST_DIST_COLUMNS)
+    known = set(CSV_COLUMNS) | set(EST_POS_COLUMNS) | set(EST_DIST_COLUMNS) | set(TETHER_COLUMNS)
     unknown = [c for c in cols if c not in known]
     if unknown:
         raise FlightLogError(f"{p}: unknown column(s) {', '.join(unknown)}")
-    for group in (EST_POS_COLUMNS, EST_DIST_COLUMNS):
+    for group in (EST_POS_COLUMNS, EST_DIST_COLUMNS, TETHER_COLUMNS):
         present = [c for c in group if c in cols]
         if present and len(present) != len(group):
             absent = [c for c in group if c not in cols]
@@ -510,7 +529,7 @@ def read_npz(path) -> FlightLog:
             raise FlightLogError(f"{p}: meta is not a JSON object")
     try:
         return FlightLog(**{k: arrays[k] for k in required}, est_pos=arrays.get("est_pos"),
-                         est_dist=arrays.get("est_dist"), meta=meta)
+                         est_dist=arrays.get("est_dist"), tether=arrays.get("tether"), meta=meta)
     except (FlightLogError, TypeError, ValueError) as e:
         raise FlightLogError(f"{p}: {e}") from None
 

@@ -129,7 +129,16 @@ def _panel_path(ax3, log: FlightLog, title: str) -> None:
         ax3.scatter(*pos[ok][0], color="tab:green", s=40, depthshade=False, label="start")
         ax3.scatter(*pos[ok][-1], color="tab:red", marker="X", s=50, depthshade=False, label="end")
         drawn = True
+    if log.tether is not None and _finite(log.tether[:, 2:5]):
+        lp = log.tether[:, 2:5]
+        ax3.plot(lp[:, 0], lp[:, 1], lp[:, 2], color="tab:olive", lw=1.0, label="load")
+        pts = np.vstack([pts, lp])
     _equalish_limits(ax3, pts)
+    if log.tether is not None and bool(np.any(log.tether[:, 5] > 0.5)):
+        (x0, x1), (y0, y1) = ax3.get_xlim(), ax3.get_ylim()
+        gx, gy = np.meshgrid([x0, x1], [y0, y1])
+        ax3.plot_surface(gx, gy, np.zeros_like(gx), color="tab:brown", alpha=0.15, lw=0)
+        ax3.set_zlim(min(0.0, ax3.get_zlim()[0]), ax3.get_zlim()[1])
     ax3.set_xlabel("x east (m)")
     ax3.set_ylabel("y north (m)")
     ax3.set_zlabel("z up (m)")
@@ -252,6 +261,35 @@ def _panel_disturbance(ax, log: FlightLog, title: str) -> None:
     _finish(ax, title, "force (N)", drawn)
 
 
+def _spans(t: np.ndarray, mask: np.ndarray):
+    """(t0, t1) of each run of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return [(t[a], t[b - 1] + dt) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _panel_tether(ax, log: FlightLog, title: str) -> None:
+    """The cable's tension (N, left) and the heights of the load and the gear above the ground (m, right);
+    slack phases shaded grey, gear on the ground shaded brown."""
+    t, n, tt = log.t, len(log), log.tether
+    taut, on_ground = tt[:, 1] > 0.5, tt[:, 5] > 0.5
+    for a, b in _spans(t, ~taut):
+        ax.axvspan(a, b, color="0.88", lw=0)
+    for a, b in _spans(t, on_ground):
+        ax.axvspan(a, b, ymax=0.06, color="tab:brown", alpha=0.5, lw=0)
+    tension = np.where(taut, tt[:, 0], np.nan)
+    drawn = _line(ax, t, tension, n, color="tab:purple", lw=1.2, label="tension (N, taut)")
+    ax.plot([], [], color="0.88", lw=6, label="slack")
+    ax.plot([], [], color="tab:brown", alpha=0.5, lw=6, label="gear on the ground")
+    ax2 = ax.twinx()
+    d2 = _line(ax2, t, tt[:, 4], n, color="tab:olive", lw=1.1, label="load height (m)")
+    d2 |= _line(ax2, t, log.q[:, 2], n, color="tab:blue", lw=0.9, ls="--", label="body height (m)")
+    ax2.axhline(0.0, color="tab:brown", lw=1.0)
+    _finish(ax, title, "tension (N)", drawn or d2)
+    ax2.set_ylabel("height above the ground (m)")
+    _twin_finish(ax, ax2, drawn, d2)
+
+
 #: (title, draw function) of the panels every log gets, in drawing order.
 PANELS = (("Path: flown vs reference", _panel_path),
           ("Tracking error (flown − reference)", _panel_tracking),
@@ -261,7 +299,8 @@ PANELS = (("Path: flown vs reference", _panel_path),
           ("Inputs", _panel_inputs))
 #: Panels drawn only when the log has the data.
 OPTIONAL_PANELS = (("Position estimate error (estimated − true)", _panel_estimate),
-                   ("Disturbance force", _panel_disturbance))
+                   ("Disturbance force", _panel_disturbance),
+                   ("Cable and ground", _panel_tether))
 
 
 def _optional_panels(log: FlightLog) -> list:
@@ -270,6 +309,8 @@ def _optional_panels(log: FlightLog) -> list:
         out.append(OPTIONAL_PANELS[0])
     if bool(np.any(np.abs(log.dist) > 0)) or (log.est_dist is not None and _finite(log.est_dist)):
         out.append(OPTIONAL_PANELS[1])
+    if log.tether is not None and bool(np.any(log.tether[:, 1] < 0.5) or np.any(log.tether[:, 5] > 0.5)):
+        out.append(OPTIONAL_PANELS[2])
     return out
 
 

@@ -354,13 +354,14 @@ class RerunLogWriter:
         log_static(rec, params, extent=extent, has_estimate=True)
         send_events(rec, [(0.0, describe(meta or {}))])
 
-    def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None, est_dist=None) -> None:
+    def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None, est_dist=None, tether=None) -> None:
         """One row (as :meth:`flightlog.log.CsvLogWriter.write`)."""
         if self.tee is not None:
-            self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos)
+            self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
         x = np.array(x, float)
         self._rows.append((float(t), x, np.array(u, float), np.array(ref_pos, float), float(ref_psi),
-                           np.array(d, float), np.full(3, np.nan) if est_pos is None else np.array(est_pos, float)))
+                           np.array(d, float), np.full(3, np.nan) if est_pos is None else np.array(est_pos, float),
+                           None if tether is None else np.array(tether, float)))
         if self._gps is not None:             # a row's fixes once the next row shows it was not the last
             if self._gps_row is not None:
                 self._fixes += self._gps.sample(*self._gps_row)
@@ -380,7 +381,8 @@ class RerunLogWriter:
         if self._rows:
             c = list(zip(*self._rows))
             block = FlightLog(t=np.array(c[0]), x=np.array(c[1]), u=np.array(c[2]), ref_pos=np.array(c[3]),
-                              ref_psi=np.array(c[4]), dist=np.array(c[5]), est_pos=np.array(c[6]))
+                              ref_psi=np.array(c[4]), dist=np.array(c[5]), est_pos=np.array(c[6]),
+                              tether=np.array(c[7]) if c[7][0] is not None else None)
             send_rows(self.rec, block, build_scene(block, self.params), step0=self._step)
             self._step += len(self._rows)
             self.rows_sent += len(self._rows)

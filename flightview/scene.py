@@ -58,8 +58,12 @@ def body_box(params) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cable_slack(log) -> np.ndarray:
-    """Per row, whether the cable is slack: from ``log.tension`` (<= 0) or ``log.slack``; else all taut."""
+    """Per row, whether the cable is slack: from the SITL's ``taut`` column (``log.tether``), ``log.tension``
+    (<= 0) or ``log.slack``; else all taut."""
     n = len(log.t)
+    tether = getattr(log, "tether", None)
+    if tether is not None:
+        return ~(np.asarray(tether, float)[:, 1] > 0.5)
     tension = getattr(log, "tension", None)
     if tension is not None:
         tension = np.asarray(tension, float).reshape(-1)
@@ -175,5 +179,10 @@ def build_scene(log, params) -> Scene:
         rotor_pos[k, 1] = q[k, :3] + Rk @ d3
         thrust[k] = rotor_R[k, :, :, 2] * (f[k, :, None] * THRUST_SCALE_M_PER_N)
         load[k] = q[k, :3] + Rk @ load_offset(g1, g2, params.l)
+    tether = getattr(log, "tether", None)
+    if tether is not None:                 # the SITL's load position: on the ground when the cable is slack
+        logged = np.asarray(tether, float)[:, 2:5]
+        ok = np.all(np.isfinite(logged), axis=1)
+        load[ok] = logged[ok]
     return Scene(position=q[:, :3].copy(), R=R, rotor_pos=rotor_pos, rotor_R=rotor_R, thrust=thrust, load=load,
                  slack=cable_slack(log), finite=finite, params=params)

@@ -3,7 +3,12 @@
 rate_hz: 100                 # Hz, frame rate: one frame per actuator message (lockstep) or per tick (real time);
                              # must equal autopilot.rate_hz (the cross-file check refuses otherwise)
 substep: 0.01                # s, RK4 substep of the plant (capped at the control period)
-spawn_altitude_m: 10.0       # m above home: the vehicle spawns airborne in hover (ground contact is out of scope)
+spawn: ground                # ground: landed and disarmed at home, the load on the ground beside the gear, cable slack;
+                             # air: in hover at spawn_altitude_m (every thesis scenario)
+spawn_altitude_m: 10.0       # m above home, with spawn: air
+spawn_load_offset_m: [0.0, 0.0]   # m, spawn: ground: where the load lies (x, y) relative to the point under the hinge
+crash_touchdown_speed_m_s: 1.5    # m/s, a gear point touching down faster than this is a crash (a landing is not)
+crash_tilt_deg: 60.0         # deg, tilt beyond this while on the ground is a crash (tipped over)
 uncertainty: 0.0             # 1, true masses and inertias drawn within +-this fraction of nominal (3.4, 4.4.2)
 seed: 0                      # seed of the parameter draw, the DGPS and the sensor noise (--seed)
 silent_hold_s: 0.5           # s, real time: hold the last command this long when the autopilot is silent, then zero thrust

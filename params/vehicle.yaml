@@ -23,3 +23,27 @@ mu: [0, 0, 0, 0, 0, 0, 0, 0, 0.005, 0.005]  # N m/(rad/s) (N/(m/s) for x,y,z), v
 thrust_min: 0.0                             # N, rotor thrust lower limit (section 2.6)
 thrust_max: 17.0                            # N, rotor thrust upper limit
 servo_torque_max: 1.0                       # N m, |tau_alpha_R|, |tau_alpha_L| limit
+
+# ---- The plant beyond the thesis's model (the SITL's; controllers never read these) ----
+# Tether (dynamics/tether.py): rod = the thesis's massless rigid rod (every thesis scenario flies it);
+# cable = massless, inextensible, length l: taut it is exactly the rod's 10-DOF model, slack the load is a free body.
+tether: cable
+restitution: 0.0            # 1, cable re-tautening: 0 inelastic (the load stops at the cable's length), 1 elastic
+load_drag: 0.0              # N s^2/m^2, quadratic air drag on the free load (F = -c |v| v), 0: none
+# Ground contact (dynamics/contact.py): flat ground at home altitude (z = 0), penalty normal force with damping,
+# Coulomb friction by a stiction anchor per contact point (tangential spring-damper capped at mu F_n).
+gear_points: [[0.15, 0.2, -0.15], [0.15, -0.2, -0.15], [-0.15, 0.2, -0.15], [-0.15, -0.2, -0.15]]  # m, skid ends in B
+ground_stiffness: 2000.0    # N/m per gear point: 1.9 mm static sink under the vehicle's weight
+ground_damping: 10.0        # N s/m per gear point (heave damping ratio 0.18; pitch 0.3, within the RK4 limit at 10 ms)
+anchor_stiffness: 1000.0    # N/m per gear point, tangential stiction spring (Drake/MuJoCo-style anchor, no creep)
+anchor_damping: 5.0         # N s/m per gear point, tangential damper
+load_ground_stiffness: 500.0  # N/m under the load: 1.0 mm sink under m4 g
+load_ground_damping: 2.0    # N s/m under the load (damping ratio 0.2)
+load_anchor_stiffness: 250.0  # N/m, the load's tangential stiction spring
+load_anchor_damping: 1.0    # N s/m, the load's tangential damper
+friction_static: 0.8        # 1, Coulomb static coefficient (rubber skid feet on dry ground)
+friction_kinetic: 0.6       # 1, Coulomb kinetic coefficient (<= friction_static)
+# Actuator dynamics (dynamics/actuators.py); 0 = the thesis's ideal actuators (section 2.6)
+rotor_time_constant: 0.0    # s, first-order lag of each rotor's thrust behind its command
+thrust_slew_rate: 0.0       # N/s, largest |d f / dt| of a rotor's thrust, 0: unlimited
+servo_speed_max: 0.0        # rad/s, tilt-servo no-load speed: torque falls linearly to 0 at it, 0: ideal

@@ -57,3 +57,65 @@ def fraction_within(t, p, ref, bound: float, after: float) -> dict:
     sel = t >= after
     ok = np.abs(p[sel] - ref[sel]) <= bound
     return {k: float(ok[:, i].mean()) if sel.any() else float("nan") for i, k in enumerate("xyz")}
+
+
+def ground_cycle(t: np.ndarray, q: np.ndarray, tether: np.ndarray, gamma_eq: np.ndarray,
+                 landings: list[tuple[float, float]], touchdowns: list[tuple[float, float]], energy_gain: float,
+                 landed_at_end: bool) -> dict:
+    """Scores of a flight from a landed start: lift-off, set-down, touchdown, swing, tension, energy.
+
+    Parameters
+    ----------
+    t, q : arrays
+        Time (N) and coordinates (N, 10) of the log.
+    tether : (N, 6) array
+        The log's ``tension, taut, load_x, load_y, load_z, on_ground`` columns.
+    gamma_eq : (2,) array
+        The hanging equilibrium's gamma (rad), for the swing.
+    landings : list of (t, speed)
+        Each first gear contact (s) with the body's downward speed (m/s), from the SITL.
+    touchdowns : list of (t, speed)
+        Every gear point's touchdown (s, downward m/s), from the SITL's contact.
+    energy_gain : float
+        The plant's largest energy increase at any transition or contact event (J).
+    landed_at_end : bool
+        On the gear, disarmed and at rest at the end.
+
+    Returns
+    -------
+    dict
+        ``load_liftoff_s`` (first time the load is off the ground on a taut cable),
+        ``load_setdown_s`` (first touch of the load afterwards), ``vehicle_touchdown_s``
+        (first gear touch after the vehicle rose 10 cm above its start), ``touchdown_speed_m_s``
+        (the body's downward speed then), ``gear_impact_speed_m_s`` (the fastest gear point within
+        0.5 s of it, rotation included), ``max_swing_after_liftoff_deg`` (largest
+        |gamma - gamma_eq| from 3 s after lift-off to the set-down), ``tension_min_n`` /
+        ``tension_max_n`` (while taut), ``energy_gain_j``, ``landed``; NaN where the event
+        did not happen.
+    """
+    nan = float("nan")
+    taut, load_z, on_ground = tether[:, 1] > 0.5, tether[:, 4], tether[:, 5] > 0.5
+
+    def first(mask, after=-np.inf):
+        idx = np.flatnonzero(mask & (t > after))
+        return float(t[idx[0]]) if idx.size else nan
+
+    liftoff = first(taut & (load_z > 0.0))
+    setdown = first(load_z <= 0.0, after=liftoff) if np.isfinite(liftoff) else nan
+    takeoff = first(q[:, 2] > q[0, 2] + 0.1)      # the vehicle 10 cm above where it started
+    touchdown = first(on_ground, after=takeoff) if np.isfinite(takeoff) else nan
+    speeds = [s for tk, s in touchdowns if np.isfinite(touchdown) and abs(tk - touchdown) <= 0.5]
+    body = [s for tk, s in landings if np.isfinite(touchdown) and abs(tk - touchdown) <= 0.011]
+    window = (t >= liftoff + 3.0) & (t < (setdown if np.isfinite(setdown) else np.inf)) if np.isfinite(liftoff) \
+        else np.zeros(len(t), bool)
+    swing = np.degrees(np.abs(wrap_angle(q[window][:, 8:10] - gamma_eq))) if window.any() else np.full((1, 2), nan)
+    tension = tether[taut, 0]
+    return {
+        "load_liftoff_s": liftoff, "load_setdown_s": setdown, "vehicle_touchdown_s": touchdown,
+        "touchdown_speed_m_s": float(body[0]) if body else nan,
+        "gear_impact_speed_m_s": float(max(speeds)) if speeds else nan,
+        "max_swing_after_liftoff_deg": {"g1": float(swing[:, 0].max()), "g2": float(swing[:, 1].max())},
+        "tension_min_n": float(tension.min()) if tension.size else nan,
+        "tension_max_n": float(tension.max()) if tension.size else nan,
+        "energy_gain_j": float(energy_gain), "landed": bool(landed_at_end),
+    }

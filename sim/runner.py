@@ -98,11 +98,11 @@ class LogRecorder:
         self.rows: list[tuple] = []
         self.tee = tee
 
-    def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None) -> None:
+    def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None, tether=None) -> None:
         self.rows.append((t, np.array(x, float), np.array(u, float), np.array(ref_pos, float), float(ref_psi),
-                          np.array(d, float), np.array(est_pos, float)))
+                          np.array(d, float), np.array(est_pos, float), tether))
         if self.tee is not None:
-            self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos)
+            self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
     def close(self) -> None:
         if self.tee is not None:
@@ -157,13 +157,22 @@ def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus
     return None
 
 
-def fly(flight: Flight, duration: float, progress: Callable[[float], None] | None = None
-        ) -> tuple[ExitStatus, str]:
-    """Fly ``duration`` simulated seconds; the SITL's log gets one row per period and a final one."""
+def fly(flight: Flight, duration: float, progress: Callable[[float], None] | None = None,
+        arm_at: float | None = None, disarm_at: float | None = None) -> tuple[ExitStatus, str]:
+    """Fly ``duration`` simulated seconds; the SITL's log gets one row per period and a final one.
+
+    ``arm_at`` / ``disarm_at``: when the autopilot is armed and disarmed (motors off), as a pilot
+    arms on the ground before a take-off and disarms after a landing.
+    """
     v, ap = flight.sitl.v, flight.autopilot.ap
     n = int(round(duration / v.dt))
     status = (ExitStatus.COMPLETED, "")
     for k in range(n):
+        if arm_at is not None and v.t >= arm_at - 1e-9:
+            ap.arm(force=False)
+            arm_at = None
+        if disarm_at is not None and v.t >= disarm_at - 1e-9 and ap.armed:
+            ap.disarm(force=True)
         u = control_period(flight)
         if ap.law_error:
             status = (ExitStatus.NONFINITE, f"controller failed at t = {v.t:.2f} s: {ap.law_error}")
@@ -177,7 +186,7 @@ def fly(flight: Flight, duration: float, progress: Callable[[float], None] | Non
             break
         flight.sitl.advance(u)
         if v.crashed():
-            status = (ExitStatus.DIVERGED, f"crashed: z below the ground at t = {v.t:.2f} s")
+            status = (ExitStatus.DIVERGED, f"crashed: {v.crash_reason}")
             break
         if progress is not None and k % 50 == 0:
             progress(v.t)
@@ -263,7 +272,8 @@ def flight_log(flight: Flight, meta: dict) -> FlightLog:
     filtered = flight.autopilot.ap.estimator.kind != "truth"
     return FlightLog(t=np.array(cols[0]), x=np.array(cols[1]), u=np.array(cols[2]), ref_pos=np.array(cols[3]),
                      ref_psi=np.array(cols[4]), dist=np.array(cols[5]), est_pos=np.array(cols[6]) if filtered else None,
-                     est_dist=d_est if filtered else None, meta=meta)
+                     est_dist=d_est if filtered else None,
+                     tether=np.array(cols[7]) if m and cols[7][0] is not None else None, meta=meta)
 
 
 def _initial_state(sc: Scenario) -> dict[int, float]:
@@ -345,8 +355,13 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, *, see
         flight.recorder.tee = _csv_writer(log_path, {"source": "sim", **meta})
     if view is not None:
         flight.recorder.tee = view(flight, {"source": "sim", **meta}, flight.recorder.tee)
-    flight.autopilot.ap.follow_trajectory(build_reference(sc, flight.sitl.v.spawn_position))
-    status, reason = fly(flight, sc.duration, progress)
+    reference = build_reference(sc, flight.sitl.v.spawn_position)
+    flight.autopilot.ap.follow_trajectory(reference)
+    arm_at = sc.reference.get("arm_at")
+    if arm_at is None:
+        flight.autopilot.ap.arm(force=False)
+    disarm_at = reference.end_time if sc.reference.get("disarm_at_end") else None
+    status, reason = fly(flight, sc.duration, progress, arm_at=arm_at, disarm_at=disarm_at)
     log = flight_log(flight, {**meta, "status": status.value})
     res = RunResult(scenario=sc.name, controller=law_name, seed=seed, rate_hz=conf.autopilot.rate_hz, status=status,
                     reason=reason, log=log, gamma_eq=flight.sitl.v.equilibrium.q[8:10].copy(),
@@ -358,7 +373,7 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, *, see
 def _csv_writer(path: str, meta: dict):
     from flightlog.log import CsvLogWriter
 
-    return CsvLogWriter(path, meta=meta, est_pos=True)
+    return CsvLogWriter(path, meta=meta, est_pos=True, tether=True)
 
 
 def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: float, true_params: VehicleParams,
@@ -381,6 +396,11 @@ def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: flo
         out["dist_rms"] = metrics.disturbance_rms(t, log.dist, log.est_dist, after=2.0)
         out["dist_rms_1s_mean"] = metrics.disturbance_rms(t, log.dist, d_mean, after=2.0)
         out["track_within_30cm"] = metrics.fraction_within(t, x[:, :3], log.ref_pos, 0.30, after=2.0)
+    v = flight.sitl.v
+    if v.config.spawn == "ground" and log.tether is not None:
+        out.update(metrics.ground_cycle(t, x[:, :10], log.tether, gamma_eq, v.landings, v.touchdowns,
+                                        v.plant.energy_gain_max,
+                                        landed_at_end=v.at_rest_on_ground() and not flight.autopilot.ap.armed))
     return out
 
 

@@ -1,6 +1,8 @@
 """Scenario files (``params/scenarios/*.yaml``): initial state, reference, disturbances.
 
-A scenario names its duration, default controller, vehicle overrides, which load
+A scenario names its duration, default controller, vehicle overrides (the tether
+is the thesis's rod unless it says ``vehicle: {tether: cable}``), its spawn
+(``air``, in hover, unless ``spawn: ground``), which load
 equilibrium it flies around (``hanging`` or ``upright``), absolute initial values
 of any coordinates (the rest from that equilibrium), the reference, and the
 disturbance profile: steps of force on x, y, z applied at the origin of B (the
@@ -47,6 +49,7 @@ class Scenario:
     estimator: str = "truth"
     gains: str | None = None
     force_noise: bool = True
+    spawn: str = "air"
     source: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -74,7 +77,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     raw = load_yaml_mapping(path)
     src = str(path)
     allowed = {"name", "description", "duration", "controller", "vehicle", "load", "initial", "reference",
-               "disturbances", "swing_after", "extra", "estimator", "gains", "force_noise"}
+               "disturbances", "swing_after", "extra", "estimator", "gains", "force_noise", "spawn"}
     for k in raw:
         if k not in allowed:
             raise ParamError(src, k, f"unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -89,6 +92,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     for k in vehicle:
         if k not in VEHICLE.by_name:
             raise ParamError(src, f"vehicle.{k}", f"unknown vehicle parameter (known: {', '.join(VEHICLE.by_name)})")
+    spawn = raw.get("spawn", "air")
+    if spawn not in ("air", "ground"):
+        raise ParamError(src, "spawn", f"must be air or ground, got {spawn!r}")
     load = raw.get("load", "hanging")
     if load not in ("hanging", "upright"):
         raise ParamError(src, "load", f"must be hanging or upright, got {load!r}")
@@ -101,8 +107,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ParamError(src, f"initial.{k}", f"unknown coordinate (known: {', '.join(COORDINATE_NAMES)})")
         init[k] = as_float(src, f"initial.{k}", v)
     ref = raw["reference"]
-    if not isinstance(ref, Mapping) or ref.get("type") not in ("hold", "square", "waypoints", "line"):
-        raise ParamError(src, "reference.type", "must be one of hold, square, waypoints, line")
+    if not isinstance(ref, Mapping) or ref.get("type") not in ("hold", "square", "waypoints", "line", "cycle"):
+        raise ParamError(src, "reference.type", "must be one of hold, square, waypoints, line, cycle")
     steps = []
     for i, s in enumerate(raw.get("disturbances") or []):
         key = f"disturbances[{i}]"
@@ -120,7 +126,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                     load=load, initial=init, reference=dict(ref), disturbances=tuple(steps),
                     swing_after=as_float(src, "swing_after", raw.get("swing_after", 5.0), nonnegative=True),
                     estimator=str(raw.get("estimator", "truth")), gains=raw.get("gains"),
-                    force_noise=bool(raw.get("force_noise", True)),
+                    force_noise=bool(raw.get("force_noise", True)), spawn=spawn,
                     source=src, extra=dict(raw.get("extra") or {}))
 
 
@@ -139,6 +145,10 @@ def build_reference(scenario: Scenario, origin: np.ndarray):
                                       altitude=float(origin[2]), origin=(float(origin[0]), float(origin[1])),
                                       yaw=r.get("yaw", "along_path"), turn_time=float(r.get("turn_time", 1.0)),
                                       start_time=float(r.get("start_time", 0.0)))
+        if kind == "cycle":
+            kw = {k: float(r[k]) for k in ("hold", "climb_rate", "hover", "descent_rate", "land_depth", "ramp_time")
+                  if k in r}
+            return refmod.vertical_cycle(origin, height=float(r["height"]), psi0=float(r.get("psi", 0.0)), **kw)
         if kind == "line":
             return refmod.line_path(velocity=tuple(as_vector(src, "velocity", r["velocity"], 3)),
                                     duration=float(r.get("motion_time", scenario.duration)),

@@ -23,7 +23,11 @@ class SitlConfig:
     port: int
     rate_hz: float
     substep: float
+    spawn: str
     spawn_altitude_m: float
+    spawn_load_offset_m: tuple[float, float]
+    crash_touchdown_speed_m_s: float
+    crash_tilt_deg: float
     uncertainty: float
     seed: int
     silent_hold_s: float

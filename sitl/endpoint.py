@@ -72,7 +72,7 @@ class SitlEndpoint:
         v = self.v
         u = v.params.saturate(np.asarray(u, float)) if u is not None else v.u
         d = v.disturbance(v.t)[:3] if v.disturbance is not None else np.zeros(3)
-        self.log.write(v.t, v.state.x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos)
+        self.log.write(v.t, v.state.x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos, tether=v.tether_row(u))
 
     def advance(self, u: np.ndarray) -> None:
         """Log row k under ``u``, then advance the vehicle to t_k+1."""

@@ -7,7 +7,8 @@ answering t_k arrives; the frame is re-sent if no answer comes within
 absolute wall-clock deadlines under the latest command; when the autopilot is
 silent the last command is held for ``silent_hold_s``, then thrust is cut.
 Either way, an autopilot silent for ``peer_timeout_s`` ends the run, as does a
-crash (z below the ground).
+crash (a touchdown faster than ``crash_touchdown_speed_m_s``, tipping over on
+the ground, or the body below it: ``SitlVehicle.crash_reason``).
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ class SitlProcess:
         self.lockstep = lockstep
         self.duration = duration
         self.say = say
-        self.log = CsvLogWriter(log_path, meta=log_meta or {}, est_pos=True) if log_path else None
+        self.log = CsvLogWriter(log_path, meta=log_meta or {}, est_pos=True, tether=True) if log_path else None
         if view is not None:           # view(vehicle, meta, tee) -> a writer that streams rows on (--view)
             self.log = view(vehicle, log_meta or {}, self.log)
         self.end = SitlEndpoint(vehicle, self.link.mav, self.log)
@@ -90,7 +91,7 @@ class SitlProcess:
         if not self.v.crashed():
             return False
         self.end.log_row()
-        self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: z below ground at t={self.v.t:.2f} s")
+        self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: {self.v.crash_reason}")
         return True
 
     # ---------------------------------------------------------------- loops
@@ -154,7 +155,7 @@ class SitlProcess:
 
     def _run_realtime(self) -> SitlExit:
         sched = PeriodicSchedule(self.v.dt)
-        u = self.v.equilibrium.u.copy()
+        u = self.v.initial_input.copy()
         last_cmd = time.monotonic()
         while not self._done():
             now = time.monotonic()

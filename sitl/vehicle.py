@@ -2,25 +2,40 @@
 
 As ArduPilot's SIM_Aircraft: the plant (true, possibly perturbed parameters)
 integrates under the held, saturated input and the scenario's disturbance
-force; the sensors are the 10 Hz DGPS of :mod:`sitl.gps`, attitude and body
-rates, tilt-servo angles and rates, load angles and rates, each with its own
-configurable noise.
+force, over the ground of :mod:`dynamics.contact`; the sensors are the 10 Hz
+DGPS of :mod:`sitl.gps`, attitude and body rates, tilt-servo angles and rates,
+load angles and rates (the cable's direction while it is slack), each with its
+own configurable noise. It spawns landed (``spawn: ground``: disarmed, the load
+on the ground, the cable slack) or in hover (``spawn: air``, the thesis's start).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from dynamics.config import ParamError
+from dynamics.contact import GROUND_Z, check_contact_substep
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.integrate import Plant
 from dynamics.kinematics import euler_rate_matrix
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
 from dynamics.state import State
+from dynamics.tether import FreeLoadVehicle
 
 from mavlink_contract.sim_link import SensorFrame
 
 from .config import SitlConfig
+
+
+def _with_initial(x0: np.ndarray, spawn: np.ndarray, initial: dict[int, float] | None) -> np.ndarray:
+    """``x0`` with ``initial`` values set: positions (indices 0-2) relative to ``spawn``, the rest absolute."""
+    x = x0.copy()
+    for i, v in (initial or {}).items():
+        x[i] = spawn[i] + v if i < 3 else v
+    return x
 from .gps import DgpsEmulator, SensorParams
 
 
@@ -50,14 +65,23 @@ class SitlVehicle:
         self.params = params
         self.config = config
         self.model = TiltrotorModel(params)
-        eq = hover_equilibrium(self.model, inverted=inverted,
-                               position=(0.0, 0.0, config.spawn_altitude_m))
-        self.equilibrium = eq
-        self.spawn_position = eq.q[:3].copy()
-        x0 = eq.x.copy()
-        for i, v in (initial or {}).items():
-            x0[i] = self.spawn_position[i] + v if i < 3 else v
-        self.plant = Plant(self.model, State(x0), substep=min(config.substep, 1.0 / config.rate_hz))
+        substep = min(config.substep, 1.0 / config.rate_hz)
+        vehicle_only = FreeLoadVehicle(params).mass_matrix(np.zeros(8))[:6, :6]
+        self.contact_substep_limit = check_contact_substep(params, vehicle_only, substep,
+                                                           "params/vehicle.yaml (with sitl.substep)")
+        if config.spawn == "air":
+            eq = hover_equilibrium(self.model, inverted=inverted, position=(0.0, 0.0, config.spawn_altitude_m))
+            self.equilibrium = eq
+            self.spawn_position = eq.q[:3].copy()
+            self.initial_input = eq.u.copy()
+            self.plant = Plant(self.model, State(_with_initial(eq.x, self.spawn_position, initial)),
+                               substep=substep, ground=True)
+        else:
+            self.equilibrium = hover_equilibrium(self.model, position=(0.0, 0.0, 0.0))
+            self.plant = self._landed_plant(substep, initial)
+            self.spawn_position = self.plant.state.x[:3].copy()
+            self.initial_input = np.zeros(4)
+        self.plant.reset_actuators(self.initial_input)
         self.gps = DgpsEmulator(sensors, seed=seed)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
         self.disturbance = disturbance
@@ -65,6 +89,31 @@ class SitlVehicle:
         self.k = 0
         self.u = np.zeros(4)
         self.d = np.zeros(10)
+        self.crash_reason = ""
+        self.touchdowns: list[tuple[float, float]] = []    # (t, downward speed m/s) of each gear point's touchdown
+        self.landings: list[tuple[float, float]] = []      # (t, the body's downward speed m/s) at each first touch
+
+    def _landed_plant(self, substep: float, initial) -> Plant:
+        """At rest on the gear at home (static sink included), the load on the ground beside the hinge, slack."""
+        p = self.params
+        if p.tether != "cable":
+            raise ParamError("params/sitl.yaml", "spawn", "spawn: ground needs vehicle.tether: cable "
+                                                         "(a rigid rod cannot lie slack; use spawn: air with the rod)")
+        gear = np.array(p.gear_points)
+        sink = (p.m1 + p.m2 + p.m3) * p.g / (len(gear) * p.ground_stiffness)
+        x = np.zeros(20)
+        x[2] = GROUND_Z - float(gear[:, 2].min()) - sink
+        x = _with_initial(x, np.array([0.0, 0.0, x[2]]), initial)
+        ox, oy = self.config.spawn_load_offset_m
+        p4 = np.array([x[0] + ox, x[1] + oy, GROUND_Z - p.m4 * p.g / p.load_ground_stiffness])
+        if np.linalg.norm(p4 - x[:3]) >= p.l:
+            raise ParamError("params/sitl.yaml", "spawn_load_offset_m",
+                             f"the load {np.linalg.norm(p4 - x[:3]):.3f} m from the hinge is beyond the cable "
+                             f"(l = {p.l:g} m)")
+        plant = Plant(self.model, State(x), substep=substep, ground=True)
+        plant.set_slack(x[:8], x[10:18], p4, np.zeros(3))
+        plant.rest_on_ground()
+        return plant
 
     @property
     def dt(self) -> float:
@@ -75,16 +124,56 @@ class SitlVehicle:
         return self.plant.state
 
     def crashed(self) -> bool:
-        """z below the ground (home altitude): a crash."""
-        return bool(self.plant.state.x[2] < 0.0)
+        """A crash: a gear point touched down faster than ``crash_touchdown_speed_m_s``, the vehicle tipped beyond
+        ``crash_tilt_deg`` on the ground, or its body went below the ground. ``crash_reason`` says which."""
+        return bool(self.crash_reason)
 
     def update(self, u: np.ndarray) -> None:
         """Advance one control period under ``u`` (saturated) and the disturbance profile."""
         self.d = self.disturbance(self.t) if self.disturbance is not None else np.zeros(10)
+        sink_before, touching_before = -float(self.plant.state.x[12]), self.on_ground()
         self.plant.update(u, self.dt, self.d)
+        if not touching_before and self.on_ground():
+            self.landings.append((self.k * self.dt + self.dt, max(0.0, sink_before, -float(self.plant.state.x[12]))))
         self.u = self.plant.last_input
         self.k += 1
         self.t = self.k * self.dt
+        if self.plant.contact is not None and not self.crash_reason:
+            self._check_crash()
+
+    def _check_crash(self) -> None:
+        c, x = self.config, self.plant.state.x
+        for speed in self.plant.contact.gear.take_touchdowns():
+            self.touchdowns.append((self.t, speed))
+            if speed > c.crash_touchdown_speed_m_s:
+                self.crash_reason = (f"touchdown at {speed:.2f} m/s (limit {c.crash_touchdown_speed_m_s:g}) "
+                                     f"at t = {self.t:.2f} s, roll {math.degrees(x[3]):.1f} deg, "
+                                     f"pitch {math.degrees(x[4]):.1f} deg")
+                return
+        if self.plant.contact.any_gear_touching():
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(x[3]) * math.cos(x[4])))))
+            if tilt > c.crash_tilt_deg:
+                self.crash_reason = (f"tipped over: tilt {tilt:.1f} deg on the ground (limit {c.crash_tilt_deg:g}) "
+                                     f"at t = {self.t:.2f} s")
+                return
+        if x[2] < GROUND_Z:
+            self.crash_reason = f"body below the ground (z = {x[2]:.3f} m) at t = {self.t:.2f} s"
+
+    def tether_row(self, u: np.ndarray) -> np.ndarray:
+        """The log's cable and ground columns (flightlog.log.TETHER_COLUMNS) at t_k under the input ``u`` held next:
+        tension, taut, load x y z, on_ground."""
+        t, p4 = self.plant.tension_and_load(u)
+        return np.array([t, float(self.plant.taut), p4[0], p4[1], p4[2], float(self.on_ground())])
+
+    def at_rest_on_ground(self, speed: float = 0.01) -> bool:
+        """On the gear with every gear point touching and the body slower than ``speed`` (m/s)."""
+        c = self.plant.contact
+        return (c is not None and all(a is not None for a in c.gear.anchor)
+                and float(np.linalg.norm(self.plant.state.x[10:13])) < speed)
+
+    def on_ground(self) -> bool:
+        """Whether any gear point touches the ground (the SITL's truth; never sent as a flag)."""
+        return self.plant.contact is not None and self.plant.contact.any_gear_touching()
 
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""

@@ -13,6 +13,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
+# The SITL spawns landed by default (sitl.spawn: ground); tests of airborne behaviour start it in hover.
+AIR = ("--set", "sitl.spawn=air")
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))

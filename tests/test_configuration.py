@@ -37,7 +37,7 @@ def test_every_file_key_is_in_its_schema_and_every_required_key_in_its_file(ns):
     assert set(data) <= set(spec.by_name)
     for key in spec.keys:
         assert key.name in data or key.default is not REQUIRED, f"{ns}.{key.name}"
-        assert key.type in ("float", "int", "bool", "str", "choice", "vector", "windows", "path", "tree")
+        assert key.type in ("float", "int", "bool", "str", "choice", "vector", "windows", "points", "path", "tree")
 
 
 def test_a_number_lives_in_one_file():
@@ -151,7 +151,8 @@ def test_every_value_has_its_source_with_the_right_line():
             assert f'{e.key.rsplit(".", 1)[-1]}:' in text.split("#")[0], (e, text)     # flow maps: one line
         else:
             assert e.source in ("--set", "default: mavlink_contract.sim_link.SITL_PORT") or \
-                e.source.startswith("derived: "), e
+                e.source.startswith("derived: ") or (e.source == "scenario params/scenarios/harsh.yaml"
+                                                     and e.key in ("tether", "spawn")), e
     src = {f"{e.namespace}.{e.key}": e.source for e in cfg.entries()}
     assert src["vehicle.l"] == "--set" and src["sitl.uncertainty"] == "--set"
     assert src["estimator.tau_s"] == "derived: 1 / autopilot.rate_hz"
@@ -160,6 +161,10 @@ def test_every_value_has_its_source_with_the_right_line():
     assert len([k for k in seen if k.startswith("controllers.gain_sets.")]) > 80
     pend = {f"{e.namespace}.{e.key}": e.source for e in load_config(command="sim", scenario="pendulum").entries()}
     assert pend["vehicle.l"] == "scenario params/scenarios/pendulum.yaml"
+    # a scenario flies the thesis's rod from the hover spawn unless it says otherwise
+    assert src["vehicle.tether"] == src["sitl.spawn"] == "scenario params/scenarios/harsh.yaml"
+    cycle = load_config(command="sim", scenario="ground-cycle")
+    assert (cycle.vehicle.tether, cycle.sitl.spawn) == ("cable", "ground")
 
 
 def test_the_autopilot_sees_only_what_a_vehicle_is_told_of_the_gps():

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from ground.missionfile import load_mission
-from pair_helpers import ROOT, free_port, stop, tiltrotor, wait_for_text
+from pair_helpers import AIR, ROOT, free_port, stop, tiltrotor, wait_for_text
 
 MISSIONS = ROOT / "missions"
 NAMES = ("square", "pendulum-line", "survey")
@@ -73,7 +73,7 @@ class Pair:
     def start_sitl(self, duration: float) -> None:
         extra = ["--log", str(self.log)] if self.log is not None else []
         self.sitl = tiltrotor("sitl", "--port", str(self.sitl_port), "--duration", f"{duration:g}",
-                              *extra, stderr=open(self.sitl_err, "w"))
+                              *extra, *AIR, stderr=open(self.sitl_err, "w"))
         assert wait_for_text(self.sitl_err, "listening", 30) is not None, self.sitl_err.read_text()
 
     def G(self, *argv, **kw) -> subprocess.CompletedProcess:
@@ -130,7 +130,7 @@ def test_upload_download_every_shipped_mission_in_every_format(pair, tmp_path, n
 # --- modes ------------------------------------------------------------------------------------------
 
 def test_mode_change_shows_in_the_heartbeat(pair):
-    for mode in ("PENDULUM", "nlpt"):                       # any case
+    for mode in ("PENDULUM", "nlsd", "nlpt"):               # any case
         p = ok(pair.G("mode", mode))
         assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout, p.stdout
         assert f"HEARTBEAT: mode {mode.upper()}" in p.stdout, p.stdout
@@ -198,6 +198,7 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
             assert rec.poll() is None, rec.communicate()
             assert time.monotonic() - t0 < 10
             time.sleep(0.05)
+        ok(fp.G("arm"))
         p = ok(fp.G("start"))
         assert "COMMAND_ACK MISSION_START: accepted" in p.stdout
         fp.start_sitl(30)                                   # the mission flies from t = 0

@@ -3,6 +3,7 @@
 import json
 import os
 import random
+import re
 import signal
 import socket
 import time
@@ -11,13 +12,15 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from pair_helpers import free_port, run_tiltrotor, stop, tiltrotor, wait_for_text
+from flightlog.log import read_log
+from pair_helpers import AIR, free_port, run_tiltrotor, stop, tiltrotor, wait_for_text
 
 
 @pytest.fixture(scope="module")
 def square_flight(tmp_path_factory):
     log = tmp_path_factory.mktemp("pair") / "square.csv"
-    out = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "25", "--json", "--log", str(log))
+    out = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "25", "--json", "--log", str(log),
+                        *AIR)
     assert out.returncode == 0, out.stdout + out.stderr
     return json.loads(out.stdout), log
 
@@ -35,7 +38,7 @@ def test_sim_writes_the_lockstep_pairs_flight_log(square_flight, tmp_path):
     assert pair["realtime_factor"] > 1.0
     sim_log = tmp_path / "sim.csv"
     out = run_tiltrotor("sim", "missions/square.plan", "--mode", "NLLS", "--duration", "25", "--json",
-                        "--log", str(sim_log))
+                        "--log", str(sim_log), *AIR)
     assert out.returncode == 0, out.stderr
     sim_rows, pair_rows = _log_body(sim_log), _log_body(pair_log)
     assert len(sim_rows) == len(pair_rows) == 2 + 2500      # header, rows at t = 0 .. 25 s
@@ -55,11 +58,26 @@ def test_sim_and_pair_agree_for_another_seed_and_law(tmp_path):
     assert _log_body(a) == _log_body(b) and len(_log_body(a)) == 602
 
 
+def test_sim_and_pair_agree_from_the_ground_through_the_lift_off(tmp_path):
+    """The default landed start: on the gear, cable slack, armed, the climb to the first waypoint lifts the load
+    off (at 4.07 s, measured); the pair and the offline runner compute the same flight across the slack/taut
+    transition and the ground contact, row for row."""
+    a, b = tmp_path / "sim.csv", tmp_path / "pair.csv"
+    sim = run_tiltrotor("sim", "missions/square.plan", "--duration", "6", "--log", str(a), "--json")
+    pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "6", "--json", "--log", str(b))
+    assert sim.returncode == 0 and pair.returncode == 0, sim.stderr + pair.stderr
+    assert _log_body(a) == _log_body(b) and len(_log_body(a)) == 602
+    log = read_log(a)
+    taut, on_ground = log.column("taut"), log.column("on_ground")
+    assert taut[0] == 0 and on_ground[0] == 1 and taut[-1] == 1 and on_ground[-1] == 0
+    assert 3.5 < log.t[np.argmax(taut > 0.5)] < 4.6 and json.loads(sim.stdout)["load_liftoff_s"] < 4.6
+
+
 def test_lockstep_runs_are_reproducible(square_flight, tmp_path):
     _, first = square_flight
     second = tmp_path / "again.csv"
     out = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "25", "--json",
-                        "--log", str(second))
+                        "--log", str(second), *AIR)
     assert out.returncode == 0
     assert first.read_bytes() == second.read_bytes()
 
@@ -70,7 +88,7 @@ def _pair(tmp_path, duration="60", gcs=None):
     gcs_args = ["--gcs", gcs] if gcs else ["--gcs", f"udpout:127.0.0.1:{free_port()}"]
     ap = tiltrotor("autopilot", "--sitl-port", str(sitl_port), *gcs_args, stderr=open(ap_err, "w"))
     time.sleep(0.5)
-    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", duration, stderr=open(sitl_err, "w"))
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", duration, *AIR, stderr=open(sitl_err, "w"))
     assert wait_for_text(ap_err, "autopilot:", 30) is not None
     assert wait_for_text(sitl_err, "listening", 30) is not None
     return ap, sitl, ap_err, sitl_err, sitl_port
@@ -146,7 +164,7 @@ def test_garbage_on_both_ports_neither_crashes_nor_stalls(tmp_path):
 
 def test_realtime_loop_keeps_its_period(tmp_path):
     """A short real-time flight; the 60 s drift check lives in benchmarks/bench_realtime.py."""
-    out = run_tiltrotor("launch", "--realtime", "--duration", "4", "--json", "--estimator", "truth", timeout=120)
+    out = run_tiltrotor("launch", "--realtime", "--duration", "4", "--json", "--estimator", "truth", *AIR, timeout=120)
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert data["stable"]
@@ -172,7 +190,7 @@ def test_gps_outage_holds_then_descends(tmp_path):
                    stderr=open(ap_err, "w"))
     time.sleep(0.5)
     sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "14", "--log", str(log),
-                     "--set", "outages=[[2.0, 14.0]]", stderr=open(sitl_err, "w"))
+                     "--set", "outages=[[2.0, 14.0]]", *AIR, stderr=open(sitl_err, "w"))
     try:
         assert sitl.wait(120) == 0, sitl_err.read_text()
     finally:
@@ -200,12 +218,13 @@ def test_crash_below_ground_is_reported_by_both(tmp_path):
         gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
         ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
         assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
-        sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "30", stderr=open(sitl_err, "w"))
+        sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "30", *AIR, stderr=open(sitl_err, "w"))
         assert sitl.wait(60) == 3                            # SitlExit.CRASHED
         assert wait_for_text(ap_err, "CRASH", 5) is not None
     finally:
         stop(ap)
-    assert "CRASH: z below ground" in sitl_err.read_text()
+    # disarmed at 10 m: it falls and hits the ground at sqrt(2 g 10) = 14 m/s, beyond the 1.5 m/s limit
+    assert re.search(r"CRASH: touchdown at 1[34]\.\d\d m/s \(limit 1\.5\)", sitl_err.read_text())
 
 
 def test_signed_ground_station_link(tmp_path):

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from pair_helpers import run_tiltrotor
+from pair_helpers import AIR, run_tiltrotor
 
 from autopilot.config import load_autopilot_config
 from autopilot.core import Autopilot
@@ -31,12 +31,12 @@ def test_the_example_law_flies_the_square_offline():
 def test_the_example_law_flies_the_mission_in_the_pair_as_offline(tmp_path):
     pair_log, sim_log = tmp_path / "pair.csv", tmp_path / "sim.csv"
     pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--controller", EXAMPLE, "--duration", "12",
-                         "--json", "--log", str(pair_log))
+                         "--json", "--log", str(pair_log), *AIR)
     assert pair.returncode == 0, pair.stderr
     summary = json.loads(pair.stdout)
     assert summary["stable"] and summary["items_reached"][:2] == [1, 2]
     sim = run_tiltrotor("sim", "missions/square.plan", "--controller", EXAMPLE, "--duration", "12",
-                        "--log", str(sim_log), "--json")
+                        "--log", str(sim_log), "--json", *AIR)
     assert sim.returncode == 0, sim.stderr
     rows = [[line for line in p.read_text().splitlines() if not line.startswith("#")] for p in (pair_log, sim_log)]
     assert rows[0] == rows[1] and len(rows[0]) == 1202

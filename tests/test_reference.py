@@ -455,3 +455,21 @@ def test_pass_mode_is_stationary_for_its_cost(order, r):
                 total += 0.5 * (hi - lo) * np.sum(w[:, None] * vals * dbump(ts)[:, None], axis=0)
             first[name] = np.abs(total).max()
         assert first["spline"] < 1e-8 * first["rest"]
+
+
+def test_the_vertical_cycle_holds_climbs_and_descends_at_its_rates_to_the_pressed_ground():
+    from autopilot.control.reference import vertical_cycle
+
+    tr = vertical_cycle([0.0, 0.0, 0.148], height=2.0, hold=2.0, climb_rate=0.5, hover=10.0, descent_rate=0.3,
+                        land_depth=0.05, ramp_time=0.5)
+    assert tr.evaluate(1.0).pos[2] == pytest.approx(0.148)                # on the ground where it landed
+    climb = tr.evaluate(4.0)
+    assert climb.vel[2] == pytest.approx(0.5) and climb.acc[2] == pytest.approx(0.0, abs=1e-12)
+    up_end = 2.0 + (2.0 - 0.148) / 0.5 + 0.5                              # cruise + two half ramps
+    assert tr.evaluate(up_end + 5.0).pos[2] == pytest.approx(2.0) and tr.evaluate(up_end + 5.0).vel[2] == 0.0
+    down = tr.evaluate(up_end + 10.0 + 3.0)
+    assert down.vel[2] == pytest.approx(-0.3)
+    assert tr.end_time == pytest.approx(up_end + 10.0 + (2.0 - 0.098) / 0.3 + 0.5)
+    assert tr.evaluate(tr.end_time + 5.0).pos[2] == pytest.approx(0.098)   # 5 cm below: the gear pressed down
+    with pytest.raises(ValueError, match="must be above the start"):
+        vertical_cycle([0, 0, 0.148], height=0.1)

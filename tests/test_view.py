@@ -52,7 +52,7 @@ def flight_csv(tmp_path_factory):
     d = tmp_path_factory.mktemp("view")
     csv, rrd = d / "sq.csv", d / "live.rrd"
     assert cli.main(["sim", MISSION, "--duration", str(SECONDS), "--log", str(csv), "--view-save", str(rrd),
-                     "--json"]) == 0
+                     "--json", "--set", "sitl.spawn=air"]) == 0
     return csv, rrd
 
 

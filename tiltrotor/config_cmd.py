@@ -16,6 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                         help="namespace.key=value (vehicle.l=2, sitl.rate_hz=200, gps.rate_hz=5) or an "
                              "unambiguous bare key, exactly as the command takes it (repeatable)")
+    from configuration.presets import add_preset_argument
+
+    add_preset_argument(parser)
     parser.add_argument("--json", action="store_true",
                         help='one object {"command", "files": {ns: {"path", "values": {key: '
                              '{"value", "unit", "source"}}}}}')
@@ -32,7 +35,7 @@ def _text(value) -> str:
 def run(args: argparse.Namespace) -> int:
     from configuration import load_config
 
-    cfg = load_config(args.overrides, command=args.command, scenario=args.scenario)
+    cfg = load_config(args.overrides, command=args.command, scenario=args.scenario, preset=args.preset)
     if args.json:
         print(json.dumps(cfg.as_json()))
         return 0

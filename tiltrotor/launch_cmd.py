@@ -50,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gcs", action="append", default=[], help="also send telemetry here (e.g. udpout:127.0.0.1:14550)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for each process to come up")
+    from configuration.presets import add_preset_argument
+
+    add_preset_argument(parser)         # its items go before --set to each child (child_overrides)
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                         help="any parameter, namespaced as everywhere (vehicle.l=2, sitl.uncertainty=0.3, "
                              "autopilot.gains=thesis): each child gets the files it reads")
@@ -312,7 +315,9 @@ def run(args: argparse.Namespace) -> int:
     from ground.missionfile import load_mission
 
     from configuration import data_path
+    from configuration.presets import with_preset
 
+    args.overrides = with_preset(getattr(args, "preset", None), getattr(args, "overrides", []))  # bad: exit 2
     mission = load_mission(data_path(args.mission)) if args.mission else None    # bad file: exit 2, nothing started
     from .view_cmd import check_live
 

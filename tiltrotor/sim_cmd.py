@@ -22,6 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the parameter draw and noise")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                         help="vehicle override (e.g. l=2.0) or uncertainty=0.3 (repeatable)")
+    from configuration.presets import add_preset_argument
+
+    add_preset_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     parser.add_argument("--plot", metavar="FILE.png", help="write a figure of the flight")
     parser.add_argument("--log", metavar="FILE.csv", help="write the flight log (one row per control period)")
@@ -83,8 +86,11 @@ def run(args: argparse.Namespace) -> int:
     from sim.runner import is_mission_file, run_mission, run_scenario
     from sim.scenario import load_scenario
 
+    from configuration.presets import with_preset
+
     from .progress import progress_bar
 
+    args.overrides = with_preset(args.preset, args.overrides)
     view = _live_view(args)
     if is_mission_file(args.scenario):
         duration = args.duration or 30.0

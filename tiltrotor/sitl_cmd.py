@@ -21,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                         help="vehicle.KEY, sitl.KEY or gps.KEY (vehicle.l=2.0, sitl.spawn_altitude_m=20, "
                              "gps.outages=[[5,12]]); unambiguous bare keys too (docs/configuration.md)")
+    from configuration.presets import add_preset_argument
+
+    add_preset_argument(parser)
     parser.add_argument("--connect-timeout", type=float, default=30.0,
                         help="seconds to wait for the autopilot's first message")
     from .view_cmd import add_live_arguments
@@ -39,7 +42,10 @@ def run(args: argparse.Namespace) -> int:
     from sitl.process import main_loop
     from sitl.vehicle import SitlVehicle
 
-    per = split_set(args.overrides, COMMAND_FILES["sitl"], "sitl")
+    from configuration.presets import with_preset
+
+    files = COMMAND_FILES["sitl"]
+    per = split_set(with_preset(args.preset, args.overrides, files), files, "sitl")
     per["sitl"].update({k: v for k, v in (("port", args.port), ("seed", args.seed),
                                           ("uncertainty", args.uncertainty)) if v is not None})
     sc = None

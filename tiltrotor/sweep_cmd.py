@@ -21,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, dest="rate_hz")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                         help="any parameter, namespaced (sitl.uncertainty=0.3, vehicle.l=2; repeatable)")
+    from configuration.presets import add_preset_argument
+
+    add_preset_argument(parser)
     parser.add_argument("--json", action="store_true")
 
 
@@ -69,8 +72,11 @@ def sweep(scenario, controller, runs, workers, rate, gains, overrides, progress=
 def run(args: argparse.Namespace) -> int:
     from autopilot.control.law import is_builtin, load_law_class
     from configuration import split_set
+    from configuration.presets import with_preset
 
     from .progress import progress_bar
+
+    args.overrides = with_preset(args.preset, args.overrides)
 
     split_set(args.overrides, command="sweep")          # a bad --set or law fails here, before any worker
     if args.controller and not is_builtin(args.controller):

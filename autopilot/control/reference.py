@@ -739,6 +739,12 @@ def line_path(velocity=(0.05, 0.05, 0.05), duration: float = 60.0, *,
     if cruise < 0.0:
         raise ValueError(f"duration ({total} s) must be at least 2 * ramp_time "
                          f"({2.0 * ramp} s)")
+    pts, coefs, durs = _line_pieces(p0, v, cruise, ramp)
+    return Trajectory._from_pieces(np.array(pts), coefs, durs, t0, yaw, psi0, 1.0)
+
+
+def _line_pieces(p0: np.ndarray, v: np.ndarray, cruise: float, ramp: float):
+    """Waypoints, polynomial pieces and durations of a septic ramp-up, a cruise at ``v`` and a ramp-down."""
     p1 = p0 + 0.5 * ramp * v
     p2 = p1 + cruise * v
     p3 = p2 + 0.5 * ramp * v
@@ -748,9 +754,63 @@ def line_path(velocity=(0.05, 0.05, 0.05), duration: float = 60.0, *,
              np.outer(ramp * v, linear - _SEPTIC_INT)]
     for c, p in zip(coefs, (p0, p1, p2)):
         c[:, 0] += p
-    pts = [p0, p1, p2, p3]
-    durs = [ramp, cruise, ramp]
     if cruise == 0.0:
         # Ramp up then straight back down.
-        coefs, pts, durs = [coefs[0], coefs[2]], [p0, p1, p3], [ramp, ramp]
-    return Trajectory._from_pieces(np.array(pts), coefs, durs, t0, yaw, psi0, 1.0)
+        return [p0, p1, p3], [coefs[0], coefs[2]], [ramp, ramp]
+    return [p0, p1, p2, p3], coefs, [ramp, cruise, ramp]
+
+
+def vertical_cycle(start, *, height: float, hold: float = 2.0, climb_rate: float = 0.5, hover: float = 10.0,
+                   descent_rate: float = 0.3, land_depth: float = 0.05, ramp_time: float = 0.5,
+                   psi0: float = 0.0) -> Trajectory:
+    """Hold on the ground, climb to ``height``, hover, descend to the ground: the ground cycle of a landed start.
+
+    The climb and the descent are constant-rate lines with septic ramps
+    (:func:`line_path`); the descent ends ``land_depth`` below the start so the
+    gear is pressed onto the ground rather than hovering on it.
+
+    Parameters
+    ----------
+    start : sequence of float
+        The landed position (ENU, m).
+    height : float
+        Altitude of the hover (z, m), above ``start``.
+    hold, hover : float
+        Seconds on the ground before the climb, and at ``height``.
+    climb_rate, descent_rate : float
+        Cruise vertical speeds (m/s), > 0.
+    land_depth : float
+        How far below ``start`` the descent's end lies (m), >= 0.
+    ramp_time : float
+        Duration of each speed ramp (s), > 0.
+    psi0 : float
+        Yaw held throughout (rad).
+
+    Raises
+    ------
+    ValueError
+        On a height not above the start, a negative depth, non-positive rates or times.
+    """
+    p0 = np.asarray(start, dtype=float)
+    ramp = _finite_scalar(ramp_time, "ramp_time", positive=True)
+    up = _finite_scalar(height, "height") - p0[2]
+    down = up + _finite_scalar(land_depth, "land_depth")
+    if up <= 0.0 or land_depth < 0.0:
+        raise ValueError(f"height ({height}) must be above the start ({p0[2]:.3f}) and land_depth >= 0")
+    rate_up = _finite_scalar(climb_rate, "climb_rate", positive=True)
+    rate_down = _finite_scalar(descent_rate, "descent_rate", positive=True)
+    pts, coefs, durs = [p0], [_constant(p0)], [_finite_scalar(hold, "hold", positive=True)]
+    for dz, rate, wait in ((up, rate_up, hover), (-down, -rate_down, None)):
+        v = np.array([0.0, 0.0, rate])
+        cruise = dz / rate - ramp
+        if cruise < 0.0:
+            raise ValueError(f"a {abs(dz):.2f} m leg at {abs(rate)} m/s is shorter than its ramps ({ramp} s)")
+        lp, lc, ld = _line_pieces(pts[-1], v, cruise, ramp)
+        pts += lp[1:]
+        coefs += lc
+        durs += ld
+        if wait is not None:
+            coefs.append(_constant(pts[-1]))
+            durs.append(_finite_scalar(wait, "hover", positive=True))
+            pts.append(pts[-1])
+    return Trajectory._from_pieces(np.array(pts), coefs, durs, 0.0, "fixed", psi0, 1.0)
