@@ -190,9 +190,12 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
     rec = None
     try:
         ok(fp.G("mission", "upload", MISSIONS / "square.plan"))
+        # as from a terminal: Ctrl-C's default disposition even when this suite runs as a background job
+        # (a non-interactive shell starts those with SIGINT ignored, and Python then never raises KeyboardInterrupt)
         rec = subprocess.Popen([sys.executable, "-m", "ground", "record", str(tlog), "--duration", "90",
                                 "--url", fp.tele, "--timeout", "5"], cwd=ROOT, env=ENV,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         t0 = time.monotonic()
         while not tlog.exists() or tlog.stat().st_size == 0:      # recording has begun
             assert rec.poll() is None, rec.communicate()
