@@ -127,6 +127,8 @@ def _check_thrust(v: dict[str, Any], src: str) -> None:
 
 
 def _check_friction(v: dict[str, Any], src: str) -> None:
+    from dynamics.config import ParamError
+
     if v["friction_kinetic"] > v["friction_static"]:
         raise ParamError(src, "friction_kinetic", f"must not exceed friction_static ({v['friction_static']:g}), "
                                                   f"got {v['friction_kinetic']:g}")

@@ -198,6 +198,11 @@ def test_a_gentle_touchdown_is_not_a_crash_and_tipping_over_is():
     assert "tipped over: tilt 70.0 deg" in tipped.crash_reason
 
 
+def test_kinetic_friction_above_static_is_refused():
+    with pytest.raises(ParamError, match=r"friction_kinetic: must not exceed friction_static \(0\.8\), got 0\.9"):
+        load_vehicle(overrides={"friction_kinetic": 0.9})
+
+
 def test_a_contact_too_stiff_for_the_substep_is_refused_with_the_limit():
     with pytest.raises(ParamError, match=r"unstable with the 10 ms substep: RK4's limit .* is [0-9.]+ ms"):
         _sitl(ground_stiffness=200000.0)
