@@ -7,7 +7,7 @@ Microseconds per 10 ms control period (one RK4 substep, the SITL's default) of:
 ``ground`` (landed at rest: four gear contacts and the load's, slack), and
 ``liftoff`` (the ground cycle's first 4 s under NLLS: ground, lift-off impulse, taut flight;
 the SITL's whole update, sensors excluded). Goals: <= 100 us in the air, <= 500 us on the ground.
-Best of 3 repeats. The last line is one JSON object.
+Best of 3 repeats (10 for the short slack phase). The last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def main() -> None:
     out = {
         "rod_air_us": round(best_us(hover("rod"), 1000), 1),
         "cable_taut_air_us": round(best_us(hover("cable"), 1000), 1),
-        "cable_slack_air_us": round(best_us(slack_fall(), 30), 1),
+        "cable_slack_air_us": round(best_us(slack_fall(), 30, repeats=10), 1),   # 0.3 s of free fall a run
         "ground_us": round(best_us(landed(), 1000), 1),
         "liftoff_us": round(liftoff_us(), 1),
         "goal_air_us": 100.0, "goal_ground_us": 500.0,

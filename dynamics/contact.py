@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .config import ParamError
-from .kinematics import euler_rate_matrix, rotation_body_to_world
+from .kinematics import skew
 
 GROUND_Z = 0.0           # m, home altitude in ENU
 
@@ -263,7 +263,7 @@ def check_contact_substep(params, mass_matrix_6: np.ndarray, substep: float, sou
     for r in gear:
         Jp = np.zeros((3, 6))
         Jp[:, :3] = np.eye(3)
-        Jp[:, 3:] = -np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])  # -[r]x at level attitude
+        Jp[:, 3:] = -skew(r)                      # v = v_B + omega x r at level attitude
         rows.append(Jp)
         kk += [params.anchor_stiffness, params.anchor_stiffness, params.ground_stiffness]
         cc += [params.anchor_damping, params.anchor_damping, params.ground_damping]

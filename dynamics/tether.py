@@ -46,14 +46,6 @@ _PERM8_2 = (_PERM8[:, None] * 8 + _PERM8[None, :])
 _LOWER8 = np.tril_indices(8, -1)
 
 
-def _euler_rate_matrix_dot(phi, theta, phi_dot, theta_dot) -> np.ndarray:
-    """d/dt W_eta of (2.39)."""
-    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    return np.array([[0.0, 0.0, -ct * theta_dot],
-                     [0.0, -sf * phi_dot, cf * ct * phi_dot - sf * st * theta_dot],
-                     [0.0, -cf * phi_dot, -sf * ct * phi_dot - cf * st * theta_dot]])
-
-
 def _cross(a, b) -> np.ndarray:
     """a x b for 3-vectors (np.cross costs ~20 us on a pair of 3-vectors)."""
     a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
@@ -80,28 +72,6 @@ def load_jacobian(q: np.ndarray, l: float) -> np.ndarray:
     J[:, 3:6] = -R @ skew(d) @ W
     J[:, 8:10] = R @ load_offset_jacobian(q[8], q[9], l)
     return J
-
-
-def load_acceleration(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, l: float) -> np.ndarray:
-    """World acceleration of the load, the time derivative of :func:`load_position_velocity`."""
-    phi, th = q[3], q[4]
-    R = rotation_body_to_world(phi, th, q[5])
-    W = euler_rate_matrix(phi, th)
-    omega = W @ qd[3:6]
-    omega_dot = W @ qdd[3:6] + _euler_rate_matrix_dot(phi, th, qd[3], qd[4]) @ qd[3:6]
-    g1, g2 = q[8], q[9]
-    c1, s1, c2, s2 = math.cos(g1), math.sin(g1), math.cos(g2), math.sin(g2)
-    d = load_offset(g1, g2, l)
-    L = load_offset_jacobian(g1, g2, l)
-    dd = L @ qd[8:10]
-    w1, w2 = qd[8], qd[9]
-    # second derivatives of d4 (2.1) in gamma
-    d11 = l * np.array([c1 * s2, -s1, c1 * c2])
-    d12 = l * np.array([s1 * c2, 0.0, -s1 * s2])
-    d22 = l * np.array([c1 * s2, 0.0, c1 * c2])
-    ddd = L @ qdd[8:10] + d11 * w1 * w1 + 2.0 * d12 * w1 * w2 + d22 * w2 * w2
-    rel = _cross(omega_dot, d) + _cross(omega, _cross(omega, d)) + 2.0 * _cross(omega, dd) + ddd
-    return qdd[:3] + R @ rel
 
 
 def cable_tension(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, params: VehicleParams,

@@ -66,9 +66,6 @@ class SitlVehicle:
         self.config = config
         self.model = TiltrotorModel(params)
         substep = min(config.substep, 1.0 / config.rate_hz)
-        vehicle_only = FreeLoadVehicle(params).mass_matrix(np.zeros(8))[:6, :6]
-        self.contact_substep_limit = check_contact_substep(params, vehicle_only, substep,
-                                                           "params/vehicle.yaml (with sitl.substep)")
         if config.spawn == "air":
             eq = hover_equilibrium(self.model, inverted=inverted, position=(0.0, 0.0, config.spawn_altitude_m))
             self.equilibrium = eq
@@ -81,6 +78,9 @@ class SitlVehicle:
             self.plant = self._landed_plant(substep, initial)
             self.spawn_position = self.plant.state.x[:3].copy()
             self.initial_input = np.zeros(4)
+        vehicle_only = (self.plant.free or FreeLoadVehicle(params)).mass_matrix(np.zeros(8))[:6, :6]
+        self.contact_substep_limit = check_contact_substep(params, vehicle_only, substep,
+                                                           "params/vehicle.yaml (with sitl.substep)")
         self.plant.reset_actuators(self.initial_input)
         self.gps = DgpsEmulator(sensors, seed=seed)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))

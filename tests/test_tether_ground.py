@@ -14,7 +14,7 @@ from dynamics.integrate import Plant
 from dynamics.model import TiltrotorModel, _PERM
 from dynamics.params import load_vehicle
 from dynamics.state import State
-from dynamics.tether import (FreeLoadVehicle, cable_angles, cable_tension, load_acceleration, load_position_velocity,
+from dynamics.tether import (FreeLoadVehicle, cable_angles, cable_tension, load_position_velocity,
                              retaut, taut_energy, taut_linear_momentum)
 from sim.runner import run_scenario
 from sitl.vehicle import SitlVehicle
@@ -72,17 +72,6 @@ def test_tension_is_m4_g_at_hover_and_the_hinge_reaction_of_the_rnea(model):
         pin.rnea(pm, pd, q[_PERM], qd[_PERM], qdd[_PERM])
         worst = max(worst, abs(pd.f[pm.getJointId("gamma_1")].linear[2] - cable_tension(q, qd, qdd, CABLE)))
     assert worst < 1e-12
-
-
-def test_the_load_acceleration_is_the_derivative_of_its_velocity(model):
-    rng = np.random.default_rng(2)
-    q, qd, qdd = rng.normal(0, 0.6, 10), rng.normal(0, 1, 10), rng.normal(0, 1, 10)
-    h = 1e-6
-
-    def v(t):
-        return load_position_velocity(q + qd * t + 0.5 * qdd * t * t, qd + qdd * t, CABLE.l)[1]
-
-    assert np.allclose((v(h) - v(-h)) / (2 * h), load_acceleration(q, qd, qdd, CABLE.l), atol=1e-8)
 
 
 # ---------------------------------------------------------------------------- re-tautening
