@@ -20,14 +20,14 @@ class AutopilotConfig:
     sitl_port: int
     sysid: int
     compid: int
-    mode: str
+    law: str
     gains: str
     estimator: str
     dstable_gains: str
     hinf_gains: str
     gps_hold_s: float
-    gps_descend_s: float
-    descend_rate_m_s: float
+    gps_land_s: float
+    gcs_loss_s: float
     sitl_silent_s: float
     mission_speed_m_s: float
     acceptance_radius_m: float
@@ -36,6 +36,21 @@ class AutopilotConfig:
     landed_height_m: float
     servo_hold_kp: float
     servo_hold_kd: float
+    takeoff_altitude_m: float
+    takeoff_speed_m_s: float
+    load_clearance_m: float
+    swing_settle_deg: float
+    swing_settle_s: float
+    swing_settle_timeout_s: float
+    land_speed_m_s: float
+    land_crawl_speed_m_s: float
+    land_detect_s: float
+    land_max_speed_m_s: float
+    land_thrust_frac: float
+    disarm_land_s: float
+    disarm_preflight_s: float
+    prearm_max_sigma_m: float
+    prearm_max_tilt_deg: float
 
     def with_overrides(self, overrides) -> "AutopilotConfig":
         """A copy with some keys replaced, validated like the file."""

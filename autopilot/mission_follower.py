@@ -1,11 +1,14 @@
 """The mission follower: mission items -> the smooth reference of the cascade.
 
-Runs of consecutive NAV_WAYPOINT (and NAV_TAKEOFF, flown as a waypoint since the
-vehicle spawns airborne) become one rest-to-rest minimum-snap trajectory
-(:mod:`autopilot.control.reference`) at the current speed, yaw along the path
-unless the item gives one; a run ends at a waypoint with a hold time, a
-NAV_LOITER_TIME, a NAV_RETURN_TO_LAUNCH or a DO_* item. DO_CHANGE_SPEED sets the
-speed of the following legs, DO_SET_MODE switches the control law when reached.
+Runs of consecutive NAV_WAYPOINT (and NAV_TAKEOFF, flown as a waypoint in the
+air; on the ground the autopilot flies it as its take-off first) become one
+rest-to-rest minimum-snap trajectory (:mod:`autopilot.control.reference`) at the
+current speed, yaw along the path unless the item gives one; a run ends at a
+waypoint with a hold time, a NAV_LOITER_TIME, a DO_* item, or a
+NAV_RETURN_TO_LAUNCH / NAV_LAND, which end the mission and hand over to the
+autopilot's RTL or landing (:attr:`FollowerEvents.rtl`, :attr:`FollowerEvents.land`).
+DO_CHANGE_SPEED sets the speed of the following legs, DO_SET_MODE asks for a
+flight mode when reached.
 
 A waypoint is reached when the reference has arrived at it and the estimate is
 within its acceptance radius (param2, or the default); an intermediate waypoint
@@ -26,6 +29,19 @@ from mavlink_contract.geodesy import Home, geodetic_to_enu
 from mavlink_contract.mission import RELATIVE_ALT_FRAMES, MissionItem
 
 NAV_POINT = {mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF}
+
+
+def is_home_item(item: MissionItem, home: Home) -> bool:
+    """ArduPilot's item 0: a waypoint on the ground at home in an absolute frame (MAVProxy's ``wp load``).
+
+    QGroundControl and PX4 number a mission from its first real item; ArduPilot's
+    ground stations upload the home position as item 0. Flown, it would be a
+    landing at home: the follower skips it instead.
+    """
+    if item.seq != 0 or item.command != mavlink.MAV_CMD_NAV_WAYPOINT or item.frame in RELATIVE_ALT_FRAMES:
+        return False
+    p = item_position_enu(item, home)
+    return bool(np.hypot(p[0], p[1]) < 1.0 and abs(p[2]) < 0.5)
 
 
 def item_position_enu(item: MissionItem, home: Home) -> np.ndarray:
@@ -54,6 +70,7 @@ class FollowerEvents:
     set_mode: int | None = None
     complete: bool = False
     rtl: bool = False
+    land: object = None        # NAV_LAND reached: True (land where the vehicle is) or the (x, y) ENU point
 
 
 class MissionFollower:
@@ -72,11 +89,12 @@ class MissionFollower:
         self.targets: list[_Target] = []
         self.done = False
         self._hold_until: float | None = None
-        self._rtl_run = False
         self._last_current: int | None = None
 
     def start(self, t: float, pos: np.ndarray, psi: float, first: int = 0) -> FollowerEvents:
         self.index = max(0, min(first, len(self.items)))
+        if self.index == 0 and self.items and is_home_item(self.items[0], self.home):
+            self.index = 1                   # ArduPilot's home line, not a place to fly to
         self.done = False
         ev = FollowerEvents()
         self._plan(t, np.asarray(pos, float), psi, ev)
@@ -85,7 +103,7 @@ class MissionFollower:
     # ------------------------------------------------------------------
     def _plan(self, t: float, pos: np.ndarray, psi: float, ev: FollowerEvents) -> None:
         """Execute DO items and build the trajectory of the next run of nav items."""
-        self.targets, self._hold_until, self._rtl_run = [], None, False
+        self.targets, self._hold_until = [], None
         while self.index < len(self.items):
             it = self.items[self.index]
             if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
@@ -118,10 +136,9 @@ class MissionFollower:
                 if nxt is None or nxt.command not in NAV_POINT:
                     break
                 continue
-            if it.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                self.targets.append(_Target(it.seq, np.array([0.0, 0.0, self.rtl_altitude]), self.radius, 0.0))
-                self._rtl_run = True
-                self.index += 1
+            if it.command in (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_NAV_LAND) and not self.targets:
+                self._hand_over(t, pos, psi, it, ev)
+                return
             break
         if not self.targets:          # an item we do not fly: skip it
             self.index += 1
@@ -146,6 +163,20 @@ class MissionFollower:
                 tg.arrival = arrivals[min(k, len(arrivals) - 1)]
                 k += 1
         self._emit_current(ev)
+
+    def _hand_over(self, t: float, pos: np.ndarray, psi: float, item: MissionItem, ev: FollowerEvents) -> None:
+        """NAV_RETURN_TO_LAUNCH or NAV_LAND: the autopilot's RTL or landing flies it; the mission ends here."""
+        self.index += 1
+        if item.seq != self._last_current:
+            ev.current = self._last_current = item.seq
+        ev.reached.append(item.seq)              # executed: the autopilot takes it from here
+        if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            ev.rtl = True
+        else:
+            given = math.isfinite(item.lat_deg) and math.isfinite(item.lon_deg) and (item.lat_deg, item.lon_deg) != (0, 0)
+            ev.land = item_position_enu(item, self.home)[:2] if given else True
+        self.done = True
+        self.traj = from_waypoints([pos], yaw="fixed", psi0=psi, start_time=t)
 
     def _emit_current(self, ev: FollowerEvents) -> None:
         pending = [tg.seq for tg in self.targets if not tg.reached]
@@ -177,11 +208,6 @@ class MissionFollower:
                     self._hold_until = t + tg.hold
             break
         if self.targets and self.targets[-1].reached and self._hold_until is not None and t >= self._hold_until:
-            if self._rtl_run:
-                self.done = True
-                ev.rtl = True
-                self.traj = from_waypoints([self.targets[-1].point], yaw="fixed", psi0=ref.psi, start_time=t)
-                return self.traj.evaluate(t), ev
             self._plan(t, ref.pos.copy(), ref.psi, ev)
             ref = self.traj.evaluate(t)
         self._emit_current(ev)

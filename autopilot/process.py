@@ -136,6 +136,8 @@ class AutopilotProcess:
                 if now - self._svc_t >= SERVICES_PERIOD_S:     # ground stations: at most every 2 ms
                     self._svc_t = now
                     self.services.update(now)
+                    hb = self.services.last_gcs_heartbeat
+                    self.ap.gcs_silence(None if hb is None else now - hb)
                 self._check_sitl(now)
                 if exit_on_sitl_loss is not None and self.last_frame_wall is not None \
                         and time.monotonic() - self.last_frame_wall > exit_on_sitl_loss:
@@ -159,7 +161,10 @@ class AutopilotProcess:
                "step_ms": {"p50": float(np.percentile(w, 50)), "p99": float(np.percentile(w, 99)),
                            "max": float(w.max())},
                "loop": None, "estimator": None,
-               "bad_packets": int(self.bad_messages + self.sitl.rx_errors), "frames_rejected": int(self.end.rejected)}
+               "bad_packets": int(self.bad_messages + self.sitl.rx_errors), "frames_rejected": int(self.end.rejected),
+               "cycle": [[float(t), what] for t, what in self.ap.cycle],
+               "touchdown": {k: (v.tolist() if hasattr(v, "tolist") else float(v))
+                             for k, v in self.ap.touchdown.items()}}
         s = rep["step_ms"]
         line = (f"autopilot: {self.steps} control steps to t={self.ap.t:.2f} s; step cost p50 {s['p50']:.3f} "
                 f"ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms")

@@ -137,8 +137,8 @@ def _check_friction(v: dict[str, Any], src: str) -> None:
 def _check_gps_failsafe(v: dict[str, Any], src: str) -> None:
     from dynamics.config import ParamError
 
-    if v["gps_descend_s"] <= v["gps_hold_s"]:
-        raise ParamError(src, "gps_descend_s", "must exceed gps_hold_s")
+    if v["gps_land_s"] <= v["gps_hold_s"]:
+        raise ParamError(src, "gps_land_s", "must exceed gps_hold_s")
 
 
 def _check_h(v: dict[str, Any], src: str) -> None:
@@ -212,20 +212,23 @@ GPS = FileSpec("gps", "sensors.yaml", "sensor", (
     Key("home_lon_deg", "float", "deg", ("in", -180.0, 180.0), doc="WGS-84 longitude of home"),
     Key("home_alt_m", "float", "m", doc="height of home above the ellipsoid"),
     Key("satellites", "int", "1", ("in", 0, 255), doc="satellites visible (uint8)"),
+    Key("baro_sigma3_m", "float", "m", "nonnegative", default=0.3,
+        doc="barometric height noise 3-sigma (SCALED_PRESSURE each frame)"),
 ), moved={}, aliases=("sensors",))
 
 # Keys of sensors.yaml the autopilot reads: what a real vehicle is told about its
 # receiver (home, fix rate, datasheet accuracy); the rest is the SITL's fault injection.
-AUTOPILOT_GPS_KEYS = ("rate_hz", "pos_sigma3_m", "vel_sigma3_m_s", "home_lat_deg", "home_lon_deg", "home_alt_m")
+AUTOPILOT_GPS_KEYS = ("rate_hz", "pos_sigma3_m", "vel_sigma3_m_s", "home_lat_deg", "home_lon_deg", "home_alt_m",
+                      "baro_sigma3_m")
 
 # ---------------------------------------------------------------------------- sitl.yaml
 _SITL_PORT = FromCode("mavlink_contract.sim_link.SITL_PORT")   # the one home of the SITL port
 
 
-def _modes() -> tuple[str, ...]:
-    from mavlink_contract.modes import CustomMode
+def _laws() -> tuple[str, ...]:
+    from mavlink_contract.modes import Law
 
-    return tuple(CustomMode.__members__)
+    return tuple(Law.__members__)
 
 
 _SITL_NOISE = (("attitude_sigma_rad", "rad", "roll, pitch, yaw"), ("gyro_sigma_rad_s", "rad/s", "body rates"),
@@ -262,14 +265,15 @@ AUTOPILOT = FileSpec("autopilot", "autopilot.yaml", "autopilot", (
         ref="mavlink_contract.sim_link.SITL_PORT", doc="UDP port of the SITL on 127.0.0.1"),
     Key("sysid", "int", "", ("in", 1, 255), doc="MAVLink system id"),
     Key("compid", "int", "", ("in", 1, 255), doc="MAVLink component id"),
-    Key("mode", "choice", choices=_modes, upper=True, doc="control law at start"),
+    Key("law", "choice", choices=_laws, upper=True, doc="control law at start (parameter CTL_LAW in flight)"),
     Key("gains", "str", doc="cascade gain set of params/controllers.yaml"),
     Key("estimator", "choice", choices=("lkfui", "kf", "truth"), doc="position estimator"),
     Key("dstable_gains", "path", doc="DSTABLE gain file"),
     Key("hinf_gains", "path", doc="HINF gain file"),
     Key("gps_hold_s", "float", "s", "positive", doc="without a fix: hold and warn"),
-    Key("gps_descend_s", "float", "s", "positive", doc="without a fix: descend slowly"),
-    Key("descend_rate_m_s", "float", "m/s", "positive", doc="failsafe descent rate"),
+    Key("gps_land_s", "float", "s", "positive", doc="without a fix: land (LAND on the estimate)"),
+    Key("gcs_loss_s", "float", "s", "nonnegative", default=0.0,
+        doc="no ground-station HEARTBEAT for this long in the air: RTL (0: off)"),
     Key("sitl_silent_s", "float", "s", "positive", doc="without a frame: stop commanding"),
     Key("mission_speed_m_s", "float", "m/s", "positive", doc="default speed along mission legs"),
     Key("acceptance_radius_m", "float", "m", "positive", doc="default waypoint acceptance radius"),
@@ -281,7 +285,34 @@ AUTOPILOT = FileSpec("autopilot", "autopilot.yaml", "autopilot", (
         doc="disarmed: tilt servos held at alpha = 0 by this stiffness (powered servos, motors off)"),
     Key("servo_hold_kd", "float", "N m s/rad", "nonnegative", default=0.0037,
         doc="disarmed: the servos' hold damping (critical for the rotor group's 7e-5 kg m^2)"),
-), moved={"spawn_altitude_m": "the spawn altitude lives in params/sitl.yaml (sitl.spawn_altitude_m); "
+    Key("takeoff_altitude_m", "float", "m", "positive", default=5.0,
+        doc="take-off altitude above home when the command gives none (NaN)"),
+    Key("takeoff_speed_m_s", "float", "m/s", "positive", default=0.5, doc="climb speed of take-off and RTL"),
+    Key("load_clearance_m", "float", "m", "positive", default=0.5,
+        doc="load height above the ground at the take-off pause and where the landing crawl starts"),
+    Key("swing_settle_deg", "float", "deg", "positive", default=3.0,
+        doc="take-off pause: the swing is settled within this of hover (rates within 3x per s)"),
+    Key("swing_settle_s", "float", "s", "positive", default=1.0, doc="take-off pause: settled this long"),
+    Key("swing_settle_timeout_s", "float", "s", "positive", default=15.0,
+        doc="take-off pause: climb on after this even if the swing has not settled"),
+    Key("land_speed_m_s", "float", "m/s", "positive", default=0.5, doc="descent speed down to the crawl"),
+    Key("land_crawl_speed_m_s", "float", "m/s", "positive", default=0.2,
+        doc="descent speed from the load's clearance height to touchdown"),
+    Key("land_detect_s", "float", "s", "positive", default=1.0, doc="land detector: conditions held this long"),
+    Key("land_max_speed_m_s", "float", "m/s", "positive", default=0.15,
+        doc="land detector: vertical speed below this (horizontal below twice it)"),
+    Key("land_thrust_frac", "float", "1", ("in", 0.05, 1.0), default=0.8,
+        doc="land detector: thrust below this fraction of the hover thrust without the load"),
+    Key("disarm_land_s", "float", "s", "positive", default=2.0, doc="disarm this long after touchdown"),
+    Key("disarm_preflight_s", "float", "s", "positive", default=10.0,
+        doc="armed on the ground without a take-off: disarm after this"),
+    Key("prearm_max_sigma_m", "float", "m", "positive", default=0.3,
+        doc="pre-arm: largest position sigma of the estimate"),
+    Key("prearm_max_tilt_deg", "float", "deg", ("in", 0.0, 90.0), default=10.0, doc="pre-arm: largest tilt"),
+), moved={"mode": "the control law at start is autopilot.law (flight modes are chosen in flight)",
+          "gps_descend_s": "renamed autopilot.gps_land_s: without a fix the vehicle lands",
+          "descend_rate_m_s": "the GPS failsafe lands at autopilot.land_speed_m_s / land_crawl_speed_m_s",
+          "spawn_altitude_m": "the spawn altitude lives in params/sitl.yaml (sitl.spawn_altitude_m); "
                               "the autopilot is not told where the vehicle spawns"},
     checks=(_check_gps_failsafe,))
 
@@ -320,6 +351,9 @@ ESTIMATOR = FileSpec("estimator", "estimator.yaml", "estimator", (
     Key("gap_factor", "float", "1", ("ge", 1.0), doc="predicting through a gap after gap_factor * T_s"),
     Key("history_s", "float", "s", "positive", doc="how far back a late fix is replayed"),
     Key("gap_disturbance_window_s", "float", "s", "positive", doc="mean of d_hat through a gap"),
+    Key("baro_r_m2", "float", "m^2", "positive", doc="barometric height noise R (fused while the DGPS is lost)",
+        default=Derived("max((gps.baro_sigma3_m / 3)^2, 1e-6)", ("gps.baro_sigma3_m",),
+                        lambda c: max((c["gps"]["baro_sigma3_m"] / 3.0) ** 2, 1e-6))),
 ), moved={}, checks=(_check_h,))
 
 # ---------------------------------------------------------------------------- controllers.yaml
@@ -345,3 +379,49 @@ COMMAND_FILES: dict[str, tuple[str, ...]] = {
     "sweep": NAMESPACES,
     "launch": NAMESPACES,
 }
+
+
+# ---------------------------------------------------------------------------- the reference page
+def _range_text(check) -> str:
+    if check == "positive":
+        return "> 0"
+    if check == "nonnegative":
+        return ">= 0"
+    if isinstance(check, tuple):
+        kind, lo, *rest = check
+        if kind == "ge":
+            return f">= {lo:g}"
+        return f"[{lo:g}, {rest[0]:g}" + (")" if kind == "in)" else "]")
+    return ""
+
+
+def _absent_text(key: Key) -> str:
+    d = key.default
+    if d is REQUIRED:
+        return "required"
+    if isinstance(d, Derived):
+        return f"derived: {d.text}" + ("" if d.settable else " (not settable)")
+    if isinstance(d, FromCode):
+        return f"`{d.target}`"
+    if isinstance(d, bool):
+        return str(d).lower()
+    if isinstance(d, (tuple, list)):
+        return str([list(v) if isinstance(v, tuple) else v for v in d])
+    return str(d)
+
+
+def _type_text(key: Key) -> str:
+    if key.type == "choice":
+        return "choice " + "/".join(key.allowed())
+    if key.type == "vector":
+        return f"vector[{key.length}]"
+    return key.type
+
+
+def markdown_table(spec: FileSpec) -> str:
+    """The key table of one file for docs/configuration.md (kept in sync by a test)."""
+    rows = ["| key | type | unit | range | when absent | source |", "|---|---|---|---|---|---|"]
+    for k in spec.keys:
+        rows.append(f"| `{k.name}` | {_type_text(k)} | {k.unit} | {_range_text(k.check)} | {_absent_text(k)} | "
+                    f"{k.ref} |")
+    return "\n".join(rows)

@@ -3,13 +3,16 @@
 Verbs (connection options ``--url``, ``--sysid``, ``--timeout`` go before or after the verb)::
 
     mission upload FILE | download [FILE] | clear | show FILE | current N | convert IN OUT
-    mode NLPT|NLLS|PENDULUM|DSTABLE|HINF
-    arm [--force] | disarm [--force] | start [--first N] [--last N] | hold | rtl
+    mode STANDBY|TAKEOFF|HOLD|MISSION|RTL|LAND   (a law's name switches the law, as ``law``)
+    law NLPT|NLLS|PENDULUM|DSTABLE|HINF|NLSD|N   (parameter CTL_LAW)
+    arm [--force] | disarm [--force] | takeoff [ALT] | land | start [--first N] [--last N]
+    hold | pause | continue | rtl
     goto LAT LON ALT [--relative] [--speed M_S]
     param list [PATTERN] | get NAME | set NAME VALUE | save FILE | load FILE [--dry-run]
     watch [--duration S] [--once] [--rate HZ]
     record FILE.tlog [--duration S]
     plot LOG -o FILE.png [--title TEXT]
+    mavproxy-map [--install]   (MAVProxy's custom_mode_map.json: print it, or write ~/.pymavlink/)
 
 Exit codes: 0 done; 1 the autopilot refused, failed or did not answer within
 ``--timeout`` (the message says what did not answer); 2 bad input (file,
@@ -124,9 +127,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--lenient", action="store_true", help="pass unsupported commands through")
 
     # modes and commands
-    from mavlink_contract.modes import MODES
-    p = verb(verbs, "mode", _mode, "switch the control law")
-    p.add_argument("mode", metavar="|".join(m.name for m in MODES))
+    from mavlink_contract.modes import LAWS, MODES
+    p = verb(verbs, "mode", _mode, "switch the flight mode (or, given a law's name, the control law)")
+    p.add_argument("mode", metavar="|".join(m.name for m in MODES if m.name != "OFFBOARD"))
+    p = verb(verbs, "law", _law, "switch the control law (parameter CTL_LAW); bumpless in flight")
+    p.add_argument("law", metavar="|".join(m.name for m in LAWS) + "|N")
+    p = verb(verbs, "takeoff", _takeoff, "take off (armed) to ALT m above home (default: MIS_TAKEOFF_ALT)")
+    p.add_argument("alt", nargs="?", metavar="ALT")
+    verb(verbs, "land", _land, "land where the vehicle is and disarm")
+    verb(verbs, "pause", _pause, "pause the mission (hold where it is)")
+    verb(verbs, "continue", _continue, "resume the paused mission")
     for name, func, text in (("arm", _arm, "arm the motors"), ("disarm", _disarm, "disarm the motors")):
         p = verb(verbs, name, func, text)
         p.add_argument("--force", action="store_true", help="skip checks (param2 = 21196)")
@@ -159,6 +169,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = verb(ps, "load", _param_load, "write the parameters of a YAML file (diff shown first)")
     p.add_argument("file")
     p.add_argument("--dry-run", action="store_true", help="show the diff, write nothing")
+
+    p = verbs.add_parser("mavproxy-map", help="MAVProxy's custom_mode_map.json for our flight modes",
+                         description="Print the custom_mode_map.json that gives MAVProxy (pymavlink) the names of "
+                                     "the flight modes, or install it as ~/.pymavlink/custom_mode_map.json.")
+    p.add_argument("--install", action="store_true", help="write ~/.pymavlink/custom_mode_map.json")
+    p.set_defaults(_func=_mavproxy_map)
 
     # telemetry
     p = verb(verbs, "watch", _watch, "live dashboard (q or Ctrl-C to quit)")
@@ -425,11 +441,14 @@ def _mission_current(args) -> int:
 def _mode(args) -> int:
     import pymavlink.dialects.v20.all as mavlink
 
-    from mavlink_contract.modes import MODE_BY_NAME, MODES, mode_name
-    info = MODE_BY_NAME.get(args.mode.upper())
+    from mavlink_contract.modes import LAW_BY_NAME, MODES, flight_mode_by_name, mode_name
+    if args.mode.upper() in LAW_BY_NAME:             # `mode NLLS`: the law, as before flight modes existed
+        args.law = args.mode
+        return _law(args)
+    info = flight_mode_by_name(args.mode)
     if info is None:
-        raise InputError(f"unknown mode {args.mode!r} (expected one of "
-                         f"{', '.join(m.name for m in MODES)})")
+        raise InputError(f"unknown mode {args.mode!r} (expected one of {', '.join(m.name for m in MODES)}, "
+                         f"or a law: {', '.join(LAW_BY_NAME)})")
     number = int(info.mode)
     console = _console()
     with _connect(args) as c:
@@ -445,6 +464,63 @@ def _mode(args) -> int:
             return 1
         console.print(f"HEARTBEAT: mode {mode_name(hb.custom_mode)}")
     return 0
+
+
+def _law(args) -> int:
+    from mavlink_contract.modes import LAW_BY_NAME, LAW_BY_NUMBER, law_name
+    key = args.law.strip().upper()
+    if key in LAW_BY_NAME:
+        number = int(LAW_BY_NAME[key].number)
+    else:
+        try:
+            value = float(args.law)
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value) or value != int(value) or value < 1:
+            raise InputError(f"unknown law {args.law!r} (expected one of {', '.join(LAW_BY_NAME)} or a number)")
+        number = int(value)
+    console = _console()
+    with _connect(args) as c:
+        cur = c.param_get("CTL_LAW")
+        if cur is None:
+            console.print("[red]the autopilot has no parameter CTL_LAW[/red]")
+            return 1
+        out = c.param_set("CTL_LAW", float(number), old=cur.value, param_type=cur.type)
+    if out.accepted:
+        console.print(f"law {law_name(int(out.old)) if out.old is not None else '?'} -> {law_name(number)} "
+                      "[green](accepted)[/green]")
+        return 0
+    why = "; ".join(out.statustexts) or "the autopilot kept the old law"
+    name = law_name(number) if number in LAW_BY_NUMBER else f"law {number}"
+    console.print(f"[red]refused[/red] {name}, still {law_name(int(out.value))}: {why}")
+    return 1
+
+
+def _takeoff(args) -> int:
+    import pymavlink.dialects.v20.all as mavlink
+    alt = math.nan if args.alt is None else _number(args.alt, "takeoff: altitude")
+    if math.isfinite(alt) and not 0.0 < alt <= 1000.0:
+        raise InputError(f"takeoff: altitude {alt:g} m outside (0, 1000] above home")
+    console = _console()
+    with _connect(args) as c:    # COMMAND_INT, relative frame: the altitude means above home, unambiguously
+        out = c.command_int(mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                            math.nan, 0.0, 0.0, math.nan, 0, 0, alt)
+        return _print_outcome(console, out)
+
+
+def _land(args) -> int:
+    import pymavlink.dialects.v20.all as mavlink
+    return _simple_command(args, mavlink.MAV_CMD_NAV_LAND, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
+
+
+def _pause(args) -> int:
+    import pymavlink.dialects.v20.all as mavlink
+    return _simple_command(args, mavlink.MAV_CMD_DO_PAUSE_CONTINUE, 0.0)
+
+
+def _continue(args) -> int:
+    import pymavlink.dialects.v20.all as mavlink
+    return _simple_command(args, mavlink.MAV_CMD_DO_PAUSE_CONTINUE, 1.0)
 
 
 def _arm(args) -> int:
@@ -500,6 +576,30 @@ def _goto(args) -> int:
         else:
             out = c.command(mavlink.MAV_CMD_DO_REPOSITION, speed, flags, 0.0, math.nan, lat, lon, alt)
         return _print_outcome(console, out)
+
+
+def _mavproxy_map(args) -> int:
+    import json
+
+    from mavlink_contract.modes import MAV_TYPE, mavproxy_mode_map
+    text = json.dumps(mavproxy_mode_map(), indent=2) + "\n"
+    if not args.install:
+        sys.stdout.write(text)
+        return 0
+    path = Path.home() / ".pymavlink" / "custom_mode_map.json"
+    merged = {}
+    if path.exists():                      # keep the entries of other vehicle types
+        try:
+            merged = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{path}: not a JSON mode map ({exc}); nothing was written") from None
+        if not isinstance(merged, dict):
+            raise InputError(f"{path}: not a JSON object; nothing was written")
+    merged.update(mavproxy_mode_map())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(merged, indent=2) + "\n")
+    print(f"wrote {path}: MAV_TYPE {int(MAV_TYPE)} modes {', '.join(mavproxy_mode_map()[str(int(MAV_TYPE))].values())}")
+    return 0
 
 
 # --- parameters ---------------------------------------------------------------------------------

@@ -211,6 +211,7 @@ class Client:
         self.conn = None
         self.heartbeat = None              # last HEARTBEAT of the autopilot
         self.statustexts: list[tuple[float, int, str]] = []
+        self._chunk: tuple[int, int] | None = None     # (chunk id, index in statustexts) of a long text
         self._next_hb = 0.0
 
     # --- connection --------------------------------------------------------------------
@@ -339,7 +340,7 @@ class Client:
                 self.compid = m.get_srcComponent()
             self.heartbeat = m
         elif kind == "STATUSTEXT" and (self.sysid is None or m.get_srcSystem() == self.sysid):
-            self.statustexts.append((time.monotonic(), int(m.severity), _text(m.text)))
+            self._statustext(m)
         if self.on_message is not None:
             self.on_message(m)
 
@@ -362,6 +363,18 @@ class Client:
         """Next autopilot HEARTBEAT satisfying ``cond`` within ``timeout`` s, or None."""
         return self.wait("HEARTBEAT", self.timeout if timeout is None else timeout,
                          lambda m: self._is_autopilot_hb(m) and cond(m))
+
+    def _statustext(self, m) -> None:
+        """Keep a STATUSTEXT; the chunks of a long one (same non-zero ``id``, ``chunk_seq`` 0, 1, ...) join the first."""
+        text, chunk_id = _text(m.text), int(getattr(m, "id", 0) or 0)
+        seq = int(getattr(m, "chunk_seq", 0) or 0)
+        if chunk_id and seq > 0 and self._chunk is not None and self._chunk[0] == chunk_id:
+            i = self._chunk[1]
+            ts, sev, head = self.statustexts[i]
+            self.statustexts[i] = (ts, sev, head + text)
+            return
+        self.statustexts.append((time.monotonic(), int(m.severity), text))
+        self._chunk = (chunk_id, len(self.statustexts) - 1) if chunk_id else None
 
     def texts_since(self, t0: float) -> list[str]:
         """STATUSTEXTs received since monotonic time ``t0``."""

@@ -6,11 +6,11 @@ thrusts, estimator bound, GPS, link quality, loop jitter); :func:`render` draws
 them; :func:`run_watch` refreshes at ``refresh_hz`` (default 8 Hz) until ``q``,
 Ctrl-C, ``duration`` or, with ``once``, after one snapshot.
 
-Sources: HEARTBEAT (mode, armed, activity), LOCAL_POSITION_NED and
+Sources: HEARTBEAT (flight mode, armed), EXTENDED_SYS_STATE (landed state), LOCAL_POSITION_NED and
 GLOBAL_POSITION_INT (position), POSITION_TARGET_LOCAL_NED (reference, NED),
 ATTITUDE, GPS_RAW_INT, SYS_STATUS and NAMED_VALUE_FLOAT ``gamma1``,
 ``gamma2``, ``alphaR``, ``alphaL``, ``fR``, ``fL``, ``tauR``, ``tauL``,
-``est_sigma`` (1σ position bound, m) and ``jitter_ms``. Anything not received
+``est_sigma`` (1σ position bound, m), ``jitter_ms`` and ``law`` (CTL_LAW). Anything not received
 shows "—"; anything older than :data:`STALE_S` is dimmed.
 """
 
@@ -29,7 +29,7 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from mavlink_contract.modes import mode_name
+from mavlink_contract.modes import law_name, mode_name
 
 __all__ = ["DashboardState", "render", "run_watch", "DASH", "STALE_S"]
 
@@ -48,14 +48,7 @@ def _name(raw) -> str:
     return str(raw).split("\x00", 1)[0].strip()
 
 
-def _activity(base_mode: int) -> str:
-    auto = base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED
-    guided = base_mode & mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-    if auto:
-        return "MISSION/RTL"
-    if guided:
-        return "HOLD/GUIDED"
-    return "IDLE"
+_LANDED = {0: "undefined", 1: "on the ground", 2: "in the air", 3: "taking off", 4: "landing"}
 
 
 class DashboardState:
@@ -103,9 +96,11 @@ class DashboardState:
         if kind == "HEARTBEAT":
             self._set("mode", mode_name(msg.custom_mode))
             self._set("armed", bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
-            self._set("activity", _activity(msg.base_mode))
+
             entry = mavlink.enums["MAV_STATE"].get(msg.system_status)
             self._set("status", entry.name.removeprefix("MAV_STATE_") if entry else str(msg.system_status))
+        elif kind == "EXTENDED_SYS_STATE":
+            self._set("landed", _LANDED.get(int(msg.landed_state), str(msg.landed_state)))
         elif kind == "LOCAL_POSITION_NED":
             self._set("pos", (msg.x, msg.y, msg.z))
             self._set("vel", (msg.vx, msg.vy, msg.vz))
@@ -175,7 +170,9 @@ class DashboardState:
         out["mode"] = str(self.v.get("mode", DASH))
         armed = self.v.get("armed")
         out["armed"] = DASH if armed is None else ("ARMED" if armed else "disarmed")
-        out["activity"] = str(self.v.get("activity", DASH))
+        law = self.nv("law")
+        out["law"] = DASH if law is None or not math.isfinite(law) else law_name(int(round(law)))
+        out["landed"] = str(self.v.get("landed", DASH))
         out["status"] = str(self.v.get("status", DASH))
         out["position"] = vec(self.v.get("pos"))
         g = self.v.get("global")
@@ -207,7 +204,7 @@ class DashboardState:
 
 
 _ROWS = (
-    ("Mode", "mode", "mode"), ("Armed", "armed", "mode"), ("Activity", "activity", "mode"),
+    ("Mode", "mode", "mode"), ("Law", "law", "nv:law"), ("Armed", "armed", "mode"), ("Landed", "landed", "landed"),
     ("Position NED (m)", "position", "pos"), ("Position (lat lon)", "global", "global"),
     ("Reference NED (m)", "reference", "ref"), ("Tracking error (m)", "error", "pos"),
     ("Attitude r p y", "attitude", "att"), ("Load swing", "gamma", "nv:gamma1"),

@@ -82,7 +82,7 @@ A readable form with short names::
 Item keys:
 
 * ``command`` (required): a short name (``WAYPOINT``, ``LOITER_TIME``,
-  ``RETURN_TO_LAUNCH``, ``TAKEOFF``, ``SET_MODE``, ``CHANGE_SPEED``), the full
+  ``RETURN_TO_LAUNCH``, ``TAKEOFF``, ``LAND``, ``SET_MODE``, ``CHANGE_SPEED``), the full
   ``MAV_CMD_...`` name, or the MAV_CMD number.
 * ``frame``: short name (``GLOBAL``, ``GLOBAL_RELATIVE_ALT``, ``GLOBAL_INT``,
   ``GLOBAL_RELATIVE_ALT_INT``, ``MISSION``), ``MAV_FRAME_...`` name or number;
@@ -92,6 +92,7 @@ Item keys:
   WAYPOINT ``hold`` [0] s, ``accept_radius`` [0] m, ``pass_radius`` [0] m,
   ``yaw`` [NaN] deg; LOITER_TIME ``time`` [0] s, ``heading_required`` [0],
   ``radius`` [0] m, ``xtrack`` [0]; TAKEOFF ``pitch`` [0], ``yaw`` [NaN];
+  LAND ``abort_alt`` [0] m, ``land_mode`` [0], ``yaw`` [NaN];
   SET_MODE ``mode`` [0], ``custom_mode`` [0], ``custom_submode`` [0];
   CHANGE_SPEED ``speed_type`` [1 = ground speed], ``speed`` [-1 = no change]
   m/s, ``throttle`` [-1 = no change].

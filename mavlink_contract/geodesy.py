@@ -299,3 +299,29 @@ def field_home(path=None) -> Home:
 
     v = load_file("gps", path).values
     return Home(v["home_lat_deg"], v["home_lon_deg"], v["home_alt_m"])
+
+
+# ---------------------------------------------------------------------------- barometric height
+
+ISA_P0_HPA = 1013.25        # hPa, ISA sea-level pressure
+ISA_T0_K = 288.15           # K, ISA sea-level temperature
+ISA_LAPSE_K_M = 0.0065      # K/m, ISA tropospheric lapse rate
+_ISA_EXP = 5.255877         # g M / (R L) of the ISA troposphere
+
+
+def isa_pressure_hpa(alt_m: float) -> float:
+    """Static pressure (hPa) of the ISA troposphere at ``alt_m`` above mean sea level.
+
+    >>> round(isa_pressure_hpa(0.0), 2), round(isa_pressure_hpa(800.0), 2)
+    (1013.25, 920.76)
+    """
+    return ISA_P0_HPA * (1.0 - ISA_LAPSE_K_M * float(alt_m) / ISA_T0_K) ** _ISA_EXP
+
+
+def isa_altitude_m(pressure_hpa: float) -> float:
+    """Height above mean sea level (m) of an ISA-troposphere pressure, the inverse of :func:`isa_pressure_hpa`.
+
+    >>> round(isa_altitude_m(isa_pressure_hpa(810.0)), 6)
+    810.0
+    """
+    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (float(pressure_hpa) / ISA_P0_HPA) ** (1.0 / _ISA_EXP))

@@ -22,11 +22,12 @@ Supported commands (:data:`SUPPORTED_COMMANDS`, numbers from MAV_CMD):
   19 MAV_CMD_NAV_LOITER_TIME      p1 loiter time s, p2 heading required, p3 radius m,
                                   p4 xtrack; lat/lon/alt
   20 MAV_CMD_NAV_RETURN_TO_LAUNCH no parameters (non-positional)
-  22 MAV_CMD_NAV_TAKEOFF          p1 pitch, p4 yaw; lat/lon/alt. The SITL vehicle spawns
-                                  *airborne* (hovering at its start point), so there is
-                                  nothing to take off from: the autopilot accepts a
-                                  takeoff item and flies it exactly like a waypoint to
-                                  its lat/lon/alt (pitch ignored).
+  21 MAV_CMD_NAV_LAND             p4 yaw; lat/lon (0, 0: where the vehicle is): the
+                                  autopilot's landing (set the load down, touch down,
+                                  disarm); the mission ends there
+  22 MAV_CMD_NAV_TAKEOFF          p1 pitch, p4 yaw; lat/lon/alt. On the ground, the
+                                  autopilot's take-off to its altitude (pitch ignored);
+                                  in the air, flown like a waypoint
  176 MAV_CMD_DO_SET_MODE          p1 base mode, p2 custom mode, p3 custom sub-mode
  178 MAV_CMD_DO_CHANGE_SPEED      p1 speed type (0 air, 1 ground, 2 climb, 3 descent),
                                   p2 speed m/s (-1 no change, -2 default), p3 throttle %
@@ -92,7 +93,11 @@ SUPPORTED_COMMANDS: dict[int, CommandInfo] = {
     mavlink.MAV_CMD_NAV_TAKEOFF: CommandInfo(
         "TAKEOFF", "MAV_CMD_NAV_TAKEOFF", True,
         ("pitch", "", "", "yaw"), (0.0, 0.0, 0.0, _NAN),
-        "vehicle spawns airborne: flown as a waypoint to lat/lon/alt"),
+        "take off to alt (from the ground), else fly to lat/lon/alt"),
+    mavlink.MAV_CMD_NAV_LAND: CommandInfo(
+        "LAND", "MAV_CMD_NAV_LAND", True,
+        ("abort_alt", "land_mode", "", "yaw"), (0.0, 0.0, 0.0, _NAN),
+        "land at lat/lon (0, 0: here) and disarm; ends the mission"),
     mavlink.MAV_CMD_DO_SET_MODE: CommandInfo(
         "SET_MODE", "MAV_CMD_DO_SET_MODE", False,
         ("mode", "custom_mode", "custom_submode", ""), (0.0, 0.0, 0.0, 0.0),

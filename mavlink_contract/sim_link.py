@@ -11,6 +11,8 @@ CONTROLS                                                   tau_aR/tau_max, tau_a
                                                            limits of params/vehicle.yaml (ActuatorScale);
                                                            time_usec = sim time of the frame answered
 ATTITUDE           SITL -> AP  every control period        roll, pitch, yaw (NED) and body rates (FRD)
+SCALED_PRESSURE    SITL -> AP  every control period        press_abs (hPa, ISA of the noisy height AMSL),
+                                                           temperature 15 degC: the barometer
 GPS_RAW_INT        SITL -> AP  10 Hz (each DGPS fix)       lat/lon degE7, alt mm, fix DGPS, h/v/vel_acc
 HIL_GPS            SITL -> AP  with each GPS_RAW_INT       the same fix's vn, ve, vd (cm/s): GPS_RAW_INT
                                                            has no vertical speed
@@ -44,7 +46,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from .frames import (body_rates_flu_to_frd, body_rates_frd_to_flu, enu_to_ned_floats, euler_enu_to_ned,
                      euler_ned_to_enu, ned_floats_to_enu, yaw_enu_to_ned, yaw_ned_to_enu)
-from .geodesy import Home
+from .geodesy import Home, isa_altitude_m
 from .gps import GpsFix, GpsFixDecoder, encode_fix
 from .wire import FastDecoder, FastEncoder
 
@@ -95,16 +97,26 @@ class SensorFrame:
     gamma_dot: np.ndarray
     fixes: tuple[GpsFix, ...] = ()     # DGPS fixes delivered in this period
     truth: np.ndarray | None = None   # true 20-state when the SITL sends it
+    pressure_hpa: float = math.nan     # barometer: static pressure (ISA of the height AMSL), NaN if none
+
+    def baro_height_m(self, home: Home) -> float:
+        """The barometer's height above home (m), NaN without a reading."""
+        return isa_altitude_m(self.pressure_hpa) - home.alt_m if math.isfinite(self.pressure_hpa) else math.nan
+
+
+ISA_TEMPERATURE_CDEG = 1500      # SCALED_PRESSURE temperature: the ISA's 15 degC (the SITL has no weather)
 
 
 def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list:
-    """The messages of one frame: its fixes, ATTITUDE, "truth" (if any), then "servo_load" (closes it)."""
+    """The messages of one frame: its fixes, ATTITUDE, SCALED_PRESSURE, "truth" (if any), then "servo_load" (closes it)."""
     msgs = []
     for fix in frame.fixes:
         msgs += encode_fix(mav, fix)
     roll, pitch, yaw = euler_enu_to_ned(*frame.eta.tolist())
     p, q, r = body_rates_flu_to_frd(*frame.omega_body.tolist())
     msgs.append(mav.attitude_encode(msec(frame.t), roll, pitch, yaw, p, q, r))
+    if math.isfinite(frame.pressure_hpa):
+        msgs.append(mav.scaled_pressure_encode(msec(frame.t), frame.pressure_hpa, 0.0, ISA_TEMPERATURE_CDEG, 0))
     if frame.truth is not None:
         data = np.asarray(frame.truth, float).tolist() + _ZEROS[:_FLOAT_ARRAY_LEN - 20]
         msgs.append(mav.debug_float_array_encode(usec(frame.t), TRUTH_NAME, TRUTH_ID, data))
@@ -127,6 +139,7 @@ class SensorFrameDecoder:
         self.gps = GpsFixDecoder(home)
         self._att: dict[int, tuple] = {}
         self._truth: dict[int, np.ndarray] = {}
+        self._pressure: dict[int, float] = {}
         self._fixes: list[GpsFix] = []
         self.rejected = 0
 
@@ -144,6 +157,13 @@ class SensorFrameDecoder:
                 return None
             self._att[msg.time_boot_ms] = vals
             _trim(self._att)
+            return None
+        if kind == "SCALED_PRESSURE":
+            if math.isfinite(msg.press_abs) and 0.0 < msg.press_abs < 1200.0:
+                self._pressure[msg.time_boot_ms] = float(msg.press_abs)
+                _trim(self._pressure)
+            else:
+                self.rejected += 1
             return None
         if kind != "DEBUG_FLOAT_ARRAY":
             return None
@@ -167,7 +187,8 @@ class SensorFrameDecoder:
         fixes, self._fixes = tuple(self._fixes), []
         return SensorFrame(t=t, eta=np.array([phi, theta, psi]), omega_body=np.array(body_rates_frd_to_flu(*att[3:])),
                            alpha=data[0:2].copy(), alpha_dot=data[2:4].copy(), gamma=data[4:6].copy(),
-                           gamma_dot=data[6:8].copy(), fixes=fixes, truth=self._truth.pop(msg.time_usec, None))
+                           gamma_dot=data[6:8].copy(), fixes=fixes, truth=self._truth.pop(msg.time_usec, None),
+                           pressure_hpa=self._pressure.pop(msec(t), math.nan))
 
 
 def _trim(d: dict, keep: int = 8) -> None:

@@ -14,3 +14,4 @@ home_lat_deg: -19.8690    # deg, WGS-84 latitude of home, UFMG campus, Belo Hori
 home_lon_deg: -43.9650    # deg, WGS-84 longitude of home, UFMG campus
 home_alt_m: 800.0         # m, height of home above the WGS-84 ellipsoid (approx. campus elevation)
 satellites: 12            # 1, satellites visible reported in each fix (assumed; not given in thesis)
+baro_sigma3_m: 0.3        # m, barometer height noise 3-sigma, each frame (MS5611-class, 0.012 mbar RMS = 0.1 m; not in thesis)

@@ -119,3 +119,65 @@ def ground_cycle(t: np.ndarray, q: np.ndarray, tether: np.ndarray, gamma_eq: np.
         "tension_max_n": float(tension.max()) if tension.size else nan,
         "energy_gain_j": float(energy_gain), "landed": bool(landed_at_end),
     }
+
+
+#: The autopilot's cycle events (``Autopilot.cycle``) reported as phase times, in flight order.
+CYCLE_EVENTS = (("armed", "armed"), ("takeoff", "motors up"), ("takeoff_done", "take-off done"),
+                ("mission", "mode MISSION"), ("rtl", "mode RTL"), ("land", "mode LAND"),
+                ("touchdown_detected", "touchdown"), ("disarmed", "disarmed"))
+
+
+def flight_cycle(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tether: np.ndarray, ref_pos: np.ndarray,
+                 gamma_eq: np.ndarray, events) -> dict:
+    """The landed-start cycle from a flight log and the autopilot's events: phase times, lift-off swing, landing.
+
+    Parameters
+    ----------
+    t, q, qd : arrays
+        Time (N), coordinates (N, 10) and their rates (N, 10) of the log (the true state).
+    tether : (N, 6) array
+        The log's ``tension, taut, load_x, load_y, load_z, on_ground`` columns.
+    ref_pos : (N, 3) array
+        The reference the autopilot published (NaN before it did).
+    gamma_eq : (2,) array
+        Load angles at hover (rad), the centre of the swing.
+    events : iterable of (t, str)
+        ``Autopilot.cycle``: ``armed``, ``motors up``, ``take-off done``, ``mode X``, ``touchdown``, ``disarmed``.
+
+    Returns
+    -------
+    dict
+        ``phases_s``: the first time of each of :data:`CYCLE_EVENTS` (absent if it did not happen) plus
+        ``load_liftoff`` and ``vehicle_touchdown`` from the log; ``liftoff_swing_deg``: the largest
+        |gamma - gamma_eq| in the 10 s after the load lifts off; ``touchdown_speed_m_s``: the body's downward
+        speed just before the first gear contact of the final descent; ``landing_error_m``: the horizontal distance of the vehicle at
+        rest from the reference's landing point.
+    """
+    nan = float("nan")
+    first = {}
+    for when, what in events:
+        for key, text in CYCLE_EVENTS:
+            if key not in first and str(what).startswith(text):
+                first[key] = float(when)
+    taut, load_z, on_ground = tether[:, 1] > 0.5, tether[:, 4], tether[:, 5] > 0.5
+    up = np.flatnonzero(taut & (load_z > 0.0))
+    if up.size:
+        first["load_liftoff"] = float(t[up[0]])
+    high = np.flatnonzero(q[:, 2] > q[0, 2] + 0.3)         # the last time the vehicle was well clear of the ground
+    contacts = np.flatnonzero(on_ground[1:] & ~on_ground[:-1]) + 1
+    contacts = contacts[contacts > high[-1]] if high.size else contacts[:0]
+    final = int(contacts[0]) if contacts.size else None
+    if final is not None:
+        first["vehicle_touchdown"] = float(t[final])
+    swing = nan
+    if up.size:
+        window = (t >= t[up[0]]) & (t <= t[up[0]] + 10.0) & taut
+        if window.any():
+            swing = float(np.degrees(np.max(np.abs(wrap_angle(q[window, 8:10] - gamma_eq)))))
+    speed = error = nan
+    if "vehicle_touchdown" in first:
+        speed = float(-qd[final - 1, 2])
+        aim = ref_pos[final, :2]
+        error = float(np.hypot(*(q[-1, :2] - aim))) if np.all(np.isfinite(aim)) else nan
+    return {"phases_s": dict(sorted(first.items(), key=lambda kv: kv[1])), "liftoff_swing_deg": swing,
+            "touchdown_speed_m_s": speed, "landing_error_m": error}

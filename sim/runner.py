@@ -157,17 +157,52 @@ def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus
     return None
 
 
+class Pilot:
+    """The ground station's part of the flight cycle from a landed start, as ``tiltrotor launch`` flies it.
+
+    Each period: arm once the pre-arm checks pass, then start the mission (it takes off first) or take
+    off; return to launch once the mission is complete (the vehicle holds); done when the vehicle has
+    landed and disarmed itself. The launch's :class:`tiltrotor.launch_cmd.Cycle` does the same over
+    MAVLink, its commands arriving a few periods later.
+    """
+
+    def __init__(self, ap: Autopilot, has_mission: bool):
+        self.ap, self.has_mission = ap, has_mission
+        self.state = "arming"
+
+    def __call__(self) -> bool:
+        """One period's look; True when the cycle has ended."""
+        from mavlink_contract.modes import FlightMode, LandedState
+
+        ap = self.ap
+        if self.state == "arming":
+            if ap.landed_state == LandedState.ON_GROUND and not ap.prearm_failures() and ap.arm(False):
+                ok = ap.start_mission(0, len(ap.mission) - 1) if self.has_mission else ap.takeoff(float("nan"))
+                self.state = "flying" if ok else "refused"
+        elif self.state == "flying" and self.has_mission and ap.flight_mode == FlightMode.HOLD:
+            if ap.return_to_launch():
+                self.state = "returning"
+        elif self.state in ("flying", "returning") and not ap.armed:
+            self.state = "done"
+            return True
+        return False
+
+
 def fly(flight: Flight, duration: float, progress: Callable[[float], None] | None = None,
-        arm_at: float | None = None, disarm_at: float | None = None) -> tuple[ExitStatus, str]:
+        arm_at: float | None = None, disarm_at: float | None = None,
+        pilot: Callable[[], bool] | None = None) -> tuple[ExitStatus, str]:
     """Fly ``duration`` simulated seconds; the SITL's log gets one row per period and a final one.
 
     ``arm_at`` / ``disarm_at``: when the autopilot is armed and disarmed (motors off), as a pilot
-    arms on the ground before a take-off and disarms after a landing.
+    arms on the ground before a take-off and disarms after a landing. ``pilot()`` is called before
+    each period; the flight ends early when it returns True (:class:`Pilot`: landed and disarmed).
     """
     v, ap = flight.sitl.v, flight.autopilot.ap
     n = int(round(duration / v.dt))
     status = (ExitStatus.COMPLETED, "")
     for k in range(n):
+        if pilot is not None and pilot():
+            break
         if arm_at is not None and v.t >= arm_at - 1e-9:
             ap.arm(force=False)
             arm_at = None
@@ -225,7 +260,7 @@ class FlightPlan:
 def plan_config(overrides, scenario=None, **settings) -> Configuration:
     """The configuration of an offline flight: ``--set`` items plus the runner's own ``settings``.
 
-    ``settings`` are namespaced keys (``autopilot.mode``, ``sitl.rate_hz``, ...) that the
+    ``settings`` are namespaced keys (``autopilot.law``, ``sitl.rate_hz``, ...) that the
     runner's arguments set; an explicit ``--set`` of the same key wins. The control rate
     sets both ``autopilot.rate_hz`` and the SITL's frame rate.
     """
@@ -289,7 +324,7 @@ def scenario_plan(sc: Scenario, law: str, *, seed: int, rate_hz: float | None, g
     estimator = estimator or sc.estimator
     builtin = is_builtin(law)
     settings = {"autopilot.rate_hz": rate_hz, "autopilot.estimator": estimator,
-                "autopilot.mode": law.upper() if builtin else None, "sitl.uncertainty": uncertainty,
+                "autopilot.law": law.upper() if builtin else None, "sitl.uncertainty": uncertainty,
                 "sitl.substep": substep, "sitl.send_truth": estimator == "truth"}
     if law.lower() in LINEAR_MODES:
         settings[f"autopilot.{law.lower()}_gains"] = gains or default_gain_file(law.lower())
@@ -359,7 +394,7 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, *, see
     flight.autopilot.ap.follow_trajectory(reference)
     arm_at = sc.reference.get("arm_at")
     if arm_at is None:
-        flight.autopilot.ap.arm(force=False)
+        flight.autopilot.ap.arm(force=True)      # armed before the clock (a research run; airborne it would be anyway)
     disarm_at = reference.end_time if sc.reference.get("disarm_at_end") else None
     status, reason = fly(flight, sc.duration, progress, arm_at=arm_at, disarm_at=disarm_at)
     log = flight_log(flight, {**meta, "status": status.value})
@@ -401,6 +436,9 @@ def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: flo
         out.update(metrics.ground_cycle(t, x[:, :10], log.tether, gamma_eq, v.landings, v.touchdowns,
                                         v.plant.energy_gain_max,
                                         landed_at_end=v.at_rest_on_ground() and not flight.autopilot.ap.armed))
+        out["cycle"] = metrics.flight_cycle(t, x[:, :10], x[:, 10:20], log.tether, log.ref_pos, gamma_eq,
+                                            flight.autopilot.ap.cycle)
+        out["cycle"]["landing_error_estimate_m"] = flight.autopilot.ap.touchdown.get("error_m", float("nan"))
     return out
 
 
@@ -431,7 +469,12 @@ def mission_items_on_wire(items, target: tuple[int, int]) -> tuple[MissionItem, 
 def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float = 30.0, seed: int = 0,
                 estimator: str = "lkfui", overrides=None, log_path: str | None = None,
                 progress: Callable[[float], None] | None = None, view: Callable | None = None) -> RunResult:
-    """Fly a mission file as ``tiltrotor launch --lockstep`` does: uploaded, armed and started before t = 0.
+    """Fly a mission file as ``tiltrotor launch --lockstep`` does.
+
+    Airborne (``sitl.spawn: air``): uploaded and started before t = 0, so the log is the lockstep pair's,
+    row for row. Landed (the default): the whole cycle of :class:`Pilot` -- armed once the pre-arm checks
+    pass, the mission (taking off first), RTL, landing, disarmed -- ending when the vehicle has disarmed
+    or at ``duration``.
 
     Both ends take their files (``params/*.yaml``) as the pair does, with the law,
     estimator and ``--set`` overrides on top; ``view`` as in :func:`run_scenario`.
@@ -440,7 +483,7 @@ def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float 
 
     mission = load_mission(str(data_path(mission_path)))
     builtin = is_builtin(law)
-    conf = plan_config(overrides, **{"autopilot.mode": law.upper() if builtin else None,
+    conf = plan_config(overrides, **{"autopilot.law": law.upper() if builtin else None,
                                      "autopilot.estimator": estimator})
     plan = FlightPlan(config=conf, true_params=draw_plant(conf, seed), seed=seed, law=None if builtin else law)
     flight = build_flight(plan)
@@ -454,10 +497,14 @@ def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float 
         flight.recorder.tee = view(flight, meta, flight.recorder.tee)
     ap.set_mission(mission_items_on_wire(
         [it.with_seq(i) for i, it in enumerate(mission.items)], (ap_cfg.sysid, ap_cfg.compid)))
-    ap.arm(False)
-    if not ap.start_mission(0, len(mission.items) - 1):
+    pilot = None
+    if conf.sitl.spawn == "ground":         # the whole cycle, as launch flies it: arm, take off, mission, RTL, land
+        pilot = Pilot(ap, has_mission=True)
+    elif not ap.start_mission(0, len(mission.items) - 1):   # airborne: started before t = 0, flown from the first frame
         raise ParamError(str(mission_path), None, "the autopilot refused to start the mission")
-    status, reason = fly(flight, duration, progress)
+    status, reason = fly(flight, duration, progress, pilot=pilot)
+    if pilot is not None and pilot.state == "refused":
+        status, reason = ExitStatus.NONFINITE, "the autopilot refused to take off"
     log = flight_log(flight, {**meta, "status": status.value})
     res = RunResult(scenario=Path(mission_path).stem, controller=ap.law_name, seed=seed, rate_hz=ap_cfg.rate_hz,
                     status=status, reason=reason, log=log, gamma_eq=flight.sitl.v.equilibrium.q[8:10].copy(),

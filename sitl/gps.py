@@ -66,6 +66,7 @@ class SensorParams:
     home_lon_deg: float
     home_alt_m: float
     satellites: int
+    baro_sigma3_m: float = 0.3
     source: str = dataclasses.field(default="<code>", compare=False)
 
     @property

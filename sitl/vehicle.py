@@ -25,6 +25,7 @@ from dynamics.params import VehicleParams
 from dynamics.state import State
 from dynamics.tether import FreeLoadVehicle
 
+from mavlink_contract.geodesy import isa_pressure_hpa
 from mavlink_contract.sim_link import SensorFrame
 
 from .config import SitlConfig
@@ -84,6 +85,9 @@ class SitlVehicle:
         self.plant.reset_actuators(self.initial_input)
         self.gps = DgpsEmulator(sensors, seed=seed)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+        self._baro_rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))   # its own: the others unchanged
+        self._baro_sigma = sensors.baro_sigma3_m / 3.0
+        self._home_alt = sensors.home_alt_m
         self.disturbance = disturbance
         self.t = 0.0
         self.k = 0
@@ -189,4 +193,6 @@ class SitlVehicle:
                             omega_body=noisy(omega, c.gyro_sigma_rad_s),
                             alpha=noisy(x[6:8], c.servo_sigma_rad), alpha_dot=noisy(x[16:18], c.servo_rate_sigma_rad_s),
                             gamma=noisy(x[8:10], c.load_sigma_rad), gamma_dot=noisy(x[18:20], c.load_rate_sigma_rad_s),
-                            fixes=tuple(fixes), truth=x.copy() if truth else None)
+                            fixes=tuple(fixes), truth=x.copy() if truth else None,
+                            pressure_hpa=isa_pressure_hpa(self._home_alt + x[2] + self._baro_rng.normal(0.0, self._baro_sigma)
+                                                          if self._baro_sigma > 0 else self._home_alt + x[2]))

@@ -38,12 +38,12 @@ class FakeVehicle:
 
     def __init__(self):
         self.t0 = time.monotonic()
-        self.mode = int(modes.CustomMode.NLPT)
+        self.mode = int(modes.FlightMode.HOLD)
         self.armed = False
-        self.activity = modes.FlightActivity.HOLD
         self.mission: tuple = ()
         self.current = 0
         self.target = None
+        self.takeoff_altitude = None
 
     def get_mode(self):
         return self.mode
@@ -60,21 +60,34 @@ class FakeVehicle:
         self.armed = False
         return True
 
+    def takeoff(self, altitude_m):
+        self.takeoff_altitude = altitude_m
+        self.mode = int(modes.FlightMode.TAKEOFF)
+        return True
+
+    def land(self, lat_deg, lon_deg):
+        self.mode = int(modes.FlightMode.LAND)
+        return True
+
+    def pause_continue(self, resume):
+        self.mode = int(modes.FlightMode.MISSION if resume else modes.FlightMode.HOLD)
+        return True
+
     def start_mission(self, first, last):
-        self.activity = modes.FlightActivity.MISSION
+        self.mode = int(modes.FlightMode.MISSION)
         return True
 
     def hold(self):
-        self.activity = modes.FlightActivity.HOLD
+        self.mode = int(modes.FlightMode.HOLD)
         return True
 
     def return_to_launch(self):
-        self.activity = modes.FlightActivity.RTL
+        self.mode = int(modes.FlightMode.RTL)
         return True
 
     def reposition(self, lat_deg, lon_deg, alt_m, ground_speed_m_s):
         self.target = (lat_deg, lon_deg, alt_m)
-        self.activity = modes.FlightActivity.REPOSITION
+        self.mode = int(modes.FlightMode.HOLD)
         return True
 
     def set_mission(self, items):
@@ -97,7 +110,7 @@ class FakeVehicle:
         a = OMEGA * t
         vel = (-RADIUS_M * OMEGA * math.sin(a), RADIUS_M * OMEGA * math.cos(a), 0.0)
         return Telemetry(
-            time_boot_s=t, armed=self.armed, activity=self.activity, home=HOME,
+            time_boot_s=t, armed=self.armed, mode=self.mode, landed_state=int(modes.LandedState.IN_AIR), home=HOME,
             p_enu=pos, v_enu=vel, euler=(0.02 * math.sin(t), 0.03 * math.cos(t), a + math.pi / 2),
             rates_flu=(0.02 * math.cos(t), -0.03 * math.sin(t), OMEGA), airspeed_m_s=1.0,
             throttle_pct=47.0, battery_voltage_v=12.6, battery_current_a=8.0,
@@ -118,6 +131,8 @@ def make_params() -> ParamRegistry:
             setter=lambda v: v != 7.5)
     reg.add("NAV_ACC_RAD", 0.2, 0.01, 10.0, "waypoint acceptance radius m")
     reg.add("LOAD_LEN", 1.0, 0.1, 5.0, "cable length m")
+    reg.add("CTL_LAW", 2.0, 1.0, 6.0, "control law: 1 NLPT, 2 NLLS, 3 PENDULUM, 4 DSTABLE, 5 HINF, 6 NLSD",
+            setter=lambda v: v == int(v))
     for i in range(12):
         reg.add(f"CTL_K{i:02d}", float(i), -100.0, 100.0, f"gain {i}")
     return reg

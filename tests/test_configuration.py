@@ -250,9 +250,13 @@ def test_wheel_installs_without_editable_and_runs_from_any_directory(tmp_path):
 
 
 def test_the_configuration_page_lists_every_key():
+    """Each file's table in docs/configuration.md is the schema's, key for key (configuration.schema.markdown_table)."""
+    from configuration.schema import markdown_table
+
     page = (ROOT / "docs" / "configuration.md").read_text()
     for ns, spec in SPECS.items():
         assert f"### `{ns}` — `params/{spec.filename}`" in page
         section = page.split(f"### `{ns}`", 1)[1].split("\n### ", 1)[0]
+        assert markdown_table(spec) in section, f"{ns}: regenerate its table from configuration.schema"
         for key in spec.keys:
             assert f"| `{key.name}` |" in section, f"{ns}.{key.name}"

@@ -36,7 +36,8 @@ from pair_helpers import AIR, ROOT, free_port, stop, tiltrotor, wait_for_text  #
 AP = (1, 1)                                   # the autopilot's system and component id
 MSG_ID_COMPONENT_METADATA = 397               # not in pymavlink 2.4.50's dialects either
 CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-NLPT, NLLS = 1, 2
+NLPT, NLLS = 1, 2                             # CTL_LAW numbers
+STANDBY, TAKEOFF, HOLD, MISSION, RTL, LAND = 0x01040000, 0x02040000, 0x03040000, 0x04040000, 0x05040000, 0x06040000
 HOME = field_home()
 
 
@@ -349,7 +350,7 @@ def test_connects_like_qgroundcontrol_within_2_s(gcs):
     assert elapsed < 2.0
 
     assert hb.type == mavlink.MAV_TYPE_VTOL_TILTROTOR and hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
-    assert hb.base_mode & CUSTOM and hb.custom_mode == NLLS and hb.mavlink_version == 3
+    assert hb.base_mode & CUSTOM and hb.custom_mode == STANDBY and hb.mavlink_version == 3
     # no SITL yet: no sensor frame has shown the vehicle flying, so it stands by disarmed, as on the ground
     assert hb.system_status == mavlink.MAV_STATE_STANDBY and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert ver is not None
@@ -362,12 +363,21 @@ def test_connects_like_qgroundcontrol_within_2_s(gcs):
     assert ack_pv.result == mavlink.MAV_RESULT_ACCEPTED and pv is not None
     assert (pv.version, pv.min_version, pv.max_version) == (200, 200, 200)
     assert ack_modes.result == mavlink.MAV_RESULT_ACCEPTED
-    assert {k: (m.custom_mode, m.mode_name) for k, m in modes.items()} == {
-        1: (1, "NLPT"), 2: (2, "NLLS"), 3: (3, "PENDULUM"), 4: (4, "DSTABLE"), 5: (5, "HINF"), 6: (6, "NLSD")}
-    assert all(m.standard_mode == mavlink.MAV_STANDARD_MODE_NON_STANDARD for m in modes.values())
+    assert {k: (m.custom_mode, m.mode_name, m.standard_mode) for k, m in modes.items()} == {
+        1: (STANDBY, "STANDBY", 0), 2: (TAKEOFF, "TAKEOFF", mavlink.MAV_STANDARD_MODE_TAKEOFF),
+        3: (HOLD, "HOLD", mavlink.MAV_STANDARD_MODE_POSITION_HOLD), 4: (MISSION, "MISSION", mavlink.MAV_STANDARD_MODE_MISSION),
+        5: (RTL, "RTL", mavlink.MAV_STANDARD_MODE_SAFE_RECOVERY), 6: (LAND, "LAND", mavlink.MAV_STANDARD_MODE_LAND),
+        7: (0x00060000, "OFFBOARD", 0)}
     assert ack_meta.result == mavlink.MAV_RESULT_UNSUPPORTED
-    # the rest of QGC's start-up: extended state and home
-    assert gcs.wait("EXTENDED_SYS_STATE", timeout=2.0, since=0).landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+    # the rest of QGC's start-up: extended state (no sensor frame yet: undefined) and home
+    assert gcs.wait("EXTENDED_SYS_STATE", timeout=2.0, since=0).landed_state == mavlink.MAV_LANDED_STATE_UNDEFINED
+    home = gcs.wait("HOME_POSITION", timeout=6.0, since=0)
+    assert home is not None and (home.latitude, home.longitude) == (int(round(HOME.lat_deg * 1e7)),
+                                                                     int(round(HOME.lon_deg * 1e7)))
+    # the pre-arm check is reported, and fails before the first sensor frame
+    st = gcs.wait("SYS_STATUS", timeout=2.0, since=0)
+    assert st.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert not st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 def test_parameters_download_set_and_refuse(gcs):
@@ -545,20 +555,26 @@ def test_every_command_gets_a_command_ack(gcs):
     lat, lon = int(HOME.lat_deg * 1e7), int(HOME.lon_deg * 1e7)
     C = mavlink
     cases = [  # (command, params, expected result)
-        (C.MAV_CMD_COMPONENT_ARM_DISARM, (1,), C.MAV_RESULT_ACCEPTED),
-        (C.MAV_CMD_COMPONENT_ARM_DISARM, (0,), C.MAV_RESULT_DENIED),          # in flight, without force
+        # no SITL: no sensor frame, so the vehicle counts as on the ground and unchecked
+        (C.MAV_CMD_COMPONENT_ARM_DISARM, (1,), C.MAV_RESULT_DENIED),          # pre-arm: no sensor frame yet
+        (C.MAV_CMD_COMPONENT_ARM_DISARM, (1, 21196), C.MAV_RESULT_ACCEPTED),  # forced
         (C.MAV_CMD_COMPONENT_ARM_DISARM, (7,), C.MAV_RESULT_DENIED),
-        (C.MAV_CMD_DO_SET_MODE, (CUSTOM, NLPT), C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_SET_MODE, (CUSTOM, STANDBY), C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_SET_MODE, (CUSTOM | 128, 4, 1), C.MAV_RESULT_ACCEPTED),  # MAVSDK's READY: STANDBY
         (C.MAV_CMD_DO_SET_MODE, (CUSTOM, 9), C.MAV_RESULT_DENIED),
-        (C.MAV_CMD_DO_SET_MODE, (0, NLLS), C.MAV_RESULT_DENIED),              # no CUSTOM_MODE_ENABLED
-        (C.MAV_CMD_DO_SET_MODE, (CUSTOM | 128, 4, 3), C.MAV_RESULT_DENIED),   # MAVSDK hold(): PX4 AUTO.LOITER
-        (C.MAV_CMD_DO_SET_MODE, (CUSTOM, NLLS), C.MAV_RESULT_ACCEPTED),
-        (C.MAV_CMD_MISSION_START, (0, 0), C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_SET_MODE, (0, STANDBY), C.MAV_RESULT_DENIED),           # no CUSTOM_MODE_ENABLED
+        (C.MAV_CMD_DO_SET_MODE, (CUSTOM | 128, 4, 3), C.MAV_RESULT_DENIED),   # MAVSDK hold(): on the ground
+        (C.MAV_CMD_DO_SET_MODE, (CUSTOM, NLLS), C.MAV_RESULT_DENIED),         # a law's old number (CTL_LAW now)
+        (C.MAV_CMD_MISSION_START, (0, 0), C.MAV_RESULT_ACCEPTED),            # flown from the first frame
         (C.MAV_CMD_MISSION_START, (40, 0), C.MAV_RESULT_DENIED),
-        (C.MAV_CMD_NAV_RETURN_TO_LAUNCH, (), C.MAV_RESULT_ACCEPTED),
-        (C.MAV_CMD_NAV_LOITER_UNLIM, (), C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_NAV_RETURN_TO_LAUNCH, (), C.MAV_RESULT_DENIED),            # on the ground
+        (C.MAV_CMD_NAV_LOITER_UNLIM, (), C.MAV_RESULT_DENIED),
+        (C.MAV_CMD_NAV_LAND, (), C.MAV_RESULT_DENIED),
+        (C.MAV_CMD_DO_SET_STANDARD_MODE, (C.MAV_STANDARD_MODE_ORBIT,), C.MAV_RESULT_DENIED),
+        (C.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, 0.5), C.MAV_RESULT_DENIED),  # below the load's clearance
+        (C.MAV_CMD_DO_PAUSE_CONTINUE, (1,), C.MAV_RESULT_DENIED),             # nothing paused
         (C.MAV_CMD_DO_REPOSITION, (-1, 0, 0, math.nan, HOME.lat_deg, HOME.lon_deg, HOME.alt_m + 10),
-         C.MAV_RESULT_ACCEPTED),
+         C.MAV_RESULT_DENIED),
         (C.MAV_CMD_DO_REPOSITION, (-1, 0, 0, 0, 95.0, 0.0, 10.0), C.MAV_RESULT_DENIED),
         (C.MAV_CMD_DO_SET_MISSION_CURRENT, (2,), C.MAV_RESULT_ACCEPTED),
         (C.MAV_CMD_SET_MESSAGE_INTERVAL, (C.MAVLINK_MSG_ID_ATTITUDE, 20000), C.MAV_RESULT_ACCEPTED),
@@ -583,26 +599,25 @@ def test_every_command_gets_a_command_ack(gcs):
         assert (ack.target_system, ack.target_component) == (255, 190)
         if expected == C.MAV_RESULT_ACCEPTED and cmd in follow:
             assert gcs.wait(follow[cmd], timeout=1.0, since=i) is not None, cmd
-        if cmd == C.MAV_CMD_DO_SET_MODE and p[1] == 4:                        # the law did not change
-            assert gcs.wait_heartbeat(timeout=2.0, since=gcs.mark()).custom_mode == NLPT
         if cmd == C.MAV_CMD_DO_SET_MODE and expected == C.MAV_RESULT_ACCEPTED:
-            assert gcs.wait("CURRENT_MODE", lambda m: m.custom_mode == p[1], 1.0, since=i) is not None
-            assert gcs.wait_heartbeat(lambda m: m.custom_mode == p[1], 2.0, since=i) is not None
+            assert gcs.wait_heartbeat(lambda m: m.custom_mode == STANDBY, 2.0, since=i) is not None
+        if expected == C.MAV_RESULT_DENIED and cmd != C.MAV_CMD_MISSION_START:   # each refusal says why
+            assert gcs.wait("STATUSTEXT", None, 1.0, since=i) is not None, cmd
     print(f"{len(cases)} COMMAND_LONG acknowledged in {(time.monotonic() - t0) * 1e3:.0f} ms")
 
     # COMMAND_INT: the same service
     ack, _ = gcs.command_int(C.MAV_CMD_DO_REPOSITION, C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, -1, 0, 0, math.nan,
                              lat, lon, 10.0)
-    assert ack.result == C.MAV_RESULT_ACCEPTED
+    assert ack.result == C.MAV_RESULT_DENIED                                   # on the ground
     ack, _ = gcs.command_int(C.MAV_CMD_DO_REPOSITION, C.MAV_FRAME_LOCAL_NED, x=1, y=1, z=1.0)
     assert ack.result == C.MAV_RESULT_DENIED
     ack, _ = gcs.command_int(C.MAV_CMD_USER_2, C.MAV_FRAME_GLOBAL_INT)
     assert ack.result == C.MAV_RESULT_UNSUPPORTED
-    # SET_MODE message (no ACK by design): seen in the heartbeat
+    # SET_MODE message (no ACK by design): a refusal says why
     i = gcs.mark()
-    gcs.mav.set_mode_send(AP[0], CUSTOM, NLPT)
-    assert gcs.wait_heartbeat(lambda m: m.custom_mode == NLPT, 2.0, since=i) is not None
-    gcs.command(C.MAV_CMD_DO_SET_MODE, CUSTOM, NLLS)
+    gcs.mav.set_mode_send(AP[0], CUSTOM, HOLD)
+    assert gcs.wait("STATUSTEXT", lambda m: "HOLD" in m.text, 2.0, since=i) is not None
+    gcs.command(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)                             # on the ground: no force needed
 
     # the interval took effect: ATTITUDE at 50 Hz, then off, then back to its default (10 Hz)
     def rate(kind, seconds=0.6):
@@ -633,18 +648,19 @@ def test_two_ground_stations_see_telemetry_and_each_others_mode_change(tmp_path)
             assert {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "SYS_STATUS",
                     "VFR_HUD", "EXTENDED_SYS_STATE", "NAMED_VALUE_FLOAT"} <= kinds, kinds
         ib = b.mark()
-        ack, _ = a.command(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, NLPT)
+        pv, _ = a.param_set("CTL_LAW", float(NLPT))                     # A switches the law
+        assert pv is not None and pv.param_value == NLPT
+        assert b.wait("PARAM_VALUE", lambda m: m.param_id == "CTL_LAW" and m.param_value == NLPT, 3.0, since=ib)
+        assert b.wait("STATUSTEXT", lambda m: "law NLPT" in m.text, 3.0, since=ib) is not None
+        ack, _ = a.command(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, STANDBY)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-        hb = b.wait_heartbeat(lambda m: m.custom_mode == NLPT, 3.0, since=ib)
-        assert hb is not None and hb.base_mode & CUSTOM
-        assert b.wait("CURRENT_MODE", lambda m: m.custom_mode == NLPT, 1.0, since=ib) is not None
-        assert a.wait_heartbeat(lambda m: m.custom_mode == NLPT, 3.0) is not None
         # the command's ACK went to both links (one packed stream), addressed to A
+        b.pump(0.3)
         acks = b.since(ib, "COMMAND_ACK")
         assert acks and all((m.target_system, m.target_component) == (255, 190) for m in acks)
         ia = a.mark()
-        b.command(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, NLLS)
-        assert a.wait_heartbeat(lambda m: m.custom_mode == NLLS, 3.0, since=ia) is not None
+        b.param_set("CTL_LAW", float(NLLS))
+        assert a.wait("STATUSTEXT", lambda m: "law NLLS" in m.text, 3.0, since=ia) is not None
     finally:
         a.close()
         b.close()
@@ -686,15 +702,19 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
     ap, ap_log = _start_autopilot(tmp_path, "--sitl-port", str(sitl_port), "--mode", "NLPT",
                                   "--gcs", f"udpin:127.0.0.1:{gcs_port}")
     sitl_log = tmp_path / "sitl.log"
-    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "120", *AIR, stderr=open(sitl_log, "w"))
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "150", *AIR, stderr=open(sitl_log, "w"))
     g = Gcs(remote=("127.0.0.1", gcs_port))
     wall0 = time.monotonic()
     try:
         assert wait_for_text(sitl_log, "listening", 30) is not None
-        hb = g.wait_heartbeat(timeout=5.0)
-        assert hb is not None and hb.custom_mode == NLPT
-        ack, _ = g.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000)
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        hb = g.wait_heartbeat(lambda m: m.custom_mode == HOLD, timeout=10.0)     # airborne at the first frame
+        assert hb is not None and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        pv, _ = g.param_set("CTL_LAW", 0.0)                                     # read back: refused, still NLPT
+        assert pv is not None and pv.param_value == NLPT
+        for msg_id, us in ((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000),
+                           (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 50000)):
+            ack, _ = g.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us)
+            assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         square = _square_items()
         assert g.upload(square, timeout=10) == mavlink.MAV_MISSION_ACCEPTED
         assert g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == mavlink.MAV_RESULT_ACCEPTED
@@ -704,12 +724,12 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
 
         # NLPT flies the first leg (waypoint 1 is the start point, reached at once); NLLS the rest
         assert g.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 2, 30.0, since=i0) is not None
-        ack, i1 = g.command(mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, NLLS)
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        pv, i1 = g.param_set("CTL_LAW", float(NLLS))
+        assert pv is not None and pv.param_value == NLLS
         t_switch = _sim_now(g)
-        hb = g.wait_heartbeat(lambda m: m.custom_mode == NLLS, 3.0, since=i1)
-        assert hb is not None and hb.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED    # still flying the mission
-        assert g.wait("STATUSTEXT", lambda m: "mode NLLS" in m.text, 2.0, since=i1) is not None
+        assert g.wait("STATUSTEXT", lambda m: "law NLLS" in m.text, 2.0, since=i1) is not None
+        hb = g.wait_heartbeat(None, 3.0, since=i1)
+        assert hb.custom_mode == MISSION and hb.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED   # still the mission
         assert g.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 5, 60.0, since=i0) is not None
         reached = [m.seq for m in g.since(i0, "MISSION_ITEM_REACHED")]
         t_done = _sim_now(g)
@@ -720,8 +740,9 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         assert all(abs(m.z + 10.0) < 1.0 for _, m in track)
         assert g.wait("MISSION_CURRENT", lambda m: m.mission_state == mavlink.MISSION_STATE_COMPLETE, 5.0,
                       since=i0) is not None
+        assert g.wait_heartbeat(lambda m: m.custom_mode == HOLD, 5.0, since=i0) is not None   # then it holds
 
-        # fly 3 m north and up to 12 m (DO_REPOSITION, COMMAND_INT), then return to launch
+        # fly 3 m north and up to 12 m (DO_REPOSITION, COMMAND_INT): HOLD there, guided, not auto
         lat, lon, _ = enu_to_geodetic(0.0, 3.0, 0.0, home=HOME)
         ack, i2 = g.command_int(mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 1.0, 0, 0,
                                 math.nan, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), 12.0)
@@ -729,33 +750,40 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         there = _wait_position(g, (3.0, 0.0, -12.0), 0.4, i2)
         assert there is not None, _local(g, i2)[-1:]
         hb = g.wait_heartbeat(None, 2.0, since=i2)
-        assert hb.base_mode & mavlink.MAV_MODE_FLAG_GUIDED_ENABLED and not hb.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+        assert hb.custom_mode == HOLD and hb.base_mode & mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+
+        # QGroundControl's standard-modes way: DO_SET_STANDARD_MODE, then CURRENT_MODE names the standard mode
+        ack, i25 = g.command(mavlink.MAV_CMD_DO_SET_STANDARD_MODE, mavlink.MAV_STANDARD_MODE_POSITION_HOLD)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        cm = g.wait("CURRENT_MODE", lambda m: m.intended_custom_mode == HOLD, 3.0, since=i25)
+        assert cm is not None and cm.custom_mode == HOLD
+        assert cm.standard_mode == mavlink.MAV_STANDARD_MODE_POSITION_HOLD
+
+        # a parameter changes what the running loop does: RTL_ALT 13 -> the RTL climbs to 13 m, goes home, lands
+        pv, _ = g.param_set("RTL_ALT", 13.0)
+        assert pv is not None and pv.param_value == pytest.approx(13.0)
         ack, i3 = g.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         t_rtl = _sim_now(g)
-        home = _wait_position(g, (0.0, 0.0, -10.0), 0.4, i3)
-        assert home is not None, _local(g, i3)[-1:]
-        assert g.wait_heartbeat(lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED, 2.0, since=i3)
-        over_home, pts = _settled(g, home)
-        # the estimate wanders a few decimetres around the held point (DGPS noise, the load's swing)
-        assert math.hypot(over_home[0], over_home[1]) < 0.3 and abs(over_home[2] + 10.0) < 0.15, over_home
-        wobble = max(math.dist(p, (0.0, 0.0, -10.0)) for p in pts)
-        assert wobble < 0.6
-
-        # a parameter changes what the running loop does: RTL_ALT 12 -> the next RTL climbs to 12 m
-        pv, i4 = g.param_set("RTL_ALT", 12.0)
-        assert pv is not None and pv.param_value == pytest.approx(12.0)
-        ack, i4 = g.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-        t_param = _sim_now(g)
-        higher = _wait_position(g, (0.0, 0.0, -12.0), 0.4, i4)
-        assert higher is not None, _local(g, i4)[-1:]
+        assert g.wait_heartbeat(lambda m: m.custom_mode == RTL, 2.0, since=i3) is not None
+        landed = g.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND, 60.0,
+                        since=i3)
+        assert landed is not None
+        disarmed = g.wait_heartbeat(lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 10.0, since=i3)
+        assert disarmed is not None and disarmed.custom_mode == STANDBY
+        track = _local(g, i3)
+        top = min(m.z for _, m in track)
+        states = [m.landed_state for m in g.since(i3, "EXTENDED_SYS_STATE")]
+        assert mavlink.MAV_LANDED_STATE_LANDING in states
+        end = track[-1][1]
         wall = time.monotonic() - wall0
         print(f"flight: mission {t_done - t_start:.1f} s sim (law switch at +{t_switch - t_start:.1f} s), "
-              f"reposition {there[0] - t_done:.1f} s, RTL {home[0] - t_rtl:.1f} s (then over home at "
-              f"{over_home[0]:+.2f},{over_home[1]:+.2f},{over_home[2]:+.2f} all within {wobble:.2f} m), RTL_ALT=12 climb {higher[0] - t_param:.1f} s "
-              f"(z {higher[1].z:+.2f}); {higher[0]:.1f} s sim in {wall:.1f} s wall")
-        assert home[0] - t_rtl < 20.0 and higher[0] - t_param < 15.0
+              f"reposition {there[0] - t_done:.1f} s, RTL to 13 m (top {-top:.2f} m) and landing "
+              f"{track[-1][0] - t_rtl:.1f} s, landed at {end.x:+.2f},{end.y:+.2f},{-end.z:.2f} m; "
+              f"{track[-1][0]:.1f} s sim in {wall:.1f} s wall")
+        assert abs(-top - 13.0) < 0.3
+        assert math.hypot(end.x, end.y) < 0.3 and -end.z < 0.4
     finally:
         g.close()
         stop(sitl)

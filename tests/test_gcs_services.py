@@ -50,9 +50,8 @@ class FakeVehicle:
     """Records what the services ask for; answers like a well-behaved autopilot."""
 
     def __init__(self):
-        self.mode = int(modes.CustomMode.NLPT)
+        self.mode = int(modes.FlightMode.HOLD)
         self.armed = False
-        self.activity = modes.FlightActivity.IDLE
         self.mission: tuple = ()
         self.calls: list = []
         self.current = 0
@@ -75,24 +74,39 @@ class FakeVehicle:
         self.armed = False
         return True
 
+    def takeoff(self, altitude_m):
+        self.calls.append(("takeoff", altitude_m))
+        self.mode = int(modes.FlightMode.TAKEOFF)
+        return True
+
+    def land(self, lat_deg, lon_deg):
+        self.calls.append(("land", lat_deg, lon_deg))
+        self.mode = int(modes.FlightMode.LAND)
+        return True
+
+    def pause_continue(self, resume):
+        self.calls.append(("pause_continue", resume))
+        self.mode = int(modes.FlightMode.MISSION if resume else modes.FlightMode.HOLD)
+        return True
+
     def start_mission(self, first, last):
         self.calls.append(("start_mission", first, last))
-        self.activity = modes.FlightActivity.MISSION
+        self.mode = int(modes.FlightMode.MISSION)
         return True
 
     def hold(self):
         self.calls.append(("hold",))
-        self.activity = modes.FlightActivity.HOLD
+        self.mode = int(modes.FlightMode.HOLD)
         return True
 
     def return_to_launch(self):
         self.calls.append(("rtl",))
-        self.activity = modes.FlightActivity.RTL
+        self.mode = int(modes.FlightMode.RTL)
         return True
 
     def reposition(self, lat_deg, lon_deg, alt_m, ground_speed_m_s):
         self.calls.append(("reposition", lat_deg, lon_deg, alt_m, ground_speed_m_s))
-        self.activity = modes.FlightActivity.REPOSITION
+        self.mode = int(modes.FlightMode.HOLD)
         return True
 
     def set_mission(self, items):
@@ -104,7 +118,8 @@ class FakeVehicle:
 
     def telemetry(self):
         return Telemetry(
-            time_boot_s=time.monotonic(), armed=self.armed, activity=self.activity,
+            time_boot_s=time.monotonic(), armed=self.armed, mode=self.mode,
+            landed_state=int(modes.LandedState.IN_AIR),
             home=HOME, p_enu=(3.0, 4.0, 10.0), v_enu=(1.0, 0.5, -0.2),
             euler=(0.01, 0.02, 0.3), rates_flu=(0.1, 0.2, 0.3), airspeed_m_s=1.1,
             throttle_pct=47.0, battery_voltage_v=12.6, battery_current_a=8.0,
@@ -363,7 +378,7 @@ def test_qgc_connect_sequence_within_2s():
         assert hb is not None
         assert hb.type == mavlink.MAV_TYPE_VTOL_TILTROTOR
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
-        assert hb.custom_mode == modes.CustomMode.NLPT
+        assert hb.custom_mode == modes.FlightMode.HOLD
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         assert hb.system_status == mavlink.MAV_STATE_STANDBY
         assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
@@ -402,14 +417,20 @@ def test_qgc_connect_sequence_within_2s():
             m = wait_msg(gcs, "AVAILABLE_MODES", 1.0)
             assert m is not None
             got[m.mode_index] = m
-        assert sorted(got) == [1, 2, 3, 4, 5, 6]
-        assert {m.number_modes for m in got.values()} == {6}
-        assert {m.custom_mode: m.mode_name for m in got.values()} == \
-            {1: "NLPT", 2: "NLLS", 3: "PENDULUM", 4: "DSTABLE", 5: "HINF", 6: "NLSD"}
+        assert sorted(got) == [1, 2, 3, 4, 5, 6, 7]
+        assert {m.number_modes for m in got.values()} == {7}
+        assert {m.custom_mode: (m.mode_name, m.standard_mode) for m in got.values()} == {
+            0x01040000: ("STANDBY", 0), 0x02040000: ("TAKEOFF", mavlink.MAV_STANDARD_MODE_TAKEOFF),
+            0x03040000: ("HOLD", mavlink.MAV_STANDARD_MODE_POSITION_HOLD),
+            0x04040000: ("MISSION", mavlink.MAV_STANDARD_MODE_MISSION),
+            0x05040000: ("RTL", mavlink.MAV_STANDARD_MODE_SAFE_RECOVERY),
+            0x06040000: ("LAND", mavlink.MAV_STANDARD_MODE_LAND), 0x00060000: ("OFFBOARD", 0)}
+        assert got[7].properties == mavlink.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
 
         command_long(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_CURRENT_MODE)
         assert ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE).result == mavlink.MAV_RESULT_ACCEPTED
-        assert wait_msg(gcs, "CURRENT_MODE", 1.0).custom_mode == modes.CustomMode.NLPT
+        cm = wait_msg(gcs, "CURRENT_MODE", 1.0)
+        assert cm.custom_mode == modes.FlightMode.HOLD and cm.standard_mode == mavlink.MAV_STANDARD_MODE_POSITION_HOLD
 
         command_long(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, 397)   # COMPONENT_METADATA
         assert ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE).result == mavlink.MAV_RESULT_UNSUPPORTED
@@ -546,9 +567,21 @@ def test_every_command_gets_one_ack(rig):
     C = mavlink
     cases = [
         (C.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0), False, C.MAV_RESULT_ACCEPTED),
-        (C.MAV_CMD_DO_SET_MODE, (1, 2), False, C.MAV_RESULT_ACCEPTED),
-        (C.MAV_CMD_DO_SET_MODE, (1, 9), False, C.MAV_RESULT_DENIED),
-        (C.MAV_CMD_DO_SET_MODE, (0, 2), False, C.MAV_RESULT_DENIED),
+        (C.MAV_CMD_DO_SET_MODE, (129, 4, 3), False, C.MAV_RESULT_ACCEPTED),       # MAVSDK hold(): AUTO/LOITER
+        (C.MAV_CMD_DO_SET_MODE, (1, 0x05040000), False, C.MAV_RESULT_ACCEPTED),   # MAVProxy "mode RTL"
+        (C.MAV_CMD_DO_SET_MODE, (1, 2), False, C.MAV_RESULT_DENIED),              # a law's old number
+        (C.MAV_CMD_DO_SET_MODE, (1, 4, 9), False, C.MAV_RESULT_DENIED),           # no such sub mode
+        (C.MAV_CMD_DO_SET_MODE, (0, 4, 3), False, C.MAV_RESULT_DENIED),           # no CUSTOM_MODE_ENABLED
+        (C.MAV_CMD_DO_SET_STANDARD_MODE, (C.MAV_STANDARD_MODE_LAND,), False, C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_SET_STANDARD_MODE, (C.MAV_STANDARD_MODE_ORBIT,), False, C.MAV_RESULT_DENIED),
+        (C.MAV_CMD_NAV_TAKEOFF, (math.nan,) * 6 + (HOME.alt_m + 5.0,), False, C.MAV_RESULT_ACCEPTED),   # AMSL
+        (C.MAV_CMD_NAV_TAKEOFF, (math.nan,) * 6 + (3.0,), False, C.MAV_RESULT_ACCEPTED),   # MAVSDK: relative
+        (C.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, 7.0), True, C.MAV_RESULT_ACCEPTED),   # relative frame
+        (C.MAV_CMD_NAV_LAND, (math.nan,) * 7, False, C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_PAUSE_CONTINUE, (0,), False, C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_PAUSE_CONTINUE, (1,), True, C.MAV_RESULT_ACCEPTED),
+        (C.MAV_CMD_DO_PAUSE_CONTINUE, (2,), False, C.MAV_RESULT_DENIED),
+        (C.MAV_CMD_DO_SET_MODE, (1, 0x03040000), False, C.MAV_RESULT_ACCEPTED),
         (C.MAV_CMD_MISSION_START, (0, 0), False, C.MAV_RESULT_DENIED),    # no mission yet
         (C.MAV_CMD_NAV_LOITER_UNLIM, (), False, C.MAV_RESULT_ACCEPTED),
         (C.MAV_CMD_NAV_RETURN_TO_LAUNCH, (), True, C.MAV_RESULT_ACCEPTED),
@@ -594,13 +627,20 @@ def test_every_command_gets_one_ack(rig):
     assert ack_for(gcs, C.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.3) is None
 
     assert ("arm", False) in v.calls and ("disarm", True) in v.calls
-    assert ("set_mode", 2) in v.calls and v.mode == 2
+    hold, rtl, land = (int(m) for m in (modes.FlightMode.HOLD, modes.FlightMode.RTL, modes.FlightMode.LAND))
+    assert [c for c in v.calls if c[0] == "set_mode"] == [("set_mode", hold), ("set_mode", rtl), ("set_mode", land),
+                                                          ("set_mode", hold)]
+    assert [c[1] for c in v.calls if c[0] == "takeoff"] == [pytest.approx(5.0), 3.0, 7.0]
+    assert [c for c in v.calls if c[0] in ("land", "pause_continue")][:1] == [("land", pytest.approx(math.nan,
+                                                                                                     nan_ok=True),
+                                                                                   pytest.approx(math.nan, nan_ok=True))]
+    assert ("pause_continue", False) in v.calls and ("pause_continue", True) in v.calls
     rep = [c for c in v.calls if c[0] == "reposition"]
     assert rep[0][1] == pytest.approx(-19.868) and rep[0][3] == pytest.approx(HOME.alt_m + 20.0)
     assert rep[1][3] == pytest.approx(830.0)
     hb = wait_msg(gcs, "HEARTBEAT", 1.5)
-    assert hb.custom_mode == 2
-    assert wait_msg(gcs, "CURRENT_MODE", 2.5, lambda m: m.custom_mode == 2) is not None
+    assert hb.custom_mode == v.mode
+    assert wait_msg(gcs, "CURRENT_MODE", 2.5, lambda m: m.custom_mode == v.mode) is not None
     # with a mission, MISSION_START works
     assert gcs_upload(gcs, mission_items(4)) == mavlink.MAV_MISSION_ACCEPTED
     command_long(gcs, C.MAV_CMD_MISSION_START, 0, 0)
@@ -759,7 +799,7 @@ def test_every_stream_is_encoded_from_the_telemetry_on_request():
     assert got["SYS_STATUS"][0].voltage_battery == 12600 and got["SYS_STATUS"][0].current_battery == 800
     assert got["GPS_RAW_INT"][0].cog == 6343
     assert sorted(m.name for m in got["NAMED_VALUE_FLOAT"]) == ["est_vx", "gamma1", "gamma2"]
-    assert got["HEARTBEAT"][0].custom_mode == int(modes.CustomMode.NLPT)
+    assert got["HEARTBEAT"][0].custom_mode == int(modes.FlightMode.HOLD)
 
 
 def test_statustext_chunks():

@@ -160,14 +160,34 @@ def test_bad_mission_files_exit_2_nothing_sent(ap, tmp_path):
 # --- modes and commands --------------------------------------------------------------------------
 
 def test_mode_changes_heartbeat(ap):
-    p = ground("mode", "PENDULUM", "--url", ap[0], "--timeout", "4")
+    p = ground("mode", "RTL", "--url", ap[0], "--timeout", "4")
     assert p.returncode == 0, p.stderr
-    assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout and "HEARTBEAT: mode PENDULUM" in p.stdout
-    p = ground("--url", ap[0], "mode", "hinf")          # options before the verb, any case
-    assert p.returncode == 0 and "HEARTBEAT: mode HINF" in p.stdout
+    assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout and "HEARTBEAT: mode RTL" in p.stdout
+    p = ground("--url", ap[0], "mode", "loiter")        # options before the verb, any case, PX4's word
+    assert p.returncode == 0 and "HEARTBEAT: mode HOLD" in p.stdout
     p = ground("watch", "--once", "--url", ap[1], "--timeout", "4")
-    assert p.returncode == 0 and "HINF" in p.stdout
+    assert p.returncode == 0 and "HOLD" in p.stdout
     assert_clean_error(G(ap, "mode", "TURBO"), 2, "unknown mode", "TURBO")
+
+
+def test_law_and_mode_law_set_ctl_law(ap):
+    p = G(ap, "law", "PENDULUM")
+    assert p.returncode == 0 and "law NLLS -> PENDULUM (accepted)" in p.stdout, p.stdout + p.stderr
+    p = G(ap, "mode", "hinf")                            # a law's name: the law, as users know it
+    assert p.returncode == 0 and "law PENDULUM -> HINF (accepted)" in p.stdout
+    p = G(ap, "param", "get", "CTL_LAW")
+    assert p.returncode == 0 and "CTL_LAW = 5" in p.stdout
+    p = G(ap, "law", "9")                                 # out of the parameter's range
+    assert p.returncode == 1 and "refused" in p.stdout and "still HINF" in p.stdout
+    assert_clean_error(G(ap, "law", "TURBO"), 2, "unknown law", "TURBO")
+
+
+def test_takeoff_land_pause_continue_print_ack(ap):
+    for verb, cmd in ((("takeoff", "4"), "NAV_TAKEOFF"), (("land",), "NAV_LAND"), (("pause",), "DO_PAUSE_CONTINUE"),
+                      (("continue",), "DO_PAUSE_CONTINUE"), (("takeoff",), "NAV_TAKEOFF")):
+        p = G(ap, *verb)
+        assert p.returncode == 0 and f"COMMAND_ACK {cmd}: accepted" in p.stdout, (verb, p.stdout + p.stderr)
+    assert_clean_error(G(ap, "takeoff", "-3"), 2, "takeoff", "-3")
 
 
 def test_commands_print_ack(ap):
@@ -198,13 +218,13 @@ def test_param_set_get_and_refusals(ap):
     assert_clean_error(G(ap, "param", "get", "NO_SUCH"), 2, "unknown parameter")
     p = G(ap, "param", "list", "ctl_k0*")
     assert p.returncode == 0 and "CTL_K09" in p.stdout and "NAV_SPEED" not in p.stdout
-    assert "10 of 15 parameters" in p.stdout
+    assert "10 of 16 parameters" in p.stdout
 
 
 def test_param_save_load(ap, tmp_path):
     f = tmp_path / "params.yaml"
     p = G(ap, "param", "save", f)
-    assert p.returncode == 0 and "saved 15 parameters" in p.stdout
+    assert p.returncode == 0 and "saved 16 parameters" in p.stdout
     text = f.read_text()
     assert "LOAD_LEN: 1.0" in text
     f.write_text(text.replace("LOAD_LEN: 1.0", "LOAD_LEN: 1.5").replace("CTL_K03: 3.0", "CTL_K03: 500"))
@@ -299,3 +319,18 @@ def test_registers_as_subcommand_and_imports_no_autopilot():
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True,
                        text=True, timeout=20)
     assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_a_long_statustext_arrives_whole():
+    """The autopilot chunks a reason beyond 50 characters (STATUSTEXT id, chunk_seq); the client joins them."""
+    from pymavlink.dialects.v20 import all as mavlink
+
+    from autopilot.gcs.services import statustext_msgs
+    from ground.client import Client
+
+    c = Client("udpin:127.0.0.1:0")
+    text = "PARAM refused: CTL_LAW: rejected (PENDULUM cannot fly on the ground)"
+    for m in statustext_msgs(mavlink.MAV_SEVERITY_WARNING, text, chunk_id=7) + \
+            statustext_msgs(mavlink.MAV_SEVERITY_INFO, "short one"):
+        c._statustext(m)
+    assert [t for _, _, t in c.statustexts] == [text, "short one"]

@@ -129,15 +129,18 @@ def test_upload_download_every_shipped_mission_in_every_format(pair, tmp_path, n
 
 # --- modes ------------------------------------------------------------------------------------------
 
-def test_mode_change_shows_in_the_heartbeat(pair):
-    for mode in ("PENDULUM", "nlsd", "nlpt"):               # any case
-        p = ok(pair.G("mode", mode))
-        assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout, p.stdout
-        assert f"HEARTBEAT: mode {mode.upper()}" in p.stdout, p.stdout
+def test_mode_and_law_changes_show_in_the_telemetry(pair):
+    prev = "NLLS"
+    for law in ("PENDULUM", "nlsd", "nlpt"):                # `mode LAW` switches the law, any case
+        p = ok(pair.G("mode", law))
+        assert f"law {prev} -> {law.upper()} (accepted)" in p.stdout, p.stdout
+        prev = law.upper()
+    p = ok(pair.G("mode", "HOLD"))                           # a flight mode
+    assert "COMMAND_ACK DO_SET_MODE: accepted" in p.stdout and "HEARTBEAT: mode HOLD" in p.stdout, p.stdout
     p = ok(ground("watch", "--once", "--url", pair.tele, "--timeout", "5"))   # the telemetry stream
-    assert "NLPT" in p.stdout and "ARMED" in p.stdout and "Position NED" in p.stdout
-    p = ok(ground("--url", pair.cmd, "--timeout", "5", "mode", "NLLS"))      # options before the verb
-    assert "HEARTBEAT: mode NLLS" in p.stdout
+    assert "HOLD" in p.stdout and "NLPT" in p.stdout and "ARMED" in p.stdout and "Position NED" in p.stdout
+    p = ok(ground("--url", pair.cmd, "--timeout", "5", "law", "NLLS"))       # options before the verb
+    assert "law NLPT -> NLLS (accepted)" in p.stdout
     p = pair.G("mode", "TURBO")
     assert p.returncode == 2 and "unknown mode 'TURBO'" in p.stderr and "Traceback" not in p.stderr
     assert pair.flying(), pair.sitl_err.read_text()
@@ -201,8 +204,9 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
             assert rec.poll() is None, rec.communicate()
             assert time.monotonic() - t0 < 10
             time.sleep(0.05)
-        ok(fp.G("arm"))
-        p = ok(fp.G("start"))
+        p = fp.G("arm")                                     # no sensor frame yet: the pre-arm check refuses
+        assert p.returncode == 1 and "PREARM: no sensor frame yet" in p.stdout, p.stdout
+        p = ok(fp.G("start"))                               # airborne spawn: armed at the first frame
         assert "COMMAND_ACK MISSION_START: accepted" in p.stdout
         fp.start_sitl(30)                                   # the mission flies from t = 0
         assert fp.sitl.wait(60) == 0, fp.sitl_err.read_text()
@@ -256,8 +260,8 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
 
 def test_switching_to_hinf_in_flight_keeps_flying(pair):
     assert pair.flying()
-    p = ok(pair.G("mode", "HINF"))
-    assert "HEARTBEAT: mode HINF" in p.stdout
+    p = ok(pair.G("law", "HINF"))
+    assert "-> HINF (accepted)" in p.stdout
     try:
         pair.sitl.wait(4.0)                                 # several simulated seconds in lockstep
     except subprocess.TimeoutExpired:

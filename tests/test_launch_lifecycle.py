@@ -138,7 +138,7 @@ def test_an_exception_in_launch_stops_both_children(tmp_path, monkeypatch):
 
     seen = {}
 
-    def watch_then_fail(client, ap, sitl, flight, duration, show, say):
+    def watch_then_fail(client, ap, sitl, flight, duration, show, say, cycle=None):
         seen["pids"] = (ap.pid, sitl.pid)
         assert wait_for_text(tmp_path / "f.csv", "\n0.5,", 60) is not None
         raise RuntimeError("boom")

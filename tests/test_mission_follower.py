@@ -79,7 +79,23 @@ def test_loiter_time_set_mode_and_rtl():
     assert log["mode"] and log["mode"][0][1] >= t_loiter + 2.0 - 1e-6      # after the loiter time
     assert log["mode"][0][0] == 1
     assert log["rtl"] and f.done
-    np.testing.assert_allclose(refs[-1][1].pos, [0, 0, 10], atol=1e-6)
+    # the RTL item hands over to the autopilot's RTL (climb, home, land): the follower holds where it was
+    np.testing.assert_allclose(refs[-1][1].pos, refs[-2][1].pos, atol=1e-9)
+
+
+def test_land_item_hands_over_with_its_point():
+    land = MissionItem(seq=1, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=mavlink.MAV_CMD_NAV_LAND,
+                       x=wp(1, 2, 1, 0).x, y=wp(1, 2, 1, 0).y, z=0.0)
+    f = MissionFollower((wp(0, 2, 0, 10), land), HOME, speed=1.0, radius=0.3, turn_time=1.0, rtl_altitude=10.0)
+    f.start(0.0, np.array([0.0, 0.0, 10.0]), 0.0)
+    pos = np.array([0.0, 0.0, 10.0])
+    for k in range(1, 2000):                                 # a perfect vehicle: the estimate is the reference
+        ref, ev = f.update(k * 0.01, pos)
+        pos = ref.pos
+        if ev.land is not None:
+            break
+    assert f.done and 1 in ev.reached and ev.current == 1
+    np.testing.assert_allclose(ev.land, [2.0, 1.0], atol=0.01)      # the item's point, ENU
 
 
 def test_acceptance_radius_waits_for_the_vehicle():
@@ -92,3 +108,17 @@ def test_acceptance_radius_waits_for_the_vehicle():
         assert not ev.reached
     ref, ev = f.update(10.0, np.array([1.9, 0.0, 10.0]))
     assert ev.reached == [0]
+
+
+def test_arduPilot_home_item_0_is_skipped_not_flown_into_the_ground():
+    """MAVProxy's `wp load` of a WPL file uploads its home line as item 0: a waypoint on the ground at home."""
+    home_item = MissionItem.from_degrees(0, mavlink.MAV_CMD_NAV_WAYPOINT, HOME.lat_deg, HOME.lon_deg, HOME.alt_m,
+                                         frame=0)
+    f = MissionFollower((home_item, wp(1, 2, 0, 10)), HOME, speed=1.0, radius=0.3, turn_time=1.0, rtl_altitude=10.0)
+    ev = f.start(0.0, np.array([0.0, 0.0, 10.0]), 0.0)
+    assert ev.current == 1
+    assert min(f.traj.evaluate(t).pos[2] for t in np.linspace(0.0, 5.0, 51)) > 9.99   # never descends
+    # the same point relative to home at 10 m is an ordinary waypoint, flown
+    g = MissionFollower((wp(0, 0, 0, 10), wp(1, 2, 0, 10)), HOME, speed=1.0, radius=0.3, turn_time=1.0,
+                        rtl_altitude=10.0)
+    assert g.start(0.0, np.array([1.0, 0.0, 10.0]), 0.0).current == 0

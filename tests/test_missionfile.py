@@ -298,8 +298,8 @@ BAD = [
      ["line 2", "home latitude"]),
     ("frame.waypoints", "QGC WPL 110\n" + WPL_HOME + WPL_OK.replace("\t3\t16", "\t1\t16"),
      ["line 3", "unsupported frame 1", "MAV_FRAME_LOCAL_NED"]),
-    ("cmd.waypoints", "QGC WPL 110\n" + WPL_HOME + WPL_OK.replace("\t16\t", "\t21\t"),
-     ["line 3", "unsupported command 21"]),
+    ("cmd.waypoints", "QGC WPL 110\n" + WPL_HOME + WPL_OK.replace("\t16\t", "\t183\t"),
+     ["line 3", "unsupported command 183"]),
     ("seq.waypoints", "QGC WPL 110\n" + WPL_HOME + WPL_OK.replace("1\t0", "3\t0", 1),
      ["line 3", "sequence number 3, expected 1"]),
     ("nohome.waypoints", "QGC WPL 110\n" + WPL_OK, ["line 2", "expected 0", "home"]),
@@ -387,7 +387,7 @@ def _wp(**kw):
     (_wp(frame=mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
     (_wp(frame=mavlink.MAV_FRAME_MISSION), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),  # positional
     (_wp(frame=99), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
-    (_wp(command=mavlink.MAV_CMD_NAV_LAND), mavlink.MAV_MISSION_UNSUPPORTED),
+    (_wp(command=mavlink.MAV_CMD_DO_SET_SERVO), mavlink.MAV_MISSION_UNSUPPORTED),
     (_wp(command=mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION), mavlink.MAV_MISSION_UNSUPPORTED),
     (_wp(x=900_000_001), mavlink.MAV_MISSION_INVALID_PARAM5_X),
     (_wp(x=-900_000_001), mavlink.MAV_MISSION_INVALID_PARAM5_X),
@@ -436,7 +436,7 @@ def test_item_helpers_and_mavlink_message():
     assert it.lon_deg == pytest.approx(-43.9650456, abs=1e-12)
     assert it.positional and it.relative_alt and it.name == "WAYPOINT"
     assert "WAYPOINT" in it.describe()
-    assert set(SUPPORTED_COMMANDS) == {16, 19, 20, 22, 176, 178}
+    assert set(SUPPORTED_COMMANDS) == {16, 19, 20, 21, 22, 176, 178}
     mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     msg = it.to_msg(mav, 1, 1)
     back = MissionItem.from_msg(mavlink.MAVLink(None).decode(bytearray(msg.pack(mav))))

@@ -51,26 +51,39 @@ def test_sim_writes_the_lockstep_pairs_flight_log(square_flight, tmp_path):
 def test_sim_and_pair_agree_for_another_seed_and_law(tmp_path):
     a, b = tmp_path / "sim.csv", tmp_path / "pair.csv"
     sim = run_tiltrotor("sim", "missions/square.plan", "--mode", "NLPT", "--duration", "6", "--seed", "3",
-                        "--log", str(a), "--json")
+                        "--log", str(a), "--json", *AIR)
     pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--mode", "NLPT", "--duration", "6",
-                         "--seed", "3", "--json", "--log", str(b))
+                         "--seed", "3", "--json", "--log", str(b), *AIR)
     assert sim.returncode == 0 and pair.returncode == 0, sim.stderr + pair.stderr
     assert _log_body(a) == _log_body(b) and len(_log_body(a)) == 602
 
 
-def test_sim_and_pair_agree_from_the_ground_through_the_lift_off(tmp_path):
-    """The default landed start: on the gear, cable slack, armed, the climb to the first waypoint lifts the load
-    off (at 4.07 s, measured); the pair and the offline runner compute the same flight across the slack/taut
-    transition and the ground contact, row for row."""
+def test_sim_and_pair_fly_the_same_cycle_from_the_ground(tmp_path):
+    """The default landed start, the whole cycle: armed once the pre-arm checks pass, the mission takes off (the
+    load lifts off on the climb), the square, RTL, the landing sets the load down, then the vehicle, which disarms.
+    The launch's commands arrive over MAVLink a few periods after the offline pilot's, so the two flights are the
+    same cycle a fraction of a second apart, not row for row (that is shown for the airborne start above)."""
     a, b = tmp_path / "sim.csv", tmp_path / "pair.csv"
-    sim = run_tiltrotor("sim", "missions/square.plan", "--duration", "6", "--log", str(a), "--json")
-    pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "6", "--json", "--log", str(b))
+    sim = run_tiltrotor("sim", "missions/square.plan", "--duration", "150", "--log", str(a), "--json")
+    pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "150", "--json", "--log", str(b))
     assert sim.returncode == 0 and pair.returncode == 0, sim.stderr + pair.stderr
-    assert _log_body(a) == _log_body(b) and len(_log_body(a)) == 602
+    s, p = json.loads(sim.stdout)["cycle"], json.loads(pair.stdout)["cycle"]
+    for c in (s, p):
+        ph = c["phases_s"]
+        assert list(ph) == ["armed", "mission", "takeoff", "load_liftoff", "takeoff_done", "rtl", "vehicle_touchdown",
+                            "touchdown_detected", "disarmed"], ph
+        assert ph["load_liftoff"] - ph["takeoff"] < 1.5               # the cable is taut 0.65 m up (measured 1.0 s)
+        assert 1.0 <= ph["touchdown_detected"] - ph["vehicle_touchdown"] < 2.5    # measured 1.25-1.4 s
+        assert ph["disarmed"] - ph["touchdown_detected"] == pytest.approx(2.0, abs=0.02)
+        assert c["touchdown_speed_m_s"] < 0.4 and c["landing_error_m"] < 0.15     # measured 0.06-0.25, 0.05
+        assert c["liftoff_swing_deg"] < 3.0                                         # measured 1.0-1.1 deg
+    # the pair's commands lag the offline pilot's by the MAVLink round trips: measured 0.6 s at 10x real time,
+    # 2.1 s on a loaded machine (each wall second of latency is 2-14 simulated ones)
+    for key in ("takeoff_done", "rtl", "vehicle_touchdown", "disarmed"):
+        assert abs(p["phases_s"][key] - s["phases_s"][key]) < 4.0, key
     log = read_log(a)
     taut, on_ground = log.column("taut"), log.column("on_ground")
-    assert taut[0] == 0 and on_ground[0] == 1 and taut[-1] == 1 and on_ground[-1] == 0
-    assert 3.5 < log.t[np.argmax(taut > 0.5)] < 4.6 and json.loads(sim.stdout)["load_liftoff_s"] < 4.6
+    assert taut[0] == 0 and on_ground[0] == 1 and on_ground[-1] == 1 and taut[-1] == 0
 
 
 def test_lockstep_runs_are_reproducible(square_flight, tmp_path):
@@ -182,29 +195,33 @@ def _gcs(port: int):
     return conn
 
 
-def test_gps_outage_holds_then_descends(tmp_path):
-    """Failsafes: a DGPS outage > 1 s -> hold on the estimate and warn; > 5 s -> descend slowly."""
+def test_gps_outage_holds_then_lands(tmp_path):
+    """Failsafes: a DGPS outage > 1 s -> hold on the estimate and warn; > 5 s -> land on the barometer's height,
+    touch down, disarm: a controlled landing, not a descent into the ground."""
     sitl_port, gcs_port = free_port(), free_port()
     ap_err, sitl_err, log = tmp_path / "ap.log", tmp_path / "sitl.log", tmp_path / "f.csv"
     ap = tiltrotor("autopilot", "--sitl-port", str(sitl_port), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
                    stderr=open(ap_err, "w"))
     time.sleep(0.5)
-    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "14", "--log", str(log),
-                     "--set", "outages=[[2.0, 14.0]]", *AIR, stderr=open(sitl_err, "w"))
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "45", "--log", str(log),
+                     "--set", "outages=[[2.0, 45.0]]", "--set", "sitl.spawn_altitude_m=4", *AIR,
+                     stderr=open(sitl_err, "w"))
     try:
         assert sitl.wait(120) == 0, sitl_err.read_text()
     finally:
         stop(ap)
         stop(sitl)
     text = ap_err.read_text()
-    assert "holding on the estimate" in text and "descending" in text
+    assert "holding on the estimate" in text and "GPS lost 5.0 s: landing" in text
+    assert "landed" in text and "disarmed" in text
     from flightlog.log import read_log
 
     flight = read_log(log)
-    z = flight.x[:, 2]
-    t = flight.t
-    assert np.all(np.abs(z[t < 7.0] - 10.0) < 0.6)          # held while predicting through the gap
-    assert z[-1] < z[t < 7.5][-1] - 0.5                      # then descended (0.3 m/s from t = 7 s)
+    z, t = flight.x[:, 2], flight.t
+    assert np.all(np.abs(z[t < 7.0] - 4.0) < 0.6)           # held while predicting through the gap
+    on_ground = flight.column("on_ground") > 0.5
+    assert on_ground[-1] and np.all(z > 0.1)               # on its gear at the end, never below it
+    assert "CRASH" not in sitl_err.read_text()
 
 
 def test_crash_below_ground_is_reported_by_both(tmp_path):

@@ -1,4 +1,4 @@
-"""A user's law (examples/hover_track.py) flown like the built-in ones: offline, in the pair, listed as a mode."""
+"""A user's law (examples/hover_track.py) flown like the built-in ones: offline, in the pair, chosen by CTL_LAW."""
 
 import json
 
@@ -42,21 +42,22 @@ def test_the_example_law_flies_the_mission_in_the_pair_as_offline(tmp_path):
     assert rows[0] == rows[1] and len(rows[0]) == 1202
 
 
-def test_a_plugin_is_listed_and_selected_as_a_mode():
+def test_a_plugin_is_numbered_after_the_builtin_laws_and_selected_by_ctl_law():
+    from autopilot.gcs.params import ParamRegistry
+
     ap = Autopilot(load_autopilot_config(), TiltrotorModel(load_vehicle()), field_home(), law=EXAMPLE)
-    info = modes.MODE_BY_NAME["HOVER_TRACK"]
-    assert int(info.mode) >= modes.FIRST_PLUGIN_MODE and ap.get_mode() == int(info.mode)
-    listed = {int(m.custom_mode): m.mode_name for m in GcsServices.available_modes_msgs()}
-    names = [n.decode() if isinstance(n, bytes) else n for n in listed.values()]
-    assert names[:5] == ["NLPT", "NLLS", "PENDULUM", "DSTABLE", "HINF"]
-    assert names[listed_index(listed, int(info.mode))] == "HOVER_TRACK"
-    assert ap.set_mode(int(modes.CustomMode.NLLS)) and ap.law_name == "nlls"
-    assert ap.set_mode(int(info.mode)) and ap.law_name == "hover_track"
-    assert not ap.set_mode(99)
+    info = modes.LAW_BY_NAME["HOVER_TRACK"]
+    assert int(info.number) >= modes.FIRST_PLUGIN_LAW and ap.law_number == int(info.number)
+    assert ap.law_name == "hover_track"
+    reg = ParamRegistry()
+    param = ap.register_law_parameter(reg)
+    assert param.value == info.number and param.max == info.number and "HOVER_TRACK" in param.description
+    assert reg.set("CTL_LAW", float(modes.Law.NLLS)) == (True, "") and ap.law_name == "nlls"
+    assert reg.set("CTL_LAW", float(info.number))[0] and ap.law_name == "hover_track"
+    ok, why = reg.set("CTL_LAW", 2.5)
+    assert not ok and "no law 2.5" in why and ap.law_name == "hover_track"
 
 
-def listed_index(listed: dict, number: int) -> int:
-    return list(listed).index(number)
 
 
 @pytest.mark.parametrize("spec, words", [("nosuch.module:Law", "not found"),

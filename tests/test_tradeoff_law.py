@@ -216,21 +216,21 @@ def test_feedback_demand_is_bounded_and_freezes_the_integrators():
     assert rates == {}
 
 
-# ------------------------------------------------------------------ a mode like the others
-def test_nlsd_is_builtin_mode_6_and_plugins_start_at_7():
-    assert int(modes.CustomMode.NLSD) == 6 and modes.FIRST_PLUGIN_MODE == 7
-    assert modes.mode_name(6) == "NLSD" and modes.MODE_BY_NAME["NLSD"].mode == modes.CustomMode.NLSD
-    assert [m.name for m in modes.MODES[:6]] == ["NLPT", "NLLS", "PENDULUM", "DSTABLE", "HINF", "NLSD"]
+# ------------------------------------------------------------------ a law like the others
+def test_nlsd_is_builtin_law_6_and_plugins_start_at_7():
+    assert int(modes.Law.NLSD) == 6 and modes.FIRST_PLUGIN_LAW == 7
+    assert modes.law_name(6) == "NLSD" and modes.LAW_BY_NAME["NLSD"].number == modes.Law.NLSD
+    assert [m.name for m in modes.LAWS[:6]] == ["NLPT", "NLLS", "PENDULUM", "DSTABLE", "HINF", "NLSD"]
 
 
-def test_do_set_mode_switches_to_nlsd_and_back(model):
-    """The autopilot's set_mode (what DO_SET_MODE / SET_MODE call) flies NLSD on the shared cascade."""
+def test_ctl_law_switches_to_nlsd_and_back(model):
+    """The autopilot's set_law (what the CTL_LAW parameter calls) flies NLSD on the shared cascade."""
     from mavlink_contract.geodesy import field_home
 
     ap = Autopilot(load_autopilot_config(), model, field_home())
-    assert ap.set_mode(int(modes.CustomMode.NLSD)) and ap.law_name == "nlsd"
-    assert ap.law().controller is ap.law(int(modes.CustomMode.NLPT)).controller
-    assert ap.set_mode(int(modes.CustomMode.NLPT)) and ap.law_name == "nlpt"
+    assert ap.set_law(int(modes.Law.NLSD)) == "" and ap.law_name == "nlsd"
+    assert ap.law().controller is ap.law(int(modes.Law.NLPT)).controller
+    assert ap.set_law(int(modes.Law.NLPT)) == "" and ap.law_name == "nlpt"
 
 
 def test_swing_gains_and_missing_gains_are_clear_errors(model):

@@ -98,7 +98,7 @@ def test_live_recording_matches_the_replay(flight_csv, tmp_path):
         a, b = np.array(_column(b_live[entity], col)), np.array(_column(b_replay[entity], col))
         assert a.shape == b.shape and np.allclose(a, b, atol=1e-5), entity
     events = [e[0] for e in _column(b_live["events"], "TextLog:text")]
-    assert events[1:] == ["NLLS, mission, mission item 1", "NLLS, mission, mission item 2"]   # as they change
+    assert events[1:] == ["NLLS, mission, in_air, mission item 1", "NLLS, mission, in_air, mission item 2"]   # as they change
 
 
 def test_redrawn_dgps_fixes_are_the_receivers(monkeypatch, tmp_path):

@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     plugin = args.mode if args.mode is not None and not is_builtin(args.mode) else None
     per = split_set(args.overrides, COMMAND_FILES["autopilot"], "autopilot")
-    per["autopilot"].update({k: v for k, v in (("mode", None if plugin else args.mode), ("estimator", args.estimator),
+    per["autopilot"].update({k: v for k, v in (("law", None if plugin else args.mode), ("estimator", args.estimator),
                                                ("sysid", args.sysid), ("compid", args.compid),
                                                ("sitl_port", args.sitl_port)) if v is not None})
     conf = load_config(per, command="autopilot")

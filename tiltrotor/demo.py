@@ -1,11 +1,15 @@
-"""``tiltrotor demo`` (``make demo``): the SITL/autopilot pair flies the thesis square.
+"""``tiltrotor demo`` (``make demo``): the SITL/autopilot pair flies the whole cycle of the thesis square.
 
 Starts both processes on free 127.0.0.1 ports, uploads ``missions/square.plan``
-(2.5 m per side at 0.5 m/s) to the autopilot as a ground station would, arms the
-vehicle landed at home (the SITL's ``spawn: ground``, load on the ground, cable
-slack), starts the mission and lets NLLS fly it on the LKFUI estimate in lockstep:
-the climb to the first waypoint lifts the load off, then the square. Prints the
-flight's scores and writes a plot of it (with the cable and ground panel).
+(2.5 m per side at 0.5 m/s, 10 m up) to the autopilot as a ground station would,
+and flies the cycle a pilot flies, in lockstep, NLLS on the LKFUI estimate: landed
+and disarmed at home (load on the ground, cable slack) -> armed once the pre-arm
+checks pass -> the mission takes off (the climb pauses where the load has lifted
+off until its swing settles) -> the square -> RTL when the mission is complete ->
+the landing sets the load down, then the vehicle -> touchdown detected from the
+estimate -> disarmed. Prints the flight's scores with the phase times, the
+lift-off swing, the touchdown speed and the landing error, and writes a plot of
+it (with the cable and ground panel).
 """
 
 from __future__ import annotations
@@ -24,13 +28,13 @@ def run(args: argparse.Namespace) -> int:
     from flightlog.log import read_log
     from flightlog.plot import plot_flight
 
-    print("tiltrotor demo: SITL + autopilot over MAVLink UDP (lockstep), mission missions/square.plan, NLLS on LKFUI,"
-          " from the ground (the load lifts off on the climb to the first waypoint)")
-    la = argparse.Namespace(mission="missions/square.plan", mode="NLLS", lockstep=True, duration=60.0, seed=0,
+    print("tiltrotor demo: SITL + autopilot over MAVLink UDP (lockstep), mission missions/square.plan, NLLS on LKFUI:"
+          " landed -> arm -> take-off (the load lifts off) -> square -> RTL -> landing -> disarmed")
+    la = argparse.Namespace(mission="missions/square.plan", mode="NLLS", lockstep=True, duration=150.0, seed=0,
                             estimator="lkfui", scenario=None, log=args.log, gcs=[], json=False, timeout=60.0)
     status = launch_cmd.run(la)
     try:
-        panels = plot_flight(read_log(args.log), args.plot, title="Thesis square from the ground, NLLS on LKFUI, SITL/autopilot pair")
+        panels = plot_flight(read_log(args.log), args.plot, title="Thesis square, the whole cycle from the ground, NLLS on LKFUI, SITL/autopilot pair")
         print(f"plot: {args.plot} ({len(panels)} panels); flight log: {args.log}")
     except (OSError, ValueError) as exc:
         print(f"no plot: {exc}")

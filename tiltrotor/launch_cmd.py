@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import signal
 import socket
@@ -42,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pace = parser.add_mutually_exclusive_group()
     pace.add_argument("--lockstep", dest="lockstep", action="store_true", default=True)
     pace.add_argument("--realtime", dest="lockstep", action="store_false")
-    parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds to fly")
+    parser.add_argument("--duration", type=float, default=30.0,
+                        help="simulated seconds to fly (from the ground: at most; the flight ends once landed and disarmed)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--estimator", default="lkfui", choices=("lkfui", "kf", "truth"))
     parser.add_argument("--scenario", help="disturbance profile of a scenario (e.g. disturbed)")
@@ -224,13 +226,96 @@ class Flight:
     sim_time: float = 0.0
     wall: float = 0.0
     status: int = 0
+    mission_complete: bool = False
+    armed: bool | None = None
+    statustexts: list = field(default_factory=list)
+    landed_and_disarmed: bool = False        # the cycle ended: the SITL was stopped on purpose
 
     def on_message(self, m) -> None:
-        if m.get_type() == "MISSION_ITEM_REACHED":
+        kind = m.get_type()
+        if kind == "MISSION_ITEM_REACHED":
             self.reached.append(m.seq)
+        elif kind == "MISSION_CURRENT" and getattr(m, "mission_state", 0) == 5:     # MISSION_STATE_COMPLETE
+            self.mission_complete = True
+        elif kind == "HEARTBEAT" and m.type != 6:                                  # not a ground station's
+            self.armed = bool(m.base_mode & 128)                                   # MAV_MODE_FLAG_SAFETY_ARMED
+        elif kind == "STATUSTEXT":
+            self.statustexts.append(str(m.text))
         ms = getattr(m, "time_boot_ms", None)     # the autopilot's time_boot_ms is the simulated time
         if isinstance(ms, int):
             self.sim_time = max(self.sim_time, ms * 1e-3)
+
+
+class Cycle:
+    """The ground station's part of the flight cycle from a landed start, as a pilot flies it.
+
+    Arm once the pre-arm checks pass (retried every ``ARM_RETRY_S``, the refusals' reasons kept),
+    start the mission (it takes off first) or take off without one, return to launch once the mission
+    is complete, and stop the simulation when the vehicle has landed and disarmed itself.
+    """
+
+    ARM_RETRY_S = 0.1
+    COMMAND_TIMEOUT_S = 1.0    # each command's wait for its ACK; a silent autopilot is noticed by the watch loop
+
+    def __init__(self, client, flight: Flight, has_mission: bool, timeout: float, say):
+        self.client, self.flight, self.has_mission, self.timeout, self.say = client, flight, has_mission, timeout, say
+        self.state = "arming"
+        self.t0 = time.monotonic()
+        self.next_try = 0.0
+        self.refusals: list[str] = []
+        self.seen_armed = False
+
+    def _command(self, *args):
+        """The command's outcome, None if no ACK came within ``COMMAND_TIMEOUT_S`` (tried again next tick)."""
+        from ground.client import LinkTimeout
+
+        full, self.client.timeout = self.client.timeout, self.COMMAND_TIMEOUT_S
+        try:
+            return self.client.command(*args)
+        except LinkTimeout:
+            return None
+        finally:
+            self.client.timeout = full
+
+    def tick(self) -> bool:
+        """One look at the vehicle; True when the cycle has ended (landed and disarmed)."""
+        from ground.client import GroundError
+        from pymavlink.dialects.v20 import common as mavlink
+
+        now = time.monotonic()
+        if self.state == "arming" and now >= self.next_try:
+            out = self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+            if out is None or not out.accepted:
+                if out is not None and out.statustexts:
+                    self.refusals = out.statustexts
+                self.next_try = now + self.ARM_RETRY_S
+                if now - self.t0 > self.timeout:
+                    why = "; ".join(self.refusals) or ("no COMMAND_ACK" if out is None else out.words)
+                    raise GroundError(f"not armable within {self.timeout:g} s: {why}")
+                return False
+            self.say(f"armed at t = {self.flight.sim_time:.1f} s")
+            self.flight.armed = None              # a HEARTBEAT sent before the arm says nothing
+            self.state = "taking off"
+        if self.state == "taking off":
+            cmd = (mavlink.MAV_CMD_MISSION_START, 0.0, 0.0) if self.has_mission else \
+                (mavlink.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
+            out = self._command(*cmd)
+            if out is not None and not out.accepted:
+                raise GroundError(f"take-off refused: {'; '.join(out.statustexts) or out.words}")
+            if out is not None:
+                self.state = "flying"
+        elif self.state == "flying" and self.flight.mission_complete:
+            out = self._command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+            if out is not None and out.accepted:
+                self.say(f"mission complete at t = {self.flight.sim_time:.1f} s: RTL")
+                self.state = "returning"
+        if self.flight.armed:
+            self.seen_armed = True
+        if self.state in ("flying", "returning") and self.seen_armed and self.flight.armed is False:
+            self.say(f"landed and disarmed at t = {self.flight.sim_time:.1f} s")
+            self.state = "done"
+            return True
+        return False
 
 
 def _connect(client, ap: Child, timeout: float) -> None:
@@ -255,8 +340,8 @@ def _connect(client, ap: Child, timeout: float) -> None:
         client.timeout = full
 
 
-def _start_mission(client, mission, path: str, say) -> None:
-    """Upload ``mission``, arm and start it (raises GroundError on a refusal)."""
+def _upload(client, mission, path: str, say) -> None:
+    """Upload ``mission`` (raises GroundError on a refusal)."""
     from ground.client import GroundError, mission_result_text
     from pymavlink.dialects.v20 import common as mavlink
 
@@ -264,26 +349,41 @@ def _start_mission(client, mission, path: str, say) -> None:
     say(f"mission {path}: {len(mission.items)} items uploaded, MISSION_ACK {mission_result_text(res)}")
     if res != mavlink.MAV_MISSION_ACCEPTED:
         raise GroundError(f"mission refused (MAV_MISSION_RESULT {res})")
-    for cmd, p in ((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (mavlink.MAV_CMD_MISSION_START, (0, 0))):
-        out = client.command(cmd, *p)
-        if not out.accepted:
-            raise GroundError(f"{out.words}")
 
 
-def _watch(client, ap: Child, sitl: Child, flight: Flight, duration: float, show: bool, say) -> None:
-    """Pump telemetry until the SITL ends; an autopilot exiting first fails the flight."""
+def _start_before_the_clock(client) -> None:
+    """Airborne spawn: MISSION_START before the first frame, flown from t = 0 (deterministic in lockstep)."""
+    from ground.client import GroundError
+    from pymavlink.dialects.v20 import common as mavlink
+
+    out = client.command(mavlink.MAV_CMD_MISSION_START, 0.0, 0.0)
+    if not out.accepted:
+        raise GroundError(f"MISSION_START {out.words}: {'; '.join(out.statustexts)}")
+
+
+def _watch(client, ap: Child, sitl: Child, flight: Flight, duration: float, show: bool, say,
+           cycle: Cycle | None = None) -> None:
+    """Pump telemetry until the SITL ends (or the cycle has landed: the SITL is stopped); an autopilot exiting
+    first fails the flight."""
     from .progress import progress_bar
 
     wall0 = time.perf_counter()
     with progress_bar("flying (simulated s)", duration, enabled=show) as advance:
         while sitl.running():
-            client.pump(0.1)
+            client.pump(0.05 if cycle is not None else 0.1)
             advance(min(duration, flight.sim_time))
             if not ap.running():
                 say("autopilot exited during the flight")
                 flight.status = 1
                 break
+            if cycle is not None and cycle.tick():
+                flight.landed_and_disarmed = True
+                client.pump(0.3)                       # the last telemetry, then the SITL writes its log's end
+                stop_all([sitl])
+                break
     flight.wall = time.perf_counter() - wall0
+    if flight.landed_and_disarmed:
+        return
     if sitl.proc.returncode not in (0, None):
         say(f"SITL ended with status {sitl.proc.returncode} (see {sitl.log})")
         flight.status = flight.status or 1
@@ -301,13 +401,26 @@ def _fly(args, mission, ap: Child, sitl: Child, ports: tuple[int, int], env: dic
         _connect(client, ap, args.timeout)
         say(f"autopilot up (pid {ap.pid}, sysid {client.target[0]}), SITL port {sitl_port}")
         if mission is not None:
-            _start_mission(client, mission, args.mission, say)
+            _upload(client, mission, args.mission, say)
+        landed = _spawn(args) == "ground"
+        if mission is not None and not landed:
+            _start_before_the_clock(client)
         sitl.start(env)
         say(f"SITL started (pid {sitl.pid})")
-        _watch(client, ap, sitl, flight, args.duration, not args.json, say)
+        cycle = Cycle(client, flight, mission is not None, args.timeout, say) if landed else None
+        _watch(client, ap, sitl, flight, args.duration, not args.json, say, cycle)
     finally:
         client.close()
     return flight
+
+
+def _spawn(args) -> str:
+    """``sitl.spawn`` as the SITL child will read it (its file, the scenario, ``--set``)."""
+    from configuration import load_config, split_set
+
+    per = split_set(getattr(args, "overrides", []), command="launch")
+    return load_config({"sitl": per.get("sitl", {})}, files=("sitl",), scenario=args.scenario or None,
+                       check=False).sitl.spawn
 
 
 def run(args: argparse.Namespace) -> int:
@@ -401,7 +514,28 @@ def summarize(log_path: str, flight: Flight, sitl_report: dict, ap_report: dict)
     summary["log"] = log_path
     summary["stable"] = summary["stable"] and flight.status == 0
     summary["processes"] = {"sitl": sitl_report, "autopilot": ap_report}
+    cycle = cycle_scores(log_path, ap_report)
+    if cycle is not None:
+        summary["cycle"] = cycle
     return summary
+
+
+def cycle_scores(log_path: str, ap_report: dict) -> dict | None:
+    """Phase times, lift-off swing, touchdown speed and landing error of a flight from the ground (else None)."""
+    from flightlog.log import read_log
+    from sim import metrics
+
+    log = read_log(log_path)
+    if log.tether is None or not ap_report.get("cycle"):
+        return None
+    taut = log.tether[:, 1] > 0.5
+    hanging = taut & (log.x[:, 2] > 1.0)
+    gamma_eq = np.median(log.x[hanging, 8:10], axis=0) if hanging.any() else np.zeros(2)
+    out = metrics.flight_cycle(log.t, log.x[:, :10], log.x[:, 10:20], log.tether, log.ref_pos, gamma_eq,
+                               ap_report["cycle"])
+    td = ap_report.get("touchdown") or {}
+    out["landing_error_estimate_m"] = td.get("error_m", float("nan"))
+    return out
 
 
 def _table(s: dict, args) -> None:
@@ -432,6 +566,16 @@ def _table(s: dict, args) -> None:
     if est:
         t.add_row("estimator fixes used / rejected", f"{est['fixes_used']} / {est['fixes_rejected']}")
     t.add_row("mission items reached", ", ".join(map(str, s["items_reached"])) or "-")
+    c = s.get("cycle")
+    if c:
+        names = {"armed": "armed", "takeoff": "take-off", "load_liftoff": "load lift-off", "takeoff_done": "take-off done",
+                 "mission": "mission", "rtl": "RTL", "land": "LAND", "vehicle_touchdown": "touchdown",
+                 "touchdown_detected": "landed (detector)", "disarmed": "disarmed"}
+        t.add_row("phases (simulated s)", "\n".join(f"{names.get(k, k)} {v:.2f}" for k, v in c["phases_s"].items()))
+        t.add_row("lift-off swing, 10 s after lift-off (deg)", f"{c['liftoff_swing_deg']:.2f}")
+        t.add_row("touchdown speed (m/s)", f"{c['touchdown_speed_m_s']:.3f}")
+        t.add_row("landing error true / estimated (m)",
+                  f"{c['landing_error_m']:.3f} / {c['landing_error_estimate_m']:.3f}")
     rtf = s["realtime_factor"]
     t.add_row("simulated / wall (real-time factor)", f"{s['t_end']:.1f} s, " + (f"{rtf:.1f}x" if rtf else "-"))
     t.add_row("stable", "yes" if s["stable"] else "NO")

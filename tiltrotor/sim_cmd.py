@@ -75,7 +75,8 @@ def _live_view(args):
         ap, v = flight.autopilot.ap, flight.sitl.v
 
         def status() -> str:
-            return f"{ap.law_name.upper()}, {ap.activity.name.lower()}, mission item {ap.mission_current}"
+            return (f"{ap.law_name.upper()}, {ap.flight_mode.name.lower()}, {ap.landed_state.name.lower()}, "
+                    f"mission item {ap.mission_current}")
         return live_writer(args, "sim", v.params, meta, gps=v.gps, status=status, tee=tee)
     return view
 

@@ -760,6 +760,53 @@ def _line_pieces(p0: np.ndarray, v: np.ndarray, cruise: float, ramp: float):
     return [p0, p1, p2, p3], coefs, [ramp, cruise, ramp]
 
 
+def vertical_line(start, z_end: float, rate: float, *, ramp_time: float = 0.5, start_time: float = 0.0,
+                  psi0: float = 0.0) -> Trajectory:
+    """A vertical leg from ``start`` to height ``z_end`` at ``rate``, with septic speed ramps at both ends.
+
+    The take-off climb and the landing descent of the flight cycle. A leg too short
+    for its two ramps is flown rest-to-rest as one minimum-snap piece at the same
+    mean speed instead.
+
+    Parameters
+    ----------
+    start : sequence of float
+        ENU start point, m.
+    z_end : float
+        Height (ENU z, m) where the leg ends, at rest.
+    rate : float
+        Cruise vertical speed, m/s, > 0 (the sign follows ``z_end - start[2]``).
+    ramp_time : float
+        Duration of each speed ramp, s, > 0.
+    start_time : float
+        Time of the start, s.
+    psi0 : float
+        Yaw held throughout, rad.
+
+    Examples
+    --------
+    >>> leg = vertical_line([0.0, 0.0, 0.15], 2.0, 0.5, start_time=1.0)
+    >>> round(leg.end_time, 3), round(float(leg.evaluate(leg.end_time).pos[2]), 3)
+    (5.2, 2.0)
+    >>> round(float(leg.evaluate(2.5).vel[2]), 3)
+    0.5
+    """
+    p0 = np.asarray(start, dtype=float).copy()
+    ramp = _finite_scalar(ramp_time, "ramp_time", positive=True)
+    speed = _finite_scalar(rate, "rate", positive=True)
+    dz = _finite_scalar(z_end, "z_end") - p0[2]
+    t0 = _finite_scalar(start_time, "start_time")
+    p1 = p0.copy()
+    p1[2] = float(z_end)
+    if abs(dz) < 1e-9:
+        return from_waypoints([p0], yaw="fixed", psi0=psi0, start_time=t0)
+    cruise = abs(dz) / speed - ramp
+    if cruise <= 0.0:
+        return from_waypoints([p0, p1], speed=speed, yaw="fixed", psi0=psi0, start_time=t0, min_duration=0.2)
+    pts, coefs, durs = _line_pieces(p0, np.array([0.0, 0.0, np.sign(dz) * speed]), cruise, ramp)
+    return Trajectory._from_pieces(np.array(pts), coefs, durs, t0, "fixed", psi0, 1.0)
+
+
 def vertical_cycle(start, *, height: float, hold: float = 2.0, climb_rate: float = 0.5, hover: float = 10.0,
                    descent_rate: float = 0.3, land_depth: float = 0.05, ramp_time: float = 0.5,
                    psi0: float = 0.0) -> Trajectory:

@@ -122,7 +122,7 @@ Q_MODELS = ("white_force", "diag")
 TIME_EPS_S = 1e-9   # s, tolerance when comparing times computed in different ways
 
 _KEYS = ("filter", "tau_s", "gps_period_s", "g_matrix", "mass_kg", "gravity_m_s2", "q_diag",
-         "q_model", "force_sigma_n", "r_diag", "p0_diag", "d0", "gap_factor", "history_s", "gap_disturbance_window_s")
+         "q_model", "force_sigma_n", "r_diag", "p0_diag", "d0", "gap_factor", "history_s", "gap_disturbance_window_s", "baro_r_m2")
 
 _E3 = np.array([0.0, 0.0, 1.0])
 _I6 = np.eye(6)
@@ -155,6 +155,7 @@ class LkfuiParams:
     gap_factor: float
     history_s: float
     gap_disturbance_window_s: float
+    baro_r_m2: float = 0.01
     source: str = dataclasses.field(default="<code>", compare=False)
 
     @property

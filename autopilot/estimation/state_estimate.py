@@ -10,10 +10,13 @@ research runs (the chapter-4 full-state case).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dynamics.kinematics import euler_rates, rotation_body_to_world
 
+from .baro import BaroHeight
 from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator, steady_covariance
 
 ESTIMATORS = ("truth", "lkfui", "kf")
@@ -42,6 +45,7 @@ class StateEstimator:
             steady_covariance(self.params)      # computed (~0.1 s, cached) before the loop, not at its first frame
         self.filter = None
         self.last: Estimate | None = None
+        self.baro: BaroHeight | None = None     # while the DGPS is lost: the height from the barometer
 
     def initialise(self, t: float, position, velocity, known: bool = True) -> None:
         """Start the filter at a point.
@@ -59,7 +63,7 @@ class StateEstimator:
                 self.filter.reset(t, np.asarray(position, float), np.asarray(velocity, float),
                                   covariance=steady_covariance(self.filter.params))
 
-    def update(self, frame, thrust_applied, force_noise=None) -> np.ndarray:
+    def update(self, frame, thrust_applied, force_noise=None, baro_home=None) -> np.ndarray:
         """x_hat at the time of ``frame`` (a :class:`mavlink_contract.sim_link.SensorFrame`).
 
         ``thrust_applied`` = (f_R, f_L) commanded over the period that just ended;
@@ -67,6 +71,8 @@ class StateEstimator:
         (a callable returning a 3-vector) perturbs T^I as in section 5.5. The filter
         starts at the first frame: at the surveyed spawn state when the frame carries
         the true state (the thesis's known initial condition), else at the first fix.
+        With ``baro_home`` (the DGPS is lost), z and its rate come from the barometer's
+        height above that home instead (:class:`~autopilot.estimation.baro.BaroHeight`).
         """
         t, truth, fixes = frame.t, frame.truth, frame.fixes
         eta = np.asarray(frame.eta, float)
@@ -93,6 +99,19 @@ class StateEstimator:
                 self.filter.correct(fix)
             self.last = self.filter.estimate
             p, v = self.last.position, self.last.velocity
+        if baro_home is None:
+            self.baro = None
+        elif self.kind != "truth":
+            reading = frame.baro_height_m(baro_home)
+            m = self.params.mass_kg
+            if self.baro is None and math.isfinite(reading):
+                self.baro = BaroHeight(p[2], v[2], float(self.last.disturbance_mean[2]) / m, reading,
+                                       math.sqrt(self.params.baro_r_m2))
+                self._baro_t = t
+            if self.baro is not None:
+                p, v = p.copy(), v.copy()
+                p[2], v[2] = self.baro.update(t - self._baro_t, force[2] / m - self.params.gravity_m_s2, reading)
+                self._baro_t = t
         x = np.empty(20)
         x[0:3], x[3:6], x[6:8], x[8:10] = p, eta, alpha, frame.gamma
         x[10:13], x[13:16], x[16:18], x[18:20] = v, eta_dot, frame.alpha_dot, frame.gamma_dot

@@ -156,7 +156,7 @@ class ParamRegistry:
             try:
                 accepted = p.setter(v)
             except Exception as exc:  # the setter refused the value
-                return False, f"{name}: rejected ({exc})"[:50]
+                return False, f"{name}: rejected ({exc})"
             if accepted is False:
                 return False, f"{name}: {v:g} rejected"
         p.value = v
@@ -175,7 +175,8 @@ class ParamService:
     per_update : int
         PARAM_VALUE messages of a list transfer emitted per :meth:`update`.
     statustext : callable
-        ``statustext(severity, text) -> message`` used for refusals.
+        ``statustext(severity, text) -> message or list of messages`` used for refusals
+        (a long reason travels in STATUSTEXT chunks).
     """
 
     def __init__(self, registry: ParamRegistry, sysid: int, compid: int,
@@ -196,6 +197,10 @@ class ParamService:
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
         return ts in (0, self.sysid) and tc in (0, self.compid)
+
+    def _say(self, severity: int, text: str) -> list:
+        said = self._statustext(severity, text)
+        return said if isinstance(said, list) else [said]
 
     def value_msg(self, p: Param):
         """PARAM_VALUE for ``p`` with the current count and its index."""
@@ -222,8 +227,7 @@ class ParamService:
                 p = self.registry.get(name)
                 what = name
             if p is None:
-                return [self._statustext(mavlink.MAV_SEVERITY_WARNING,
-                                         f"PARAM read: unknown {what}")]
+                return self._say(mavlink.MAV_SEVERITY_WARNING, f"PARAM read: unknown {what}")
             return [self.value_msg(p)]
         # PARAM_SET
         name = _decode_id(msg.param_id)
@@ -233,7 +237,7 @@ class ParamService:
         if p is not None:
             out.append(self.value_msg(p))    # new value, or the old one if refused
         if not ok:
-            out.append(self._statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM refused: {reason}"))
+            out.extend(self._say(mavlink.MAV_SEVERITY_WARNING, f"PARAM refused: {reason}"))
         return out
 
     def update(self, now: float) -> list:

@@ -10,7 +10,7 @@ received messages and the time and returns the messages to send, so it can be
 driven without a link (``link=None``).
 
 Implemented micro-services
-    HEARTBEAT (1 Hz); command protocol (every COMMAND_LONG / COMMAND_INT
+    HEARTBEAT (1 Hz, and at once on a mode or arming change); command protocol (every COMMAND_LONG / COMMAND_INT
     addressed to this component gets exactly one COMMAND_ACK, unknown commands
     ``MAV_RESULT_UNSUPPORTED``); standard-modes discovery (AVAILABLE_MODES on
     request, CURRENT_MODE on change and at 0.5 Hz, AVAILABLE_MODES_MONITOR
@@ -22,8 +22,16 @@ Implemented micro-services
 Commands
     ========================================= ===================================
     MAV_CMD_COMPONENT_ARM_DISARM (400)        p1 1 arm / 0 disarm, p2 21196 force
+                                              (arming runs the pre-arm checks)
     MAV_CMD_DO_SET_MODE (176)                 p1 base mode (CUSTOM_MODE_ENABLED),
-                                              p2 custom mode, p3 0 (no sub-modes)
+                                              p2 main mode, p3 sub mode (PX4
+                                              layout) or p2 custom mode, p3 0
+    MAV_CMD_DO_SET_STANDARD_MODE (262)        p1 MAV_STANDARD_MODE
+    MAV_CMD_NAV_TAKEOFF (22)                  p7 altitude: AMSL if above home, else
+                                              above home (MAVSDK); COMMAND_INT: by
+                                              frame; NaN: MIS_TAKEOFF_ALT
+    MAV_CMD_NAV_LAND (21)                     p5/p6 lat/lon, NaN: here
+    MAV_CMD_DO_PAUSE_CONTINUE (193)           p1 0 pause (hold), 1 continue
     MAV_CMD_MISSION_START (300)               p1 first item, p2 last (0: to end)
     MAV_CMD_NAV_RETURN_TO_LAUNCH (20)         -
     MAV_CMD_NAV_LOITER_UNLIM (17)             hold at the current position
@@ -196,7 +204,7 @@ class GcsServices:
         self.compid = int(compid)
         self.params = params if params is not None else ParamRegistry()
         self.param_service = ParamService(self.params, self.sysid, self.compid,
-                                          self._one_statustext, params_per_update)
+                                          self._statustext_chunks, params_per_update)
         self.mission = MissionService(self.sysid, self.compid, self._one_statustext,
                                       on_mission=self._mission_committed,
                                       on_set_current=self._vehicle_set_current,
@@ -221,6 +229,8 @@ class GcsServices:
         self._snapshot_ok = False
         self._last_mode: int | None = None
         self._intended_mode: int = 0
+        self._last_home = None
+        self._last_state: tuple | None = None
         self._modes_seq = 0
         self._chunk_id = 0
 
@@ -266,11 +276,7 @@ class GcsServices:
 
     def statustext(self, severity: int, text: str) -> None:
         """Queue a STATUSTEXT (split in chunks if over 50 characters) for the next update."""
-        chunk = 0
-        if len(text.encode("ascii", errors="replace")) > STATUSTEXT_LEN:
-            self._chunk_id = self._chunk_id % 65535 + 1
-            chunk = self._chunk_id
-        self._queue.extend(statustext_msgs(severity, text, chunk))
+        self._queue.extend(self._statustext_chunks(severity, text))
 
     def notify_mission_current(self, seq: int) -> None:
         """The vehicle moved on to mission item ``seq`` (MISSION_CURRENT is sent)."""
@@ -368,27 +374,75 @@ class GcsServices:
             return self._result(self.vehicle.disarm(force)), []
         return self._deny(f"ARM_DISARM: param1 {cmd.p1} not 0/1")
 
-    def _try_set_mode(self, base: float, custom: float):
+    def _try_set_mode(self, base: float, main_or_custom: float, sub: float):
         if not (math.isfinite(base) and int(base) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
             return self._deny("SET_MODE: base mode lacks CUSTOM_MODE_ENABLED")
-        if not modes.is_valid_mode(custom):
-            return self._deny(f"SET_MODE: unknown custom mode {custom}")
-        self._intended_mode = int(custom)
-        return self._result(self.vehicle.set_mode(int(custom))), []
+        custom = modes.custom_mode_from_command(main_or_custom, sub)
+        if custom is None:
+            hint = " (laws: param CTL_LAW)" if main_or_custom in modes.LAW_BY_NUMBER and not sub else ""
+            return self._deny(f"SET_MODE: unknown mode {main_or_custom:g}/{sub:g}{hint}")
+        return self._switch_mode(custom)
+
+    def _switch_mode(self, custom: int):
+        result = self._result(self.vehicle.set_mode(int(custom)))
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            self._intended_mode = int(custom)
+        return result, []
 
     def _cmd_set_mode(self, cmd: Command, now: float):
-        sub = cmd.params[2]
-        if math.isfinite(sub) and sub != 0:
-            # No custom sub-modes here. PX4-layout clients (MAVSDK's hold/return_to_launch send main
-            # mode 4 = AUTO, sub-mode 3/5) would otherwise switch the control law to DSTABLE.
-            return self._deny(f"SET_MODE: no custom sub-mode {sub:g}")
-        return self._try_set_mode(cmd.p1, cmd.p2)
+        sub = cmd.params[2] if math.isfinite(cmd.params[2]) else 0.0
+        return self._try_set_mode(cmd.p1, cmd.p2, sub)
+
+    def _cmd_set_standard_mode(self, cmd: Command, now: float):
+        info = modes.MODE_BY_STANDARD.get(int(cmd.p1)) if math.isfinite(cmd.p1) else None
+        if info is None:
+            return self._deny(f"SET_STANDARD_MODE: no mode for standard mode {cmd.p1:g}")
+        return self._switch_mode(int(info.mode))
+
+    def _takeoff_height(self, cmd: Command, value: float) -> float:
+        """NAV_TAKEOFF's altitude as height above home.
+
+        COMMAND_INT: by its frame. COMMAND_LONG: AMSL (QGroundControl, the spec) when above home's
+        altitude, else already a height above home (MAVSDK sends its relative take-off altitude to a
+        non-PX4 autopilot); an AMSL altitude below home would be under the ground anyway.
+        """
+        if not math.isfinite(value):
+            return math.nan
+        home_alt = self._snapshot().home.alt_m
+        if cmd.is_int:
+            relative = cmd.frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        else:
+            relative = float(value) <= home_alt
+        return float(value) if relative else float(value) - home_alt
+
+    def _command_lat_lon(self, cmd: Command) -> tuple[float, float]:
+        p5, p6 = cmd.params[4], cmd.params[5]
+        if cmd.is_int:
+            return (math.nan if p5 in (INT32_MAX, 0) else p5 / 1e7), (math.nan if p6 in (INT32_MAX, 0) else p6 / 1e7)
+        return float(p5), float(p6)
+
+    def _cmd_takeoff(self, cmd: Command, now: float):
+        alt = self._takeoff_height(cmd, cmd.params[6])
+        if math.isinf(alt):
+            return self._deny("TAKEOFF: altitude out of range")
+        return self._result(self.vehicle.takeoff(alt)), []
+
+    def _cmd_land(self, cmd: Command, now: float):
+        lat, lon = self._command_lat_lon(cmd)
+        if (math.isfinite(lat) and not -90 <= lat <= 90) or (math.isfinite(lon) and not -180 <= lon <= 180):
+            return self._deny("LAND: position out of range")
+        return self._result(self.vehicle.land(lat, lon)), []
+
+    def _cmd_pause_continue(self, cmd: Command, now: float):
+        if cmd.p1 not in (0.0, 1.0):
+            return self._deny(f"PAUSE_CONTINUE: param1 {cmd.p1:g} not 0/1")
+        return self._result(self.vehicle.pause_continue(cmd.p1 == 1.0)), []
 
     def _set_mode_msg(self, msg) -> list:
         if getattr(msg, "target_system", 0) not in (0, self.sysid):
             return []
         try:
-            result, extra = self._try_set_mode(float(msg.base_mode), float(msg.custom_mode))
+            result, extra = self._try_set_mode(float(msg.base_mode), float(msg.custom_mode), 0.0)
         except Exception:
             self.stats["vehicle_errors"] += 1
             return [self._one_statustext(mavlink.MAV_SEVERITY_ERROR, "SET_MODE failed")]
@@ -522,6 +576,10 @@ class GcsServices:
     _COMMANDS: dict[int, Callable] = {
         mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm,
         mavlink.MAV_CMD_DO_SET_MODE: _cmd_set_mode,
+        mavlink.MAV_CMD_DO_SET_STANDARD_MODE: _cmd_set_standard_mode,
+        mavlink.MAV_CMD_NAV_TAKEOFF: _cmd_takeoff,
+        mavlink.MAV_CMD_NAV_LAND: _cmd_land,
+        mavlink.MAV_CMD_DO_PAUSE_CONTINUE: _cmd_pause_continue,
         mavlink.MAV_CMD_MISSION_START: _cmd_mission_start,
         mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: _cmd_rtl,
         mavlink.MAV_CMD_NAV_LOITER_UNLIM: _cmd_hold,
@@ -559,8 +617,7 @@ class GcsServices:
 
     def _current_mode_msg(self, mode: int):
         return mavlink.MAVLink_current_mode_message(
-            mavlink.MAV_STANDARD_MODE_NON_STANDARD, mode & 0xFFFFFFFF,
-            (self._intended_mode or mode) & 0xFFFFFFFF)
+            modes.standard_mode(mode), mode & 0xFFFFFFFF, (self._intended_mode or mode) & 0xFFFFFFFF)
 
     # --- telemetry ------------------------------------------------------------------------
 
@@ -592,9 +649,19 @@ class GcsServices:
                 out.append(self._current_mode_msg(mode))
             self._last_mode = mode
         t = None
+        home = self._snapshot().home
+        if home != self._last_home:             # HOME_POSITION on change (the stream sends the first)
+            if self._last_home is not None:
+                out.extend(self._build("HOME_POSITION", self._snapshot(), mode))
+            self._last_home = home
         if self.mission.take_current_changed():
             t = self._snapshot()
-            out.append(self.mission.mission_current_msg(t.activity == modes.FlightActivity.MISSION))
+            out.append(self.mission.mission_current_msg(t.mode == modes.FlightMode.MISSION))
+        state = (mode, self._snapshot().armed)
+        if state != self._last_state:          # HEARTBEAT at once on a mode or arming change, then at 1 Hz
+            if self._last_state is not None:
+                self._streams["HEARTBEAT"].next_due = now
+            self._last_state = state
         for s in self._streams.values():
             if s.interval_s is None or now < s.next_due:
                 continue
@@ -619,7 +686,7 @@ class GcsServices:
 
     def _heartbeat(self, t: Telemetry, mode: int) -> list:
         return [mavlink.MAVLink_heartbeat_message(
-            modes.MAV_TYPE, modes.MAV_AUTOPILOT, modes.base_mode(t.activity, t.armed),
+            modes.MAV_TYPE, modes.MAV_AUTOPILOT, modes.base_mode(t.mode, t.armed),
             mode, modes.system_status(t.armed, t.failsafe), 3)]
 
     def _current_mode(self, t: Telemetry, mode: int) -> list:
@@ -629,7 +696,7 @@ class GcsServices:
         return [mavlink.MAVLink_available_modes_monitor_message(self._modes_seq)]
 
     def _mission_current(self, t: Telemetry, mode: int) -> list:
-        return [self.mission.mission_current_msg(t.activity == modes.FlightActivity.MISSION)]
+        return [self.mission.mission_current_msg(t.mode == modes.FlightMode.MISSION)]
 
     def _sys_status(self, t: Telemetry, mode: int) -> list:
         errors = min(self.link.stats.rx_errors, 65535) if self.link is not None else 0
@@ -643,7 +710,7 @@ class GcsServices:
 
     def _extended_sys_state(self, t: Telemetry, mode: int) -> list:
         return [mavlink.MAVLink_extended_sys_state_message(
-            modes.VTOL_STATE, modes.landed_state(t.armed, t.airborne))]
+            modes.VTOL_STATE, int(t.landed_state))]
 
     def _attitude(self, t: Telemetry, mode: int) -> list:
         roll, pitch, yaw = frames.euler_enu_to_ned(*t.euler)
@@ -708,6 +775,14 @@ class GcsServices:
     }
 
     # --- helpers ----------------------------------------------------------------------------
+
+    def _statustext_chunks(self, severity: int, text: str) -> list:
+        """STATUSTEXT message(s) for ``text``, chunked (with a fresh chunk id) if over 50 characters."""
+        chunk = 0
+        if len(text.encode("ascii", errors="replace")) > STATUSTEXT_LEN:
+            self._chunk_id = self._chunk_id % 65535 + 1
+            chunk = self._chunk_id
+        return statustext_msgs(severity, text, chunk)
 
     @staticmethod
     def _one_statustext(severity: int, text: str):

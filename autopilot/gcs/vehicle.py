@@ -24,7 +24,7 @@ from typing import Mapping, Protocol, Sequence, runtime_checkable
 
 from mavlink_contract.geodesy import Home
 from mavlink_contract.mission import MissionItem
-from mavlink_contract.modes import FlightActivity
+from mavlink_contract.modes import FlightMode, LandedState
 
 
 @dataclass(frozen=True)
@@ -37,10 +37,11 @@ class Telemetry:
         Time since the autopilot started, s (``time_boot_ms``).
     armed : bool
         Motors armed.
-    activity : FlightActivity
-        What the vehicle is doing (HOLD, MISSION, ...): base_mode flags.
-    airborne : bool
-        In the air (EXTENDED_SYS_STATE landed_state).
+    mode : int
+        The flight mode (:class:`mavlink_contract.modes.FlightMode`): HEARTBEAT
+        ``custom_mode`` and ``base_mode`` flags, CURRENT_MODE.
+    landed_state : int
+        :class:`mavlink_contract.modes.LandedState` (EXTENDED_SYS_STATE).
     failsafe : bool
         A failsafe is active (HEARTBEAT system_status CRITICAL).
     home : Home
@@ -81,8 +82,8 @@ class Telemetry:
 
     time_boot_s: float = 0.0
     armed: bool = False
-    activity: FlightActivity = FlightActivity.IDLE
-    airborne: bool = True
+    mode: int = int(FlightMode.STANDBY)
+    landed_state: int = int(LandedState.UNDEFINED)
     failsafe: bool = False
     home: Home = field(default_factory=Home)
     p_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -111,11 +112,23 @@ class Vehicle(Protocol):
     """
 
     def get_mode(self) -> int:
-        """Current custom mode number (:class:`mavlink_contract.modes.CustomMode`)."""
+        """Current flight mode number (:class:`mavlink_contract.modes.FlightMode`)."""
         ...
 
     def set_mode(self, custom_mode: int) -> int | bool:
-        """Switch control law; ``custom_mode`` is already checked against the mode table."""
+        """Switch flight mode; ``custom_mode`` is already checked against the mode table."""
+        ...
+
+    def takeoff(self, altitude_m: float) -> int | bool:
+        """Take off to ``altitude_m`` above home (NaN: the default take-off altitude)."""
+        ...
+
+    def land(self, lat_deg: float, lon_deg: float) -> int | bool:
+        """Land at a point (NaN: where the vehicle is) and disarm."""
+        ...
+
+    def pause_continue(self, resume: bool) -> int | bool:
+        """Pause the mission (hold) or resume it (DO_PAUSE_CONTINUE)."""
         ...
 
     def arm(self, force: bool) -> int | bool:
@@ -131,16 +144,16 @@ class Vehicle(Protocol):
         ...
 
     def hold(self) -> int | bool:
-        """Hold the current position (activity HOLD)."""
+        """Hold the current position (mode HOLD)."""
         ...
 
     def return_to_launch(self) -> int | bool:
-        """Return to home (activity RTL)."""
+        """Return to home and land (mode RTL)."""
         ...
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float,
                    ground_speed_m_s: float) -> int | bool:
-        """Fly to and hold a point (activity REPOSITION).
+        """Fly to and hold a point (mode HOLD).
 
         ``alt_m`` is height above the WGS-84 ellipsoid (AMSL in this SITL);
         NaN in any coordinate means "keep the current one"; NaN or a negative
