@@ -197,29 +197,38 @@ def _panel_tilt(ax, log: FlightLog, title: str) -> None:
     _finish(ax, title, "tilt angle (deg)", drawn)
 
 
-def load_swing(gamma: np.ndarray) -> tuple[np.ndarray, float]:
+def load_swing(gamma: np.ndarray, hanging: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Swing of a load angle about its resting angle, both wrapped to (-pi, pi] (rad).
 
-    The rest is the median of the last 20 % of the samples, so a hanging load
-    (rest ~0) and an inverted one (rest ~pi) both read as a swing about zero.
+    The rest is the median of the samples where the load hangs (``hanging``: a taut
+    cable with the vehicle off the ground, from the log's tether columns), else of the
+    last 20 % of the samples, so a hanging load (rest ~0) and an inverted one (rest
+    ~pi) both read as a swing about zero, and a load lying on the ground after a
+    landing does not shift the flight's swing.
     """
-    tail = gamma[-max(1, gamma.size // 5):]
-    med = float(np.nanmedian(tail))
+    if hanging is not None and np.any(hanging):
+        rest = gamma[hanging]
+    else:
+        rest = gamma[-max(1, gamma.size // 5):]
+    med = float(np.nanmedian(rest))
     return wrap_angle(gamma - med, include_pi=True), float(wrap_angle(med, include_pi=True))
 
 
 def _panel_swing(ax, log: FlightLog, title: str) -> None:
     """Load swing gamma_1, gamma_2 about the final resting angle (deg), see :func:`load_swing`."""
     t, q, n = log.t, log.q, len(log)
+    tether = getattr(log, "tether", None)
+    hanging = (tether[:, 1] > 0.5) & (tether[:, 5] < 0.5) if tether is not None else None
     drawn = False
     for j, (lab, col) in enumerate(((r"$\gamma_1$", "tab:brown"), (r"$\gamma_2$", "tab:olive"))):
         g = q[:, 8 + j]
-        if not _finite(g[-max(1, n // 5):]):
+        if not _finite(g[-max(1, n // 5):]) and not (hanging is not None and _finite(g[hanging])):
             continue
-        swing, rest = load_swing(g)
+        swing, rest = load_swing(g, hanging)
         drawn |= _line(ax, t, swing * _DEG, n, color=col, lw=1.2, label=f"{lab} (rest {rest * _DEG:+.2f}°)")
     ax.axhline(0.0, color="k", lw=0.6)
-    _finish(ax, title, "angle − median of last 20 % (deg)", drawn)
+    _finish(ax, title, "angle − median while hanging (deg)" if hanging is not None and hanging.any()
+            else "angle − median of last 20 % (deg)", drawn)
 
 
 def _panel_inputs(ax, log: FlightLog, title: str) -> None:

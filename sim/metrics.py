@@ -19,9 +19,13 @@ def iavu(u: np.ndarray) -> dict[str, float]:
     return {k: float(v) for k, v in zip(("fR", "fL", "tauR", "tauL"), du)}
 
 
-def max_swing(t: np.ndarray, q: np.ndarray, gamma_eq: np.ndarray, after: float) -> dict[str, float]:
-    """Largest |gamma_i - gamma_i,eq| in degrees after ``after`` seconds."""
+def max_swing(t: np.ndarray, q: np.ndarray, gamma_eq: np.ndarray, after: float,
+              hanging: np.ndarray | None = None) -> dict[str, float]:
+    """Largest |gamma_i - gamma_i,eq| in degrees after ``after`` seconds (only where ``hanging``, if given:
+    a load lying on the ground on a slack cable does not swing)."""
     sel = t >= after
+    if hanging is not None:
+        sel = sel & hanging
     if not sel.any():
         return {"g1": float("nan"), "g2": float("nan")}
     dev = np.degrees(np.abs(wrap_angle(q[sel][:, 8:10] - gamma_eq)))

@@ -481,8 +481,12 @@ def score(log_path: str, swing_after: float = 5.0) -> dict:
     mse = metrics.mse(t[have_ref], x[have_ref, :10], log.ref_pos[have_ref], log.ref_psi[have_ref]) \
         if have_ref.any() else nan4
     sel = t >= swing_after
+    hanging = None
+    if log.tether is not None:              # about the load's rest while it hangs, not lying on the ground
+        hanging = (log.tether[:, 1] > 0.5) & (log.tether[:, 5] < 0.5)
+        sel = sel & hanging
     g_eq = np.median(x[sel, 8:10], axis=0) if sel.any() else np.zeros(2)
-    swing = metrics.max_swing(t, x[:, :10], g_eq, swing_after)
+    swing = metrics.max_swing(t, x[:, :10], g_eq, swing_after, hanging)
     est = metrics.estimation_quantiles(t, x[:, :3], log.est_pos, after=2.0) if log.est_pos is not None else {}
     stable = bool(np.all(np.isfinite(x)) and (len(e) == 0 or np.max(np.abs(e)) < 20.0) and np.all(x[:, 2] >= 0.0))
     return {"mse": mse, "max_swing": swing, "est_err": est,
@@ -549,7 +553,7 @@ def _table(s: dict, args) -> None:
     m = s["mse"]
     t.add_row("tracking MSE x, y, z (m²)", f"{m['x']:.3e}  {m['y']:.3e}  {m['z']:.3e}")
     t.add_row("tracking MSE ψ (rad²)", f"{m['psi']:.3e}")
-    t.add_row("max load swing γ1, γ2 after 5 s (deg)", f"{s['max_swing']['g1']:.2f}  {s['max_swing']['g2']:.2f}")
+    t.add_row("max load swing γ1, γ2 after 5 s, hanging (deg)", f"{s['max_swing']['g1']:.2f}  {s['max_swing']['g2']:.2f}")
     if s["est_err"]:
         e = s["est_err"]
         t.add_row("estimation error 95 % x, y, z (m)", "  ".join(f"{e['p95'][k]:.3f}" for k in "xyz"))
