@@ -18,6 +18,7 @@ from .loader import PROJECT_DIR, Loaded, display_path, load_file, plain
 from .schema import ALIASES, AUTOPILOT_GPS_KEYS, COMMAND_FILES, NAMESPACES, SPECS
 
 __all__ = ["NAMESPACES", "COMMAND_FILES", "AUTOPILOT_GPS_KEYS", "split_set", "load_config", "check_consistency",
+           "sitl_spawn",
            "Configuration", "Entry", "ParamError", "resolve_namespace", "data_path"]
 
 
@@ -257,6 +258,13 @@ def load_config(overrides=None, files: Iterable[str] = NAMESPACES, *, command: s
     if check:
         check_consistency(cfg)
     return cfg
+
+
+def sitl_spawn(overrides=None, scenario=None) -> str:
+    """``sitl.spawn`` (``ground`` or ``air``) as the SITL will read it: its file, the scenario, ``--set`` items."""
+    per = split_set(overrides, command="launch")
+    return load_config({"sitl": per.get("sitl", {})}, files=("sitl",), scenario=scenario or None,
+                       check=False).sitl.spawn
 
 
 def check_consistency(cfg: Configuration) -> None:

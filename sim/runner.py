@@ -472,7 +472,12 @@ def mission_items_on_wire(items, target: tuple[int, int]) -> tuple[MissionItem, 
     return tuple(MissionItem.from_msg(m) for m in gcs.unpack(gcs.pack([it.to_msg(gcs.mav, *target) for it in items])))
 
 
-def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float = 30.0, seed: int = 0,
+#: Simulated seconds a mission is flown when not told: airborne it flies until then; from the ground the cycle
+#: ends when the vehicle has landed and disarmed, this being only the cap.
+MISSION_DURATION_AIR_S, MISSION_DURATION_GROUND_S = 30.0, 300.0
+
+
+def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float | None = None, seed: int = 0,
                 estimator: str = "lkfui", overrides=None, log_path: str | None = None,
                 progress: Callable[[float], None] | None = None, view: Callable | None = None) -> RunResult:
     """Fly a mission file as ``tiltrotor launch --lockstep`` does.
@@ -480,7 +485,7 @@ def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float 
     Airborne (``sitl.spawn: air``): uploaded and started before t = 0, so the log is the lockstep pair's,
     row for row. Landed (the default): the whole cycle of :class:`Pilot` -- armed once the pre-arm checks
     pass, the mission (taking off first), RTL, landing, disarmed -- ending when the vehicle has disarmed
-    or at ``duration``.
+    or at ``duration`` (default :data:`MISSION_DURATION_GROUND_S`; airborne :data:`MISSION_DURATION_AIR_S`).
 
     Both ends take their files (``params/*.yaml``) as the pair does, with the law,
     estimator and ``--set`` overrides on top; ``view`` as in :func:`run_scenario`.
@@ -504,6 +509,8 @@ def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float 
     ap.set_mission(mission_items_on_wire(
         [it.with_seq(i) for i, it in enumerate(mission.items)], (ap_cfg.sysid, ap_cfg.compid)))
     pilot = None
+    if duration is None:
+        duration = MISSION_DURATION_GROUND_S if conf.sitl.spawn == "ground" else MISSION_DURATION_AIR_S
     if conf.sitl.spawn == "ground":         # the whole cycle, as launch flies it: arm, take off, mission, RTL, land
         pilot = Pilot(ap, has_mission=True)
     elif not ap.start_mission(0, len(mission.items) - 1):   # airborne: started before t = 0, flown from the first frame

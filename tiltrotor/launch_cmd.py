@@ -43,8 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pace = parser.add_mutually_exclusive_group()
     pace.add_argument("--lockstep", dest="lockstep", action="store_true", default=True)
     pace.add_argument("--realtime", dest="lockstep", action="store_false")
-    parser.add_argument("--duration", type=float, default=30.0,
-                        help="simulated seconds to fly (from the ground: at most; the flight ends once landed and disarmed)")
+    parser.add_argument("--duration", type=float,
+                        help="simulated seconds to fly (default 30; a mission from the ground: until landed and "
+                             "disarmed, at most 300)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--estimator", default="lkfui", choices=("lkfui", "kf", "truth"))
     parser.add_argument("--scenario", help="disturbance profile of a scenario (e.g. disturbed)")
@@ -378,7 +379,7 @@ def _watch(client, ap: Child, sitl: Child, flight: Flight, duration: float, show
                 break
             if cycle is not None and cycle.tick():
                 flight.landed_and_disarmed = True
-                client.pump(0.3)                       # the last telemetry, then the SITL writes its log's end
+                client.pump(0.1)                       # the last telemetry, then the SITL writes its log's end
                 stop_all([sitl])
                 break
     flight.wall = time.perf_counter() - wall0
@@ -402,7 +403,9 @@ def _fly(args, mission, ap: Child, sitl: Child, ports: tuple[int, int], env: dic
         say(f"autopilot up (pid {ap.pid}, sysid {client.target[0]}), SITL port {sitl_port}")
         if mission is not None:
             _upload(client, mission, args.mission, say)
-        landed = _spawn(args) == "ground"
+        from configuration import sitl_spawn
+
+        landed = sitl_spawn(getattr(args, "overrides", []), args.scenario) == "ground"
         if mission is not None and not landed:
             _start_before_the_clock(client)
         sitl.start(env)
@@ -414,23 +417,18 @@ def _fly(args, mission, ap: Child, sitl: Child, ports: tuple[int, int], env: dic
     return flight
 
 
-def _spawn(args) -> str:
-    """``sitl.spawn`` as the SITL child will read it (its file, the scenario, ``--set``)."""
-    from configuration import load_config, split_set
-
-    per = split_set(getattr(args, "overrides", []), command="launch")
-    return load_config({"sitl": per.get("sitl", {})}, files=("sitl",), scenario=args.scenario or None,
-                       check=False).sitl.spawn
-
-
 def run(args: argparse.Namespace) -> int:
     from ground.client import GroundError
     from ground.missionfile import load_mission
 
-    from configuration import data_path
+    from configuration import data_path, sitl_spawn
     from configuration.presets import with_preset
+    from sim.runner import MISSION_DURATION_AIR_S, MISSION_DURATION_GROUND_S
 
     args.overrides = with_preset(getattr(args, "preset", None), getattr(args, "overrides", []))  # bad: exit 2
+    if args.duration is None:
+        ground = sitl_spawn(args.overrides, args.scenario) == "ground"
+        args.duration = MISSION_DURATION_GROUND_S if ground and args.mission else MISSION_DURATION_AIR_S
     mission = load_mission(data_path(args.mission)) if args.mission else None    # bad file: exit 2, nothing started
     from .view_cmd import check_live
 

@@ -13,7 +13,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", "--mode", dest="controller",
                         help="control law: nlpt, nlls, pendulum, dstable, hinf (default: the scenario's; NLLS "
                              "for a mission)")
-    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's; 30 for a mission)")
+    parser.add_argument("--duration", type=float,
+                        help="simulated seconds (default: the scenario's; a mission from the ground: until landed and "
+                             "disarmed, at most 300; airborne: 30)")
     parser.add_argument("--gains", help="cascade gain set (default, thesis, gps) or, for dstable/hinf, a gain file")
     parser.add_argument("--estimator", choices=("truth", "lkfui", "kf"),
                         help="position/velocity from the true state or a filter on the emulated DGPS "
@@ -94,7 +96,11 @@ def run(args: argparse.Namespace) -> int:
     args.overrides = with_preset(args.preset, args.overrides)
     view = _live_view(args)
     if is_mission_file(args.scenario):
-        duration = args.duration or 30.0
+        from configuration import sitl_spawn
+        from sim.runner import MISSION_DURATION_AIR_S, MISSION_DURATION_GROUND_S
+
+        ground = sitl_spawn(args.overrides) == "ground"
+        duration = args.duration or (MISSION_DURATION_GROUND_S if ground else MISSION_DURATION_AIR_S)
         with progress_bar(f"sim {args.scenario}", duration, enabled=not args.json) as advance:
             res = run_mission(args.scenario, args.controller or "nlls", duration=duration, seed=args.seed,
                               estimator=args.estimator or "lkfui", overrides=args.overrides, log_path=args.log,
