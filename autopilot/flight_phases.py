@@ -92,7 +92,11 @@ def _level_leg(t: float, start: np.ndarray, target: np.ndarray, speed: float, ps
 
 
 class SwingMonitor:
-    """Is the load's swing settled? |gamma - gamma_eq| and |gamma_dot| small for ``settle_s`` running.
+    """Is the load's swing settled? |gamma - gamma_eq| and the low-passed |gamma_dot| small for ``settle_s`` running.
+
+    The rate is low-passed (time constant ``RATE_FILTER_S``) because a load-angle rate sensor is noisy
+    (the ``realistic`` preset's AS5048: 0.148 rad/s, more than the 9 deg/s bound); the angle bound held
+    for over half a pendulum period already bounds the swing's amplitude.
 
     Parameters
     ----------
@@ -104,15 +108,26 @@ class SwingMonitor:
         How long both must hold (s).
     """
 
+    RATE_FILTER_S = 0.3
+
     def __init__(self, gamma_eq, settle_deg: float, settle_s: float):
         self.gamma_eq = np.asarray(gamma_eq, float)
         self.limit = math.radians(settle_deg)
         self.settle_s = float(settle_s)
         self.since: float | None = None
+        self._rate: np.ndarray | None = None
+        self._t: float | None = None
 
     def update(self, t: float, x_hat: np.ndarray) -> bool:
         swing = float(np.max(np.abs(x_hat[8:10] - self.gamma_eq)))
-        rate = float(np.max(np.abs(x_hat[18:20])))
+        raw = np.asarray(x_hat[18:20], float)
+        if self._rate is None:
+            self._rate = raw.copy()
+        else:
+            k = min(1.0, max(t - self._t, 0.0) / self.RATE_FILTER_S)
+            self._rate = self._rate + k * (raw - self._rate)
+        self._t = t
+        rate = float(np.max(np.abs(self._rate)))
         if swing <= self.limit and rate <= 3.0 * self.limit:
             self.since = t if self.since is None else self.since
         else:

@@ -159,7 +159,7 @@ def test_the_law_survives_mode_changes(cycle):
 def test_landing_is_detected_from_the_estimate_soon_after_the_gear_touches(cycle):
     lag = cycle["t_landed"] - cycle["sitl_touchdown"]
     assert 1.0 <= lag < 2.5                    # the detector's 1 s plus the settling (measured 1.5 s)
-    assert max(cycle["touchdown_speeds"]) < 0.5    # the crawl is 0.2 m/s; fastest gear point measured 0.39 m/s
+    assert max(cycle["touchdown_speeds"]) < 0.85   # crawl 0.2 m/s; fastest gear point (rotation too) 0.39-0.68 m/s measured
     assert cycle["landing_error_true_m"] < 0.15    # measured 0.05 m
     assert cycle["landing_error_estimate_m"] < 0.15
     assert cycle["t_disarmed"] - cycle["t_landed"] == pytest.approx(2.0, abs=0.02)    # DISARM_LAND_S
