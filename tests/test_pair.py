@@ -46,6 +46,8 @@ def test_sim_writes_the_lockstep_pairs_flight_log(square_flight, tmp_path):
     sim = json.loads(out.stdout)
     for axis in ("x", "y", "z"):       # the pair scores the CSV (9 digits), the runner the floats
         assert sim["mse"][axis] == pytest.approx(pair["mse"][axis], rel=1e-6)
+    for g in ("g1", "g2"):             # both about the SITL plant's equilibrium
+        assert sim["max_swing"][g] == pytest.approx(pair["max_swing"][g], rel=1e-5, abs=1e-6)
 
 
 def test_sim_and_pair_agree_for_another_seed_and_law(tmp_path):

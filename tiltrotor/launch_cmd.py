@@ -466,8 +466,12 @@ def run(args: argparse.Namespace) -> int:
 # --- the summary ---------------------------------------------------------------------
 
 
-def score(log_path: str, swing_after: float = 5.0) -> dict:
-    """Tracking MSE (where the autopilot published a reference), load swing and estimator quantiles."""
+def score(log_path: str, swing_after: float = 5.0, gamma_eq=None) -> dict:
+    """Tracking MSE (where the autopilot published a reference), load swing and estimator quantiles.
+
+    The swing is about ``gamma_eq`` (the SITL's equilibrium, as the offline runner scores it), else about the
+    median angle while the load hangs after ``swing_after``.
+    """
     from flightlog.log import read_log
     from sim import metrics
 
@@ -483,7 +487,10 @@ def score(log_path: str, swing_after: float = 5.0) -> dict:
     if log.tether is not None:              # about the load's rest while it hangs, not lying on the ground
         hanging = (log.tether[:, 1] > 0.5) & (log.tether[:, 5] < 0.5)
         sel = sel & hanging
-    g_eq = np.median(x[sel, 8:10], axis=0) if sel.any() else np.zeros(2)
+    if gamma_eq is not None:
+        g_eq = np.asarray(gamma_eq, float)
+    else:
+        g_eq = np.median(x[sel, 8:10], axis=0) if sel.any() else np.zeros(2)
     swing = metrics.max_swing(t, x[:, :10], g_eq, swing_after, hanging)
     est = metrics.estimation_quantiles(t, x[:, :3], log.est_pos, after=2.0) if log.est_pos is not None else {}
     stable = bool(np.all(np.isfinite(x)) and (len(e) == 0 or np.max(np.abs(e)) < 20.0) and np.all(x[:, 2] >= 0.0))
@@ -507,7 +514,7 @@ def jitter_ms(ap_report: dict) -> dict:
 
 def summarize(log_path: str, flight: Flight, sitl_report: dict, ap_report: dict) -> dict:
     """The flight's scores (:func:`score`) with the children's reports."""
-    summary = score(log_path)
+    summary = score(log_path, gamma_eq=sitl_report.get("gamma_eq"))
     summary["items_reached"] = sorted(set(flight.reached))
     rtf = sitl_report.get("realtime_factor")
     summary["realtime_factor"] = rtf if rtf is not None else (summary["t_end"] / flight.wall if flight.wall > 0
@@ -516,13 +523,13 @@ def summarize(log_path: str, flight: Flight, sitl_report: dict, ap_report: dict)
     summary["log"] = log_path
     summary["stable"] = summary["stable"] and flight.status == 0
     summary["processes"] = {"sitl": sitl_report, "autopilot": ap_report}
-    cycle = cycle_scores(log_path, ap_report)
+    cycle = cycle_scores(log_path, ap_report, sitl_report.get("gamma_eq"))
     if cycle is not None:
         summary["cycle"] = cycle
     return summary
 
 
-def cycle_scores(log_path: str, ap_report: dict) -> dict | None:
+def cycle_scores(log_path: str, ap_report: dict, gamma_eq=None) -> dict | None:
     """Phase times, lift-off swing, touchdown speed and landing error of a flight from the ground (else None)."""
     from flightlog.log import read_log
     from sim import metrics
@@ -530,9 +537,9 @@ def cycle_scores(log_path: str, ap_report: dict) -> dict | None:
     log = read_log(log_path)
     if log.tether is None or not ap_report.get("cycle"):
         return None
-    taut = log.tether[:, 1] > 0.5
-    hanging = taut & (log.x[:, 2] > 1.0)
-    gamma_eq = np.median(log.x[hanging, 8:10], axis=0) if hanging.any() else np.zeros(2)
+    if gamma_eq is None:
+        hanging = (log.tether[:, 1] > 0.5) & (log.x[:, 2] > 1.0)
+        gamma_eq = np.median(log.x[hanging, 8:10], axis=0) if hanging.any() else np.zeros(2)
     out = metrics.flight_cycle(log.t, log.x[:, :10], log.x[:, 10:20], log.tether, log.ref_pos, gamma_eq,
                                ap_report["cycle"])
     td = ap_report.get("touchdown") or {}

@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     vehicle = SitlVehicle(params, cfg, sensors, seed=cfg.seed, disturbance=disturbance, inverted=inverted)
     return main_loop(vehicle, cfg.port, args.lockstep, args.duration,
                      args.log, meta, connect_timeout=args.connect_timeout,
-                     on_report=_reporter(args.report_json, args.log), view=_live_view(args))
+                     on_report=_reporter(args.report_json, args.log, vehicle), view=_live_view(args))
 
 
 def _live_view(args):
@@ -79,10 +79,15 @@ def _live_view(args):
     return lambda vehicle, meta, tee: live_writer(args, "sitl", vehicle.params, meta, gps=vehicle.gps, tee=tee)
 
 
-def _reporter(path: str | None, log_path: str | None):
-    """``on_report`` for :func:`sitl.process.main_loop`: the final figures to ``path`` (``--report-json``)."""
+def _reporter(path: str | None, log_path: str | None, vehicle=None):
+    """``on_report`` for :func:`sitl.process.main_loop`: the final figures to ``path`` (``--report-json``).
+
+    ``gamma_eq`` is the plant's hanging equilibrium (its true, perhaps drawn, parameters): the centre of the
+    load swing that ``launch`` scores, as the offline runner does.
+    """
     if not path:
         return None
+    gamma_eq = [float(g) for g in vehicle.equilibrium.q[8:10]] if vehicle is not None else None
 
     def write(rep) -> None:
         from .report import write_report
@@ -91,5 +96,5 @@ def _reporter(path: str | None, log_path: str | None):
                             "t_end": float(rep.t_end), "steps": int(rep.steps), "wall_s": float(rep.wall_s),
                             "realtime_factor": rep.realtime_factor if rep.wall_s > 0 else None,
                             "resent_frames": int(rep.resent_frames), "bad_packets": int(rep.rx_errors),
-                            "log": log_path})
+                            "log": log_path, "gamma_eq": gamma_eq})
     return write
