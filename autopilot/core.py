@@ -129,6 +129,7 @@ class Autopilot:
         self.landed_state = LandedState.UNDEFINED
         self._flying = False              # the law commands (else motors idle, servos held)
         self._ground_since: float | None = None   # armed and on the ground since (auto-disarm)
+        self._touched_down = False        # idle on the ground after a landing: disarm after disarm_land_s
         self.failsafe = ""
         self.mission: tuple[MissionItem, ...] = ()
         self.mission_current = 0
@@ -172,11 +173,6 @@ class Autopilot:
     @property
     def law_name(self) -> str:
         return self.law().name
-
-    @property
-    def laws(self) -> tuple[int, ...]:
-        """Law numbers this autopilot can fly (built-in ones and its plug-in)."""
-        return tuple(self._specs)
 
     def _select_law(self, number: int, initial: bool = False) -> None:
         """Make ``number``'s law the active one; it enters bumplessly from the command applied last."""
@@ -228,9 +224,8 @@ class Autopilot:
         pos, psi = self._pos_psi()
         return phases.HoldPhase(t, pos, psi, target, self.speed)
 
-    def _standby(self, t: float) -> None:
-        self._enter(FlightMode.STANDBY, phases.HoldPhase(t, self.x_hat[:3], float(self.x_hat[5])))
-        self.phase.landed_state = LandedState.ON_GROUND
+    def _on_the_ground(self, t: float) -> phases.HoldPhase:
+        return phases.HoldPhase(t, self.x_hat[:3], float(self.x_hat[5]), on_ground=True)
 
     def follow_trajectory(self, traj) -> None:
         """Track a scripted reference (``traj.evaluate(t)``) from the next frame on (OFFBOARD), e.g. a scenario's."""
@@ -330,8 +325,8 @@ class Autopilot:
             self.say(mavlink.MAV_SEVERITY_INFO, f"landed {td.get('error_m', math.nan):.2f} m from target")
             self._flying = False
             self._ground_since = t
-            self.phase = phases.HoldPhase(t, self.x_hat[:3], float(self.x_hat[5]))
-            self.phase.landed_state = LandedState.ON_GROUND
+            self._touched_down = True
+            self.phase = self._on_the_ground(t)
 
     # ------------------------------------------------------------------ one period
     def control_step(self, frame: SensorFrame) -> np.ndarray:
@@ -363,6 +358,7 @@ class Autopilot:
         if not self._flying:              # motors were idle: the law starts from its trim, not from zero thrust
             self._flying = True
             self._ground_since = None
+            self._touched_down = False
             self.law().reset(self._law_estimate(), ref, None)
             self.cycle.append((t, "motors up"))
         try:
@@ -398,13 +394,12 @@ class Autopilot:
         if not self._armed_known:
             self.armed = airborne
             self._armed_known = True
-        self.phase = phases.HoldPhase(t, start[:3], float(start[5]))
+        self.phase = phases.HoldPhase(t, start[:3], float(start[5]), on_ground=not airborne)
         if airborne:
             self.flight_mode = FlightMode.HOLD
             self._flying = self.armed
         else:
             self.flight_mode = FlightMode.STANDBY
-            self.phase.landed_state = LandedState.ON_GROUND
             self._ground_since = t if self.armed else None
         self.landed_state = self.phase.landed_state
 
@@ -423,8 +418,7 @@ class Autopilot:
             return
         if self._ground_since is None:
             self._ground_since = t
-        landed_after_flight = any(what.startswith("touchdown") for _, what in self.cycle[-1:])
-        limit = self.cfg.disarm_land_s if landed_after_flight else self.cfg.disarm_preflight_s
+        limit = self.cfg.disarm_land_s if self._touched_down else self.cfg.disarm_preflight_s
         if t - self._ground_since >= limit - 1e-9:
             self.say(mavlink.MAV_SEVERITY_INFO, f"disarmed: {t - self._ground_since:.0f} s on the ground")
             self._disarm(t)
@@ -433,12 +427,12 @@ class Autopilot:
         self.armed = False
         self._armed_known = True
         self._ground_since = None
+        self._touched_down = False
         self.cycle.append((t, "disarmed"))
-        if self.landed_state == LandedState.ON_GROUND or self.phase is None:
-            if self.phase is not None:
-                self._standby(t)
-            else:
-                self.flight_mode = FlightMode.STANDBY
+        if self.phase is None:
+            self.flight_mode = FlightMode.STANDBY
+        elif self.landed_state == LandedState.ON_GROUND:
+            self._enter(FlightMode.STANDBY, self._on_the_ground(t))
 
     # ------------------------------------------------------------------ failsafes
     def _gps_failsafe(self, t: float) -> None:

@@ -184,11 +184,16 @@ class Phase:
 
 
 class HoldPhase(Phase):
-    """Hold a point, or fly there and hold (DO_REPOSITION, a paused mission, the end of a take-off)."""
+    """Hold a point, or fly there and hold (DO_REPOSITION, a paused mission, the end of a take-off).
+
+    ``on_ground``: the point is where the vehicle stands (STANDBY, after a touchdown).
+    """
 
     def __init__(self, t: float, start: np.ndarray, psi: float, target: np.ndarray | None = None,
-                 speed: float = 0.5):
+                 speed: float = 0.5, on_ground: bool = False):
         start = np.asarray(start, float)
+        if on_ground:
+            self.landed_state = LandedState.ON_GROUND
         self.traj = _hold_at(t, start, psi) if target is None else _level_leg(t, start, np.asarray(target, float),
                                                                              speed, psi)
 

@@ -166,6 +166,13 @@ class FlightLog:
         return self.x[:, 10:]
 
     @property
+    def load_hanging(self) -> np.ndarray | None:
+        """Rows where the load hangs: a taut cable and the vehicle off the ground (None without tether columns)."""
+        if self.tether is None:
+            return None
+        return (self.tether[:, 1] > 0.5) & (self.tether[:, 5] < 0.5)
+
+    @property
     def columns(self) -> tuple[str, ...]:
         """CSV column names of this log (mandatory ones, then the optional ones present)."""
         cols = CSV_COLUMNS

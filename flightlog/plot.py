@@ -217,8 +217,7 @@ def load_swing(gamma: np.ndarray, hanging: np.ndarray | None = None) -> tuple[np
 def _panel_swing(ax, log: FlightLog, title: str) -> None:
     """Load swing gamma_1, gamma_2 about the final resting angle (deg), see :func:`load_swing`."""
     t, q, n = log.t, log.q, len(log)
-    tether = getattr(log, "tether", None)
-    hanging = (tether[:, 1] > 0.5) & (tether[:, 5] < 0.5) if tether is not None else None
+    hanging = log.load_hanging
     drawn = False
     for j, (lab, col) in enumerate(((r"$\gamma_1$", "tab:brown"), (r"$\gamma_2$", "tab:olive"))):
         g = q[:, 8 + j]

@@ -411,11 +411,6 @@ def _csv_writer(path: str, meta: dict):
     return CsvLogWriter(path, meta=meta, est_pos=True, tether=True)
 
 
-def _hanging(log: FlightLog) -> np.ndarray | None:
-    """Rows where the load hangs: a taut cable and the vehicle off the ground (None without tether columns)."""
-    return None if log.tether is None else (log.tether[:, 1] > 0.5) & (log.tether[:, 5] < 0.5)
-
-
 def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: float, true_params: VehicleParams,
           dt: float) -> dict:
     """MSE, IAVU, swing and saturation time; with a filter, its error quantiles and disturbance RMS."""
@@ -425,7 +420,7 @@ def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: flo
         "mse": metrics.mse(t, x[:, :10], log.ref_pos, log.ref_psi),
         "iavu": metrics.iavu(u_run),
         "max_swing": metrics.max_swing(t, x[:, :10], gamma_eq, swing_after,
-                                       _hanging(log) if flight.sitl.v.config.spawn == "ground" else None),
+                                       log.load_hanging if flight.sitl.v.config.spawn == "ground" else None),
         "saturation_s": metrics.saturation_time(u_run, true_params.u_min, true_params.u_max, dt),
     }
     if log.est_pos is not None:

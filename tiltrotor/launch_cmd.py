@@ -483,9 +483,8 @@ def score(log_path: str, swing_after: float = 5.0, gamma_eq=None) -> dict:
     mse = metrics.mse(t[have_ref], x[have_ref, :10], log.ref_pos[have_ref], log.ref_psi[have_ref]) \
         if have_ref.any() else nan4
     sel = t >= swing_after
-    hanging = None
-    if log.tether is not None:              # about the load's rest while it hangs, not lying on the ground
-        hanging = (log.tether[:, 1] > 0.5) & (log.tether[:, 5] < 0.5)
+    hanging = log.load_hanging              # about the load's rest while it hangs, not lying on the ground
+    if hanging is not None:
         sel = sel & hanging
     if gamma_eq is not None:
         g_eq = np.asarray(gamma_eq, float)
