@@ -12,6 +12,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test,view,cluster]'
+	$(BIN)/python scripts/compile_kernels.py
 	touch $@
 
 venv: $(VENV)/.installed

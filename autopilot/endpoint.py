@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 
 from mavlink_contract import sim_link
+from mavlink_contract.wire import MESSAGES
 
 from .core import Autopilot
 
@@ -21,7 +22,8 @@ class AutopilotEndpoint:
     ----------
     ap : Autopilot
     mav : pymavlink MAVLink
-        Encoder of this end.
+        Encoder of this end (its ids); the answers are
+        :data:`mavlink_contract.wire.MESSAGES` payloads, framed by the link's encoder.
     """
 
     def __init__(self, ap: Autopilot, mav):
@@ -29,7 +31,8 @@ class AutopilotEndpoint:
         self.mav = mav
         self.decoder = sim_link.SensorFrameDecoder(ap.home)
         self.scale = sim_link.ActuatorScale.of(ap.model.params)
-        self.step_wall: list[float] = []
+        self.step_wall: list[float] = []       # wall time of each answer: control step and encoding
+        self.last_encode_s = 0.0                # of which the last answer's encoding
 
     @property
     def rejected(self) -> int:
@@ -48,13 +51,24 @@ class AutopilotEndpoint:
         w0 = time.perf_counter()
         ap = self.ap
         u = ap.control_step(frame)
-        msgs = []
-        if ap.ref is not None:
-            msgs.append(sim_link.encode_position_target(self.mav, frame.t, ap.ref.pos, ap.ref.vel, ap.ref.psi))
-        msgs.append(sim_link.encode_local_position(self.mav, frame.t, ap.x_hat[:3], ap.x_hat[10:13]))
-        msgs.append(sim_link.encode_actuators(self.mav, frame.t, u, self.scale, ap.armed))
-        wall = time.perf_counter() - w0
+        w1 = time.perf_counter()
+        msgs = self.encode_answer(frame.t, u)
+        w2 = time.perf_counter()
+        self.last_encode_s = w2 - w1
+        wall = w2 - w0
         if len(self.step_wall) < 200000:
             self.step_wall.append(wall)
         ap.load_pct = 100.0 * wall / ap.dt
+        return msgs
+
+    def encode_answer(self, t: float, u) -> list:
+        """The answer to frame ``t`` under input ``u``: the autopilot's reference (if any), estimate and ``u``."""
+        ap = self.ap
+        msgs = []
+        ref = ap.ref
+        if ref is not None:
+            msgs.append(sim_link.encode_position_target(MESSAGES, t, ref.pos, ref.vel, ref.psi))
+        x_hat = ap.x_hat
+        msgs.append(sim_link.encode_local_position(MESSAGES, t, x_hat[:3], x_hat[10:13]))
+        msgs.append(sim_link.encode_actuators(MESSAGES, t, u, self.scale, ap.armed))
         return msgs

@@ -1,9 +1,12 @@
 """Offline runner speed: `tiltrotor sim square-lkfui` (25 s simulated) through the one simulation path.
 
-Prints the real-time factor per core (simulated seconds per CPU second of this
-process, so other load on the machine does not count) and wall, and a per-stage
-breakdown in microseconds per 10 ms control period, measured by timing each
-stage's function in a second run. Last line: one JSON object.
+Prints the real-time factor per core (simulated seconds per CPU second of this process, so
+other load on the machine does not count) and wall, for the scenario as given (LKFUI) and with
+the true state (``--estimator truth``), and a per-stage breakdown in microseconds per 10 ms
+control period, measured in a separate run by timing each stage's function in CPU time (exclusive time:
+a stage's nested stages are not counted twice; the timers' own cost, about 0.3 us per call,
+lands in the stages). Goals (issue 14): >= 100x per core with the LKFUI, >= 150x with the
+true state. Last line: one JSON object.
 
     .venv/bin/python benchmarks/bench_sim.py [--runs 3] [--scenario square-lkfui]
 """
@@ -16,59 +19,74 @@ import time
 from collections import defaultdict
 from contextlib import contextmanager
 
-import numpy as np
+GOAL_LKFUI, GOAL_TRUTH = 100.0, 150.0
 
 
-def timed_run(scenario: str) -> tuple[float, float, int]:
+def timed_run(scenario: str, estimator: str | None = None) -> tuple[float, float, int]:
     from sim.runner import run_scenario
 
     c0, w0 = time.process_time(), time.perf_counter()
-    res = run_scenario(scenario)
+    res = run_scenario(scenario, estimator=estimator)
     return time.process_time() - c0, time.perf_counter() - w0, len(res.log.t) - 1
+
+
+def _stages():
+    """(owner, method name, stage) of every timed function."""
+    import autopilot.core as core
+    import autopilot.endpoint as ap_end
+    import autopilot.estimation.state_estimate as est
+    import sim.runner as runner
+    import sitl.endpoint as sitl_end
+    import sitl.vehicle as vehicle
+    from mavlink_contract import sim_link
+
+    return [(vehicle.SitlVehicle, "update", "plant"), (vehicle.SitlVehicle, "sensors", "sensors"),
+            (sitl_end.SitlEndpoint, "frame_messages", "codec"), (sitl_end.SitlEndpoint, "absorb", "codec"),
+            (sim_link.WireCodec, "pack", "codec"), (sim_link.WireCodec, "unpack", "codec"),
+            (ap_end.AutopilotEndpoint, "feed", "codec"), (ap_end.AutopilotEndpoint, "answer", "codec"),
+            (est.StateEstimator, "update", "estimator"), (core.Autopilot, "control_step", "core (modes, phases)"),
+            (sitl_end.SitlEndpoint, "log_row", "logging"), (runner.LogRecorder, "write", "logging")]
 
 
 @contextmanager
 def stage_timers(totals: dict):
-    """Wrap each stage's function with a perf_counter timer (restored afterwards)."""
-    import autopilot.core as core
-    import autopilot.estimation.state_estimate as est
-    import mavlink_contract.sim_link as link
-    import sim.runner as runner
-    import sitl.vehicle as vehicle
+    """Wrap each stage's function with an exclusive-time perf_counter timer (restored afterwards).
 
-    patches = [(vehicle.SitlVehicle, "update", "plant"), (vehicle.SitlVehicle, "sensors", "sensors"),
-               (link.WireCodec, "pack", "codec"), (link.WireCodec, "unpack", "codec"),
-               (link.SensorFrameDecoder, "feed", "codec"), (est.StateEstimator, "update", "estimator"),
-               (core.Autopilot, "_reference", "reference"), (runner.LogRecorder, "write", "logging")]
-    encoders = ("encode_sensor_frame", "encode_actuators", "encode_position_target", "encode_local_position",
-                "decode_actuators", "decode_position_target", "decode_local_position")
-    saved = []
+    The law is timed through the object ``Autopilot.law()`` returns (its ``step``).
+    """
+    import autopilot.core as core
+
+    stack: list[float] = []          # time spent in nested stages, per open frame
+    clock = time.process_time     # CPU time, as the totals: other load on the machine does not count
 
     def wrap(fn, stage):
         def timed(*a, **k):
-            t0 = time.perf_counter()
+            stack.append(0.0)
+            t0 = clock()
             try:
                 return fn(*a, **k)
             finally:
-                totals[stage] += time.perf_counter() - t0
+                dt = clock() - t0
+                inner = stack.pop()
+                totals[stage] += dt - inner
+                if stack:
+                    stack[-1] += dt
         return timed
 
-    for owner, name, stage in patches:
-        saved.append((owner, name, getattr(owner, name)))
-        setattr(owner, name, wrap(getattr(owner, name), stage))
-    for name in encoders:
-        saved.append((link, name, getattr(link, name)))
-        setattr(link, name, wrap(getattr(link, name), "codec"))
-    law_step = {}
+    saved = []
+    for owner, name, stage in _stages():
+        saved.append((owner, name, owner.__dict__[name]))
+        setattr(owner, name, wrap(owner.__dict__[name], stage))
+    wrapped: dict[int, object] = {}
 
-    def law(self, mode=None, _orig=core.Autopilot.law):
-        obj = _orig(self, mode)
-        if id(obj) not in law_step:
-            law_step[id(obj)] = obj.step
+    def law(self, *a, _orig=core.Autopilot.law, **k):
+        obj = _orig(self, *a, **k)
+        if id(obj) not in wrapped:
+            wrapped[id(obj)] = obj
             obj.step = wrap(obj.step, "law")
         return obj
 
-    saved.append((core.Autopilot, "law", core.Autopilot.law))
+    saved.append((core.Autopilot, "law", core.Autopilot.__dict__["law"]))
     core.Autopilot.law = law
     try:
         yield
@@ -77,35 +95,48 @@ def stage_timers(totals: dict):
             setattr(owner, name, fn)
 
 
+def breakdown(scenario: str, estimator: str | None = None) -> dict:
+    """Microseconds per period of each stage (one timed run)."""
+    totals: dict = defaultdict(float)
+    with stage_timers(totals):
+        c, _, steps = timed_run(scenario, estimator)
+    per_step = {k: round(1e6 * v / steps, 1) for k, v in sorted(totals.items())}
+    per_step["runner loop and the rest"] = round(1e6 * c / steps - sum(per_step.values()), 1)
+    per_step["total (timed run)"] = round(1e6 * c / steps, 1)
+    return per_step
+
+
+def speed(scenario: str, runs: int, estimator: str | None = None) -> dict:
+    cpu, wall, steps = [], [], 0
+    for _ in range(runs):
+        c, w, steps = timed_run(scenario, estimator)
+        cpu.append(c)
+        wall.append(w)
+    sim_s = steps * 0.01
+    return {"simulated_s": sim_s, "cpu_s_best": round(min(cpu), 3), "wall_s_best": round(min(wall), 3),
+            "realtime_factor_per_core": round(sim_s / min(cpu), 1), "realtime_factor_wall": round(sim_s / min(wall), 1),
+            "us_per_step_best": round(1e6 * min(cpu) / steps, 1)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--scenario", default="square-lkfui")
     args = ap.parse_args()
-    timed_run("hover")                       # imports, caches
-    cpu, wall, steps = [], [], 0
-    for _ in range(args.runs):
-        c, w, steps = timed_run(args.scenario)
-        cpu.append(c)
-        wall.append(w)
-    sim_s = steps * 0.01
-    totals: dict = defaultdict(float)
-    with stage_timers(totals):
-        c, _, _ = timed_run(args.scenario)
-    per_step = {k: round(1e6 * v / steps, 1) for k, v in sorted(totals.items())}
-    per_step["total"] = round(1e6 * c / steps, 1)
-    per_step["other (loop, endpoints, core)"] = round(per_step["total"] - sum(
-        v for k, v in per_step.items() if k != "total"), 1)
-    out = {"scenario": args.scenario, "simulated_s": sim_s, "runs": args.runs,
-           "cpu_s_best": round(min(cpu), 3), "wall_s_best": round(min(wall), 3),
-           "realtime_factor_per_core": round(sim_s / min(cpu), 2), "realtime_factor_wall": round(sim_s / min(wall), 2),
-           "us_per_step_best": round(1e6 * min(cpu) / steps, 1),
-           "breakdown_us_per_step (timed run)": per_step}
-    for k, v in out.items():
-        if k != "breakdown_us_per_step (timed run)":
-            print(f"{k:28s} {v}")
-    for k, v in per_step.items():
-        print(f"  {k:30s} {v:8.1f} us")
+    timed_run("hover")                       # imports, compiled-code caches
+    out = {"scenario": args.scenario, "runs": args.runs}
+    out["as_given"] = speed(args.scenario, args.runs)
+    out["truth"] = speed(args.scenario, args.runs, "truth")
+    out["goal_per_core"] = {"as_given": GOAL_LKFUI, "truth": GOAL_TRUTH}
+    out["goal_met"] = (out["as_given"]["realtime_factor_per_core"] >= GOAL_LKFUI
+                       and out["truth"]["realtime_factor_per_core"] >= GOAL_TRUTH)
+    out["breakdown_us_per_step"] = {"as_given": breakdown(args.scenario), "truth": breakdown(args.scenario, "truth")}
+    for case in ("as_given", "truth"):
+        s = out[case]
+        print(f"{args.scenario} ({case}): {s['realtime_factor_per_core']}x per core, {s['realtime_factor_wall']}x wall, "
+              f"{s['us_per_step_best']} us per 10 ms period (goal {out['goal_per_core'][case]:.0f}x)")
+        for k, v in out["breakdown_us_per_step"][case].items():
+            print(f"  {k:30s} {v:8.1f} us")
     print(json.dumps(out))
 
 

@@ -15,23 +15,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import compiled
 from .actuators import ActuatorDynamics
 from .contact import GROUND_Z, GroundContact
 from .model import TiltrotorModel
 from .state import State
-from .tether import (FreeLoadVehicle, cable_angles, cable_tension, load_jacobian, load_position_velocity, retaut,
+from .tether import (FreeLoadVehicle, cable_angles, load_jacobian, load_position_velocity, retaut,
                      slack_state, taut_energy)
 
 
 def rk4_step(model: TiltrotorModel, x: np.ndarray, u: np.ndarray, h: float,
              d: np.ndarray | None = None) -> np.ndarray:
-    """One classical Runge-Kutta step of length ``h`` for x_dot = F(x, u, d) (2.66)."""
-    f = model.state_derivative
-    k1 = f(x, u, d)
-    k2 = f(x + 0.5 * h * k1, u, d)
-    k3 = f(x + 0.5 * h * k2, u, d)
-    k4 = f(x + h * k3, u, d)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One classical Runge-Kutta step of length ``h`` for x_dot = F(x, u, d) (2.66).
+
+    x + (h/6)(k1 + 2 k2 + 2 k3 + k4), the stages at x + (0.5 h) k1, x + (0.5 h) k2
+    and x + h k3, in one compiled call (:meth:`TiltrotorModel.rk4`).
+    """
+    return model.rk4(x, u, h, 1, d)
 
 
 def advance(model: TiltrotorModel, x: np.ndarray, u: np.ndarray, dt: float, substep: float,
@@ -46,13 +46,11 @@ def advance(model: TiltrotorModel, x: np.ndarray, u: np.ndarray, dt: float, subs
     if substep <= 0:
         raise ValueError(f"substep must be positive, got {substep}")
     n = max(1, math.ceil(dt / substep - 1e-9))
-    h = dt / n
-    for _ in range(n):
-        x = rk4_step(model, x, u, h, d)
-    return x
+    return model.rk4(x, u, dt / n, n, d)
 
 
 MAX_EVENTS_PER_SUBSTEP = 8
+_NO_FORCE = np.empty(0)
 
 
 def _rk4(f, x: np.ndarray, h: float) -> np.ndarray:
@@ -126,6 +124,9 @@ class Plant:
         p = model.params
         self.model = model
         self.params = p
+        self._kernel_params = model._kernel_params
+        self._u_min = np.array(p.u_min, dtype=float)     # the limits of VehicleParams.saturate
+        self._u_max = np.array(p.u_max, dtype=float)
         self.state = state.copy()
         self.substep = float(substep)
         self.time = 0.0
@@ -135,6 +136,9 @@ class Plant:
         self.free = FreeLoadVehicle(p) if self.cable else None
         self.contact = GroundContact(p) if ground else None
         self._reach = max(self.contact.reach, p.l) if ground else 0.0
+        self._contact_params = compiled.contact_parameters(p, self.contact)
+        self._gear_body = np.array(self.contact.gear_body if ground else np.zeros((0, 3)), dtype=float).reshape(-1, 3)
+        self._anchor = np.zeros((len(self._gear_body) + 1, 3))   # [anchored, a_x, a_y]: gear points, then the load
         actuators = ActuatorDynamics(p)
         self.actuators = None if actuators.ideal else actuators
         self.taut = True
@@ -169,20 +173,21 @@ class Plant:
         """Apply ``u`` (saturated) and the generalized disturbance ``d`` for ``dt`` seconds."""
         if dt <= 0:
             raise ValueError(f"dt must be positive, got {dt}")
-        u_applied = self.model.params.saturate(np.asarray(u, dtype=float))
+        u_applied = compiled.saturate(np.asarray(u, dtype=float), self._u_min, self._u_max)
         self.last_input = u_applied
-        self._d = np.zeros(10) if d is None else d
+        self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
+        d_kernel = _NO_FORCE if d is None else self._d
         n = max(1, math.ceil(dt / self.substep - 1e-9))
         h = dt / n
         if not self.cable and self.contact is None and self.actuators is None:
-            self.state = State(advance(self.model, self.state.x, u_applied, dt, self.substep, d))
+            self.state = State(compiled.rk4(self._kernel_params, self.state.x, u_applied, d_kernel, h, n))
         else:
             for i in range(n):
                 u_eff = u_applied
                 if self.actuators is not None:
                     u_eff = self.actuators.substep(u_applied, h, self.state.x[16:18])
                 if self.taut and not self.cable and not self._contact_possible(self.state.x, h):
-                    self.state = State(rk4_step(self.model, self.state.x, u_eff, h, d))
+                    self.state = State(compiled.rk4(self._kernel_params, self.state.x, u_eff, d_kernel, h, 1))
                 else:
                     self._substep(u_eff, h, self.time + i * h)
         self._steps += 1
@@ -219,26 +224,34 @@ class Plant:
         return self.model.state_derivative(x, u, d)
 
     def _tension(self, x: np.ndarray, u: np.ndarray, with_offset: bool = False):
+        """:func:`dynamics.tether.cable_tension` under the taut model's q_dd at x, in one compiled call."""
         extra, f_load = self._taut_forces(x)
         d = self._d if extra is None else self._d + extra
-        qdd = self.model.forward_dynamics(x[:10], x[10:], u, d)
-        return cable_tension(x[:10], x[10:], qdd, self.params, f_load, with_offset)
+        t, rx, ry, rz = compiled.taut_tension(self.model._kernel_params, x, u, d,
+                                              _NO_FORCE if f_load is None else f_load)
+        return (t, (rx, ry, rz)) if with_offset else t
+
+    def _anchors(self) -> np.ndarray:
+        """The contact anchors as the slack kernels read them: rows [anchored, a_x, a_y], gear points then load."""
+        a = self._anchor
+        if self.contact is not None:
+            for i, pt in enumerate(self.contact.gear.anchor + self.contact.load.anchor):
+                if pt is None:
+                    a[i, 0] = 0.0
+                else:
+                    a[i, 0], a[i, 1], a[i, 2] = 1.0, pt[0], pt[1]
+        return a
 
     def _slack_derivative(self, y: np.ndarray, u: np.ndarray) -> np.ndarray:
-        q8, p4, qd8, v4 = y[:8], y[8:11], y[11:19], y[19:22]
-        tau = self.model.generalized_input(q8, u)[:8] + self._d[:8]
-        f_load = None
-        if self.contact is not None:
-            gear = self.contact.gear_generalized_force(q8, qd8)
-            if gear is not None:
-                tau[:6] += gear
-            f_load = self.contact.load_force(p4, v4)
-        out = np.empty(22)
-        out[:8] = qd8
-        out[8:11] = v4
-        out[11:19] = self.free.vehicle_acceleration(q8, qd8, tau)
-        out[19:22] = self.free.load_acceleration(v4, f_load)
-        return out
+        """y_dot of the slack plant: FreeLoadVehicle under (B(q) u + d) + the gear's force, the load a point mass
+        under gravity, the ground and drag (FreeLoadVehicle.load_acceleration), in one compiled call."""
+        return compiled.slack_derivative(self._kernel_params, self._contact_params, self._gear_body, self._anchors(),
+                                         y, u, self._d)
+
+    def _slack_rk4(self, y: np.ndarray, u: np.ndarray, h: float, anchors: np.ndarray) -> np.ndarray:
+        """One RK4 step of the slack plant (the arithmetic of :func:`_rk4` on :meth:`_slack_derivative`)."""
+        return compiled.slack_rk4(self._kernel_params, self._contact_params, self._gear_body, anchors, y, u, self._d,
+                                  h)
 
     def _slack_gap(self, y: np.ndarray) -> float:
         """l - |p4 - hinge| (>= 0 while the cable is slack)."""
@@ -263,16 +276,23 @@ class Plant:
             if self.taut:
                 self.state = State(_rk4(lambda z: self._taut_derivative(z, u), self.state.x, left))
             else:
-                self._y = _rk4(lambda z: self._slack_derivative(z, u), self._y, left)
+                self._y = self._slack_rk4(self._y, u, left, self._anchors())
         if touching or self._contact_possible(self.state.x, 0.0):
             self._end_substep(t0 + h, before)
 
     def _taut_until_event(self, u: np.ndarray, h: float, t: float, contact: bool = True) -> float:
         x0 = self.state.x
         f = lambda z: self._taut_derivative(z, u)      # noqa: E731
-        x1 = _rk4(f, x0, h) if contact else rk4_step(self.model, x0, u, h, self._d)
+        if contact:
+            x1 = _rk4(f, x0, h)
+            t1 = self._tension(x1, u) if self.cable else 0.0
+        elif self.cable:         # the step and the tension at its end in one call, the ground out of reach
+            x1, t1 = compiled.rk4_tension(self._kernel_params, x0, u, self._d, h)
+            if self.contact is not None and x1[2] - self._reach <= GROUND_Z:
+                t1 = self._tension(x1, u)
+        else:
+            x1 = compiled.rk4(self._kernel_params, x0, u, self._d, h, 1)
         if self.cable:
-            t1 = self._tension(x1, u)
             if t1 < 0.0:
                 t0 = self._tension(x0, u)     # only now: a new input may make it negative from the start
                 if t0 < 0.0:
@@ -287,13 +307,13 @@ class Plant:
 
     def _slack_until_event(self, u: np.ndarray, h: float, t: float) -> float:
         y0 = self._y
-        f = lambda z: self._slack_derivative(z, u)     # noqa: E731
-        y1 = _rk4(f, y0, h)
+        anchors = self._anchors()             # the anchors move only between substeps
+        y1 = self._slack_rk4(y0, u, h, anchors)
         g1 = self._slack_gap(y1)
         if g1 < 0.0:
             g0 = max(0.0, self._slack_gap(y0))
-            s = locate_event(lambda s: self._slack_gap(_rk4(f, y0, s)), 0.0, h, g0, g1)
-            self._go_taut(_rk4(f, y0, s) if s > 0 else y0, u, t + s)
+            s = locate_event(lambda s: self._slack_gap(self._slack_rk4(y0, u, s, anchors)), 0.0, h, g0, g1)
+            self._go_taut(self._slack_rk4(y0, u, s, anchors) if s > 0 else y0, u, t + s)
             return h - s
         self._y = y1
         self._publish_slack()
@@ -384,7 +404,7 @@ class Plant:
         """:meth:`tension` and the load's world position (m), in one evaluation (the log's columns)."""
         if not self.taut:
             return 0.0, self._y[8:11].copy()
-        u = self.last_input if u is None else self.model.params.saturate(np.asarray(u, float))
+        u = self.last_input if u is None else compiled.saturate(np.asarray(u, dtype=float), self._u_min, self._u_max)
         if self.actuators is not None:
             u = np.concatenate([self.actuators.thrust, u[2:]])
         x = self.state.x

@@ -239,3 +239,97 @@ def body_velocities(q: np.ndarray, qd: np.ndarray, params) -> np.ndarray:
         out.append(qd[:3] + R @ (np.cross(omega, np.asarray(d)) + dd))
     return np.array(out)
 
+
+
+# ---------------------------------------------------------------------------- compiled kernels
+# The same expressions for float arguments, compiled (numba, on-disk cache), for the control laws' and the
+# estimator's per-step paths. Each is tested bit for bit against its Python form above (tests/test_cascade.py).
+
+from .jit import kernel as _kernel  # noqa: E402
+
+
+@_kernel
+def rotation_body_to_world_kernel(phi, theta, psi):
+    """:func:`rotation_body_to_world` (A.7) for floats, compiled."""
+    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf
+    R[1, 0], R[1, 1], R[1, 2] = sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf
+    R[2, 0], R[2, 1], R[2, 2] = -st, ct * sf, ct * cf
+    return R
+
+
+@_kernel
+def euler_rate_matrix_kernel(phi, theta):
+    """:func:`euler_rate_matrix` W_eta (2.39) for floats, compiled."""
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    W = np.zeros((3, 3))
+    W[0, 0], W[0, 2] = 1.0, -st
+    W[1, 1], W[1, 2] = cf, sf * ct
+    W[2, 1], W[2, 2] = -sf, cf * ct
+    return W
+
+
+@_kernel
+def load_offset_kernel(gamma1, gamma2, l):
+    """:func:`load_offset` d4^B (2.1) for floats, compiled."""
+    c1, s1, c2, s2 = math.cos(gamma1), math.sin(gamma1), math.cos(gamma2), math.sin(gamma2)
+    out = np.empty(3)
+    out[0], out[1], out[2] = l * (-c1 * s2), l * s1, l * (-c1 * c2)
+    return out
+
+
+@_kernel
+def load_offset_jacobian_kernel(gamma1, gamma2, l):
+    """:func:`load_offset_jacobian` L (2.43) for floats, compiled."""
+    c1, s1, c2, s2 = math.cos(gamma1), math.sin(gamma1), math.cos(gamma2), math.sin(gamma2)
+    L = np.empty((3, 2))
+    L[0, 0], L[0, 1] = l * (s1 * s2), l * (-c1 * c2)
+    L[1, 0], L[1, 1] = l * c1, l * 0.0
+    L[2, 0], L[2, 1] = l * (s1 * c2), l * (c1 * s2)
+    return L
+
+
+@_kernel
+def body_thrust_kernel(alpha_R, alpha_L, f_R, f_L, beta):
+    """:func:`body_thrust` f^B (2.53)-(2.55) for floats, compiled."""
+    car, cal = math.cos(alpha_R), math.cos(alpha_L)
+    out = np.empty(3)
+    out[0] = math.sin(alpha_R) * f_R + math.sin(alpha_L) * f_L
+    out[1] = (car * f_R - cal * f_L) * math.sin(beta)
+    out[2] = (car * f_R + cal * f_L) * math.cos(beta)
+    return out
+
+
+@_kernel
+def wrap_angle_kernel(a):
+    """:func:`wrap_angle` to [-pi, pi) for a float, compiled (Python's float modulo)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_kernel
+def matvec(A, v):
+    """A @ v for small dense blocks, summed left to right (no BLAS call)."""
+    n, m = A.shape
+    out = np.zeros(n)
+    for i in range(n):
+        s = 0.0
+        for j in range(m):
+            s += A[i, j] * v[j]
+        out[i] = s
+    return out
+
+
+@_kernel
+def matmul(A, B):
+    """A @ B for small dense blocks, summed left to right (no BLAS call)."""
+    n, k = A.shape
+    m = B.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            s = 0.0
+            for r in range(k):
+                s += A[i, r] * B[r, j]
+            out[i, j] = s
+    return out

@@ -29,6 +29,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from . import compiled
 from .kinematics import drag_torque_ratio, euler_rate_matrix, rot_x, rotation_body_to_world
 from .params import VehicleParams
 
@@ -92,6 +93,8 @@ class TiltrotorModel:
         self._dz = params.d_z
         self._sb = math.sin(params.beta)
         self._cb = math.cos(params.beta)
+        self._kernel_params = compiled.model_parameters(params)    # the compiled kernels' parameters
+        self._no_disturbance = np.empty(0)
 
     # ------------------------------------------------------------------ pieces of (2.9)
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -156,44 +159,41 @@ class TiltrotorModel:
         return np.concatenate([R @ r_r, WT @ tau_r]), np.concatenate([R @ r_l, WT @ tau_l])
 
     def generalized_input(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """B(q) u of (2.60) without forming B (scalar fast path for real inputs)."""
+        """B(q) u of (2.60) without forming B.
+
+        Real inputs take the compiled kernel (:func:`dynamics.compiled.generalized_input`: f^B of
+        (2.53)-(2.55) fused with the torques of (2.59), the same expressions as
+        kinematics.body_thrust, bit for bit); complex ones (the complex steps of
+        :meth:`forward_dynamics_derivatives`) the columns of B.
+        """
         if np.iscomplexobj(q) or np.iscomplexobj(u):
             col_r, col_l = self._thrust_columns(q)
             tau = np.zeros(10, dtype=complex)
             tau[:6] = col_r * u[0] + col_l * u[1]
             tau[6], tau[7] = u[2], u[3]
             return tau
-        cos, sin = math.cos, math.sin
-        phi, th, psi, ar, al = float(q[3]), float(q[4]), float(q[5]), float(q[6]), float(q[7])
-        fr, fl = float(u[0]), float(u[1])
-        cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(th), sin(th), cos(psi), sin(psi)
-        car, sar, cal, sal = cos(ar), sin(ar), cos(al), sin(al)
-        sb, cb, kb, dy, dz = self._sb, self._cb, self._kb, self._dy, self._dz
-        # f^B of (2.53)-(2.55) fused with the torques of (2.59) (sharing the sines): the
-        # same expressions as kinematics.body_thrust, bit for bit (tests/test_dynamics.py)
-        fx = sar * fr + sal * fl
-        fy = (car * fr - cal * fl) * sb
-        fz = (car * fr + cal * fl) * cb
-        tx = (-car * cb * dy - kb * sar) * fr + (cal * cb * dy + kb * sal) * fl
-        ty = (sar * dz + kb * car * sb) * fr + (sal * dz - kb * cal * sb) * fl
-        tz = (sar * dy + kb * car * cb) * fr + (-sal * dy - kb * cal * cb) * fl
         tau = np.empty(10)
-        tau[0] = cp * ct * fx + (cp * st * sf - sp * cf) * fy + (cp * st * cf + sp * sf) * fz
-        tau[1] = sp * ct * fx + (sp * st * sf + cp * cf) * fy + (sp * st * cf - cp * sf) * fz
-        tau[2] = -st * fx + ct * sf * fy + ct * cf * fz
-        tau[3] = tx
-        tau[4] = cf * ty - sf * tz
-        tau[5] = -st * tx + sf * ct * ty + cf * ct * tz
-        tau[6] = u[2]
-        tau[7] = u[3]
-        tau[8] = 0.0
-        tau[9] = 0.0
+        compiled.generalized_input(self._kernel_params, np.asarray(q, dtype=float), np.asarray(u, dtype=float), tau)
         return tau
 
     # ------------------------------------------------------------------ dynamics (2.65)
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
                          d: np.ndarray | None = None) -> np.ndarray:
-        """q_dd = M^-1 (B(q) u + d - C q_d - mu q_d - G) (2.65), via the ABA."""
+        """q_dd = M^-1 (B(q) u + d - C q_d - mu q_d - G) (2.65), compiled (:mod:`dynamics.compiled`).
+
+        The generalized force is (B(q) u - mu q_d) + d, M and C q_d + G the
+        composite-rigid-body and Newton-Euler algorithms on this tree, the
+        solve the tree's sparse Cholesky factor of M; :meth:`forward_dynamics_aba` is
+        Pinocchio's ABA on the same force, equal to 3e-13 of the largest entry
+        (measured; tests/test_compiled_dynamics.py holds it to 1e-12).
+        """
+        return compiled.forward_dynamics(self._kernel_params, np.asarray(q, dtype=float),
+                                         np.asarray(qd, dtype=float), np.asarray(u, dtype=float),
+                                         self._no_disturbance if d is None else np.asarray(d, dtype=float))
+
+    def forward_dynamics_aba(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
+                             d: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`forward_dynamics` by Pinocchio's articulated-body algorithm (the reference of the tests)."""
         tau = self.generalized_input(q, u) - self._mu * qd
         if d is not None:
             tau = tau + d
@@ -202,7 +202,17 @@ class TiltrotorModel:
 
     def state_derivative(self, x: np.ndarray, u: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
         """x_dot = F(x, u, d) of (2.66) for x = [q, q_d]."""
-        return np.concatenate([x[10:], self.forward_dynamics(x[:10], x[10:], u, d)])
+        return compiled.state_derivative(self._kernel_params, np.asarray(x, dtype=float), np.asarray(u, dtype=float),
+                                         self._no_disturbance if d is None else np.asarray(d, dtype=float))
+
+    def rk4(self, x: np.ndarray, u: np.ndarray, h: float, n: int = 1, d: np.ndarray | None = None) -> np.ndarray:
+        """``n`` classical RK4 steps of length ``h`` of (2.66) under held ``u`` and ``d``, in one compiled call.
+
+        The arithmetic of :func:`dynamics.integrate.rk4_step` repeated n times
+        (:func:`dynamics.compiled.rk4`); returns a new array.
+        """
+        return compiled.rk4(self._kernel_params, np.asarray(x, dtype=float), np.asarray(u, dtype=float),
+                            self._no_disturbance if d is None else np.asarray(d, dtype=float), float(h), int(n))
 
     def forward_dynamics_derivatives(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
                                      d: np.ndarray | None = None):

@@ -36,6 +36,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from . import compiled
 from .kinematics import euler_rate_matrix, load_offset, load_offset_jacobian, rotation_body_to_world, skew
 from .model import _build_pinocchio_model
 from .params import VehicleParams
@@ -112,22 +113,11 @@ def cable_angles(q8: np.ndarray, qd8: np.ndarray, p4: np.ndarray, v4: np.ndarray
 
     The slack cable's angles as an encoder at the hinge would read them when the
     cable points at the load; at |d| = l they are the taut model's gamma exactly.
+    Compiled (:func:`dynamics.compiled.cable_angles`).
     """
-    R = rotation_body_to_world(q8[3], q8[4], q8[5])
-    omega = euler_rate_matrix(q8[3], q8[4]) @ qd8[3:6]
-    d = R.T @ (p4 - q8[:3])
-    dist = float(np.linalg.norm(d))
-    if dist < 1e-9:
-        return np.array([0.0, gamma2_last]), np.zeros(2)
-    n = d / dist
-    ddot = R.T @ (v4 - qd8[:3]) - _cross(omega, d)
-    ndot = (ddot - n * (n @ ddot)) / dist
-    g1 = math.asin(max(-1.0, min(1.0, n[1])))
-    g2 = math.atan2(-n[0], -n[2])
-    g2 += 2.0 * math.pi * round((gamma2_last - g2) / (2.0 * math.pi))
-    c1 = math.sqrt(max(1e-18, 1.0 - n[1] * n[1]))
-    rho = max(1e-18, n[0] * n[0] + n[2] * n[2])
-    return np.array([g1, g2]), np.array([ndot[1] / c1, (n[2] * ndot[0] - n[0] * ndot[2]) / rho])
+    r = compiled.cable_angles(np.asarray(q8, dtype=float), np.asarray(qd8, dtype=float), np.asarray(p4, dtype=float),
+                              np.asarray(v4, dtype=float), float(gamma2_last))
+    return r[:2], r[2:]
 
 
 class FreeLoadVehicle:
@@ -141,6 +131,7 @@ class FreeLoadVehicle:
         self._model = _build_pinocchio_model(params, params.g, with_load=False)
         self._data = self._model.createData()
         self._mu = np.array(params.mu[:8], dtype=float)
+        self._kernel_params = compiled.model_parameters(params)
         self._gvec = np.array([0.0, 0.0, -params.g])
         self.m4 = params.m4
         self.drag = params.load_drag
@@ -152,7 +143,16 @@ class FreeLoadVehicle:
         return M.take(_PERM8_2)
 
     def vehicle_acceleration(self, q8: np.ndarray, qd8: np.ndarray, tau8: np.ndarray) -> np.ndarray:
-        """q_dd_8 = M8^-1 (tau - C q_dot - mu q_dot - G) (2.65 without the load), via the ABA."""
+        """q_dd_8 = M8^-1 (tau - mu q_dot - C q_dot - G) (2.65 without the load), compiled.
+
+        :func:`dynamics.compiled.vehicle_acceleration` (CRBA, Newton-Euler, Cholesky);
+        :meth:`vehicle_acceleration_aba` is Pinocchio's ABA, the reference of the tests.
+        """
+        return compiled.vehicle_acceleration(self._kernel_params, np.asarray(q8, dtype=float),
+                                             np.asarray(qd8, dtype=float), np.asarray(tau8, dtype=float))
+
+    def vehicle_acceleration_aba(self, q8: np.ndarray, qd8: np.ndarray, tau8: np.ndarray) -> np.ndarray:
+        """:meth:`vehicle_acceleration` by Pinocchio's articulated-body algorithm."""
         tau = tau8 - self._mu * qd8
         return pin.aba(self._model, self._data, np.ascontiguousarray(q8[_PERM8]),
                        np.ascontiguousarray(qd8[_PERM8]), np.ascontiguousarray(tau[_PERM8]))[_PERM8]

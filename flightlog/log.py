@@ -319,24 +319,38 @@ class CsvLogWriter:
         self._fmt = fmt
         self._flush = flush
         self.flush_s = float(flush_s)
-        self._rows: list[np.ndarray] = []
+        self._buf = np.empty((self.BLOCK_ROWS, len(self.columns)))   # rows not yet handed to the OS
+        self._n = 0
+        self._row_fmt = ",".join([fmt] * len(self.columns)) + "\n"
         self._flushed_t = -math.inf          # log time of the last flush
         self._f = open(self.path, "w", encoding="utf-8", newline="\n")
         self._f.write("# " + _meta_json(meta or {}) + "\n")
         self._f.write(",".join(self.columns) + "\n")
         self._f.flush()
 
+    BLOCK_ROWS = 256
+
     def write(self, t: float, x, u, ref_pos, ref_psi: float, dist, est_pos=None, est_dist=None, tether=None) -> None:
         """Append one sample (est_pos / est_dist / tether required iff the columns were requested)."""
-        parts = [[t], np.ravel(x), np.ravel(u), np.ravel(ref_pos), [ref_psi], np.ravel(dist)]
-        for wanted, v, name in ((self._est_pos, est_pos, "est_pos"), (self._est_dist, est_dist, "est_dist"),
-                                (self._tether, tether, "tether")):
+        if self._n == self.BLOCK_ROWS:
+            self._write_block()
+        row = self._buf[self._n]
+        row[0] = t
+        row[1:21] = np.ravel(x)
+        row[21:25] = np.ravel(u)
+        row[25:28] = np.ravel(ref_pos)
+        row[28] = ref_psi
+        row[29:32] = np.ravel(dist)
+        at = 32
+        for wanted, v, name, n in ((self._est_pos, est_pos, "est_pos", 3), (self._est_dist, est_dist, "est_dist", 3),
+                                   (self._tether, tether, "tether", len(TETHER_COLUMNS))):
             if wanted:
                 if v is None:
                     raise FlightLogError(f"{self.path}: {name} missing in a row of a log with {name} columns")
-                parts.append(np.ravel(v))
-        row = np.concatenate([np.asarray(p, dtype=float) for p in parts])
-        self.write_array(row[None, :])
+                row[at:at + n] = np.ravel(v)
+                at += n
+        self._n += 1
+        self._maybe_flush(float(t))
 
     def write_array(self, rows: np.ndarray) -> None:
         """Append rows already in :attr:`columns` order, shape (M, len(columns))."""
@@ -345,18 +359,30 @@ class CsvLogWriter:
             raise FlightLogError(f"{self.path}: rows of {len(self.columns)} values expected, got shape {rows.shape}")
         if not rows.shape[0]:
             return
-        self._rows.append(rows)
-        t_last = float(rows[-1, 0])
+        for start in range(0, len(rows), self.BLOCK_ROWS):
+            chunk = rows[start:start + self.BLOCK_ROWS]
+            if self._n + len(chunk) > self.BLOCK_ROWS:
+                self._write_block()
+            self._buf[self._n:self._n + len(chunk)] = chunk
+            self._n += len(chunk)
+        self._maybe_flush(float(rows[-1, 0]))
+
+    def _maybe_flush(self, t_last: float) -> None:
         if self._flush and not t_last < self._flushed_t + self.flush_s:    # NaN time: flush too
             self.flush()
             self._flushed_t = t_last
 
+    def _write_block(self) -> None:
+        """Format the buffered rows (one ``%`` over the block, as ``numpy.savetxt`` would print them)."""
+        if self._n and not self._f.closed:
+            self._f.write((self._row_fmt * self._n) % tuple(self._buf[:self._n].ravel().tolist()))
+        self._n = 0
+
     def flush(self) -> None:
         """Format the buffered rows and hand them to the operating system."""
-        if self._rows and not self._f.closed:
-            np.savetxt(self._f, np.vstack(self._rows), delimiter=",", fmt=self._fmt)
-            self._rows.clear()
-        self._f.flush()
+        self._write_block()
+        if not self._f.closed:
+            self._f.flush()
 
     def close(self) -> None:
         """Write what is buffered and close the file (idempotent)."""

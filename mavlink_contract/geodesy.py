@@ -91,6 +91,16 @@ class Home:
         """Rotation taking ECEF vector components to ENU components at home (cached)."""
         return ecef_to_enu_rotation(self.lat_deg, self.lon_deg)
 
+    @functools.cached_property
+    def ecef_tuple(self) -> tuple[float, float, float]:
+        """:attr:`ecef` as floats (the scalar paths)."""
+        return tuple(float(v) for v in self.ecef)
+
+    @functools.cached_property
+    def r_enu_ecef_rows(self) -> tuple[tuple[float, ...], ...]:
+        """:attr:`r_enu_ecef` as rows of floats (the scalar paths)."""
+        return tuple(tuple(float(v) for v in row) for row in self.r_enu_ecef)
+
     def to_mavlink(self) -> tuple[int, int, int]:
         """Home as MAVLink integers ``(lat_degE7, lon_degE7, alt_mm)``."""
         return geodetic_to_mavlink(self.lat_deg, self.lon_deg, self.alt_m)
@@ -103,6 +113,44 @@ class Home:
 
 
 DEFAULT_HOME = Home()
+
+
+def _scalars(*values) -> bool:
+    """Every value a plain number (float, int or a numpy scalar of one): the math-module paths apply."""
+    return all(isinstance(v, (float, int)) and not isinstance(v, bool) for v in values)
+
+
+def _geodetic_to_ecef_scalar(lat_deg: float, lon_deg: float, h: float) -> tuple[float, float, float]:
+    """:func:`geodetic_to_ecef` of one point with :mod:`math` (the same expressions)."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    sl, cl = math.sin(lat), math.cos(lat)
+    n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+    return (n + h) * cl * math.cos(lon), (n + h) * cl * math.sin(lon), (n * (1.0 - WGS84_E2) + h) * sl
+
+
+def _ecef_to_geodetic_scalar(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`ecef_to_geodetic` of one point with :mod:`math` (the same expressions)."""
+    a, b, e2 = WGS84_A, WGS84_B, WGS84_E2
+    p2 = x * x + y * y
+    p = math.sqrt(p2)
+    z2 = z * z
+    if p2 + z2 < _MIN_RADIUS_M**2:
+        raise ValueError("ecef_to_geodetic: point within 50 km of the Earth's centre")
+    f = 54.0 * b * b * z2
+    g = p2 + (1.0 - e2) * z2 - e2 * (a * a - b * b)
+    c = e2 * e2 * f * p2 / (g * g * g)
+    s = math.cbrt(1.0 + c + math.sqrt(c * c + 2.0 * c))
+    k = s + 1.0 + 1.0 / s
+    pp = f / (3.0 * k * k * g * g)
+    q = math.sqrt(1.0 + 2.0 * e2 * e2 * pp)
+    r0 = (-pp * e2 * p / (1.0 + q)
+          + math.sqrt(max(0.5 * a * a * (1.0 + 1.0 / q) - pp * (1.0 - e2) * z2 / (q * (1.0 + q)) - 0.5 * pp * p2, 0.0)))
+    t = p - e2 * r0
+    u = math.sqrt(t * t + z2)
+    v = math.sqrt(t * t + (1.0 - e2) * z2)
+    z0 = b * b * z / (a * v)
+    h = u * (1.0 - b * b / (a * v))
+    return math.degrees(math.atan2(z + WGS84_EP2 * z0, p)), math.degrees(math.atan2(y, x)), h
 
 
 def geodetic_to_ecef(lat_deg, lon_deg, alt_m):
@@ -120,6 +168,8 @@ def geodetic_to_ecef(lat_deg, lon_deg, alt_m):
     x, y, z : float or ndarray
         ECEF coordinates, metres.
     """
+    if _scalars(lat_deg, lon_deg, alt_m):
+        return _geodetic_to_ecef_scalar(float(lat_deg), float(lon_deg), float(alt_m))
     lat = np.radians(np.asarray(lat_deg, dtype=float))
     lon = np.radians(np.asarray(lon_deg, dtype=float))
     h = np.asarray(alt_m, dtype=float)
@@ -152,6 +202,8 @@ def ecef_to_geodetic(x, y, z):
     ValueError
         If a point is within 50 km of the Earth's centre.
     """
+    if _scalars(x, y, z):
+        return _ecef_to_geodetic_scalar(float(x), float(y), float(z))
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     z = np.asarray(z, dtype=float)
@@ -202,6 +254,10 @@ def ecef_to_enu(x, y, z, home: Home = DEFAULT_HOME):
     e, n, u : float or ndarray
         East, north, up of the point relative to home, metres.
     """
+    if _scalars(x, y, z):
+        R, o = home.r_enu_ecef_rows, home.ecef_tuple
+        d = (float(x) - o[0], float(y) - o[1], float(z) - o[2])
+        return tuple(r[0] * d[0] + r[1] * d[1] + r[2] * d[2] for r in R)
     d = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float),
                                      np.asarray(z, float)), axis=-1) - home.ecef
     enu = d @ home.r_enu_ecef.T
@@ -210,6 +266,10 @@ def ecef_to_enu(x, y, z, home: Home = DEFAULT_HOME):
 
 def enu_to_ecef(e, n, u, home: Home = DEFAULT_HOME):
     """Local ENU around ``home`` to ECEF position, metres."""
+    if _scalars(e, n, u):
+        R, o = home.r_enu_ecef_rows, home.ecef_tuple
+        v = (float(e), float(n), float(u))
+        return tuple(v[0] * R[0][j] + v[1] * R[1][j] + v[2] * R[2][j] + o[j] for j in range(3))
     enu = np.stack(np.broadcast_arrays(np.asarray(e, float), np.asarray(n, float),
                                        np.asarray(u, float)), axis=-1)
     xyz = enu @ home.r_enu_ecef + home.ecef  # R is orthonormal: R^-1 = R^T

@@ -17,7 +17,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from . import frames
-from .geodesy import Home, deg_to_e7, geodetic_to_enu, m_to_mm
+from .geodesy import DEG_E7, INT32_MAX, INT32_MIN, MM_PER_M, Home, deg_to_e7, geodetic_to_enu, m_to_mm
 
 GPS_FIX_TYPE_DGPS = 4   # MAVLink GPS_FIX_TYPE_DGPS: 3D fix with DGPS/SBAS corrections
 UINT16_MAX = 65535      # MAVLink "unknown" for eph, epv, vel, cog
@@ -82,7 +82,8 @@ class GpsFix:
         return math.degrees(math.atan2(self.v_enu[0], self.v_enu[1])) % 360.0
 
     def _common_fields(self) -> dict[str, int]:
-        lat, lon, alt = deg_to_e7(self.lat_deg), deg_to_e7(self.lon_deg), m_to_mm(self.alt_m)
+        lat, lon = _wire_int(self.lat_deg, DEG_E7, deg_to_e7), _wire_int(self.lon_deg, DEG_E7, deg_to_e7)
+        alt = _wire_int(self.alt_m, MM_PER_M, m_to_mm)
         cog = int(round(self.course_deg * 100.0)) % 36000
         return {"time_usec": self.time_usec, "fix_type": self.fix_type, "lat": lat, "lon": lon,
                 "alt": alt, "eph": UINT16_MAX, "epv": UINT16_MAX,
@@ -96,7 +97,10 @@ class GpsFix:
         vel cm/s, cog cdeg, h_acc/v_acc mm, vel_acc mm/s; DOPs are not
         modelled (eph = epv = UINT16_MAX, "unknown"), nor is GPS yaw (0).
         """
-        out = self._common_fields()
+        return self._raw_fields(self._common_fields())
+
+    def _raw_fields(self, common: dict[str, int]) -> dict[str, int]:
+        out = dict(common)
         out.update(alt_ellipsoid=out["alt"], h_acc=int(round(self.h_acc_m * 1e3)),
                    v_acc=int(round(self.v_acc_m * 1e3)), vel_acc=int(round(self.vel_acc_m_s * 1e3)),
                    hdg_acc=0, yaw=0)
@@ -104,15 +108,35 @@ class GpsFix:
 
     def hil_gps_fields(self, gps_id: int = 0) -> dict[str, int]:
         """Keyword arguments of MAVLink HIL_GPS (vn/ve/vd in cm/s, NED)."""
-        out = self._common_fields()
-        vn, ve, vd = (int(round(c * 100.0)) for c in self.v_ned)
-        out.update(vn=vn, ve=ve, vd=vd, id=gps_id, yaw=0)
+        return self._hil_fields(self._common_fields(), gps_id)
+
+    def _hil_fields(self, common: dict[str, int], gps_id: int = 0) -> dict[str, int]:
+        out = dict(common)
+        e, n, u = self.v_enu                 # NED = (n, e, -u), as frames.enu_to_ned
+        out.update(vn=int(round(float(n) * 100.0)), ve=int(round(float(e) * 100.0)),
+                   vd=int(round(-float(u) * 100.0)), id=gps_id, yaw=0)
         return out
+
+
+def _wire_int(value: float, scale: float, encode) -> int:
+    """``encode(value)`` (:func:`geodesy.deg_to_e7`, :func:`geodesy.m_to_mm`) of one float, without numpy.
+
+    The same product rounded half to even (Python's ``round`` of a float is
+    numpy's ``rint``); a value that does not fit an int32 goes to ``encode``,
+    which raises its error.
+    """
+    v = float(value) * scale
+    if math.isfinite(v):
+        r = round(v)
+        if INT32_MIN <= r <= INT32_MAX:
+            return r
+    return encode(value)
 
 
 def encode_fix(mav: mavlink.MAVLink, fix: GpsFix) -> list:
     """GPS_RAW_INT and HIL_GPS of one fix (GPS_RAW_INT first)."""
-    return [mav.gps_raw_int_encode(**fix.gps_raw_int_fields()), mav.hil_gps_encode(**fix.hil_gps_fields())]
+    common = fix._common_fields()
+    return [mav.gps_raw_int_encode(**fix._raw_fields(common)), mav.hil_gps_encode(**fix._hil_fields(common))]
 
 
 class GpsFixDecoder:
@@ -160,10 +184,10 @@ class GpsFixDecoder:
         if math.hypot(e, n) > MAX_FIX_RANGE_M:
             self.rejected += 1
             return None
-        v = frames.ned_to_enu(np.array([vel.vn, vel.ve, vel.vd], dtype=float) * 0.01)
+        v = (vel.ve * 0.01, vel.vn * 0.01, -(vel.vd * 0.01))    # cm/s NED -> m/s ENU, as frames.ned_to_enu
         self.last_raw_fields = {f: getattr(raw, f) for f in raw.get_fieldnames()}
         t = key * 1e-6
         return GpsFix(seq=None, t_validity=t, t_available=t, time_usec=int(key), p_enu=(e, n, u),
-                      v_enu=tuple(float(c) for c in v), lat_deg=lat, lon_deg=lon, alt_m=alt,
+                      v_enu=v, lat_deg=lat, lon_deg=lon, alt_m=alt,
                       h_acc_m=raw.h_acc * 1e-3, v_acc_m=raw.v_acc * 1e-3, vel_acc_m_s=raw.vel_acc * 1e-3,
                       fix_type=int(raw.fix_type), satellites_visible=int(raw.satellites_visible))

@@ -44,11 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .frames import (body_rates_flu_to_frd, body_rates_frd_to_flu, enu_to_ned_floats, euler_enu_to_ned,
-                     euler_ned_to_enu, ned_floats_to_enu, yaw_enu_to_ned, yaw_ned_to_enu)
 from .geodesy import Home, isa_altitude_m
 from .gps import GpsFix, GpsFixDecoder, encode_fix
-from .wire import FastDecoder, FastEncoder
+from .wire import FastEncoder, LightDecoder
 
 SITL_PORT = 14560                 # default UDP port the SITL listens on (127.0.0.1)
 SITL_SYSID = 1
@@ -75,6 +73,20 @@ def usec(t: float) -> int:
 def msec(t: float) -> int:
     """Sim time in milliseconds, wrapped to uint32 (``time_boot_ms``)."""
     return int(round(t * 1e3)) & 0xFFFFFFFF
+
+
+_PI, _TWO_PI, _HALF_PI = math.pi, 2.0 * math.pi, math.pi / 2.0
+
+
+def _wrap_pi(a: float) -> float:
+    """:func:`frames.wrap_pi` of a float, the same expression (same bits) without the type dispatch."""
+    return float(_PI - (_PI - a) % _TWO_PI)
+
+
+def _ned_floats(v) -> tuple[float, float, float]:
+    """:func:`frames.enu_to_ned_floats`: ``(y, x, -z)`` of an ENU 3-vector (array or sequence) as floats."""
+    x, y, z = v.tolist() if type(v) is np.ndarray else v
+    return float(y), float(x), -float(z)
 
 
 # ---------------------------------------------------------------------------- the sensor frame
@@ -107,22 +119,31 @@ class SensorFrame:
 ISA_TEMPERATURE_CDEG = 1500      # SCALED_PRESSURE temperature: the ISA's 15 degC (the SITL has no weather)
 
 
-def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list:
-    """The messages of one frame: its fixes, ATTITUDE, SCALED_PRESSURE, "truth" (if any), then "servo_load" (closes it)."""
+def encode_sensor_frame(mav, frame: SensorFrame) -> list:
+    """The messages of one frame: its fixes, ATTITUDE, SCALED_PRESSURE, "truth" (if any), then "servo_load" (closes it).
+
+    ``mav`` is a pymavlink ``MAVLink`` (message objects), :data:`wire.MESSAGES`
+    (payloads, what the endpoints send) or ``FastEncoder.packets`` (packet bytes):
+    the same values either way. Attitude and rates go NED/FRD as
+    :func:`frames.euler_enu_to_ned` and :func:`frames.body_rates_flu_to_frd`
+    map them (roll = phi, pitch = -theta, yaw = wrap(pi/2 - psi); (p, -q, -r)).
+    """
     msgs = []
     for fix in frame.fixes:
         msgs += encode_fix(mav, fix)
-    roll, pitch, yaw = euler_enu_to_ned(*frame.eta.tolist())
-    p, q, r = body_rates_flu_to_frd(*frame.omega_body.tolist())
-    msgs.append(mav.attitude_encode(msec(frame.t), roll, pitch, yaw, p, q, r))
+    t = frame.t
+    ms, us = msec(t), usec(t)
+    phi, theta, psi = frame.eta.tolist()
+    p, q, r = frame.omega_body.tolist()
+    msgs.append(mav.attitude_encode(ms, phi, -theta, _wrap_pi(_HALF_PI - psi), p, -q, -r))
     if math.isfinite(frame.pressure_hpa):
-        msgs.append(mav.scaled_pressure_encode(msec(frame.t), frame.pressure_hpa, 0.0, ISA_TEMPERATURE_CDEG, 0))
+        msgs.append(mav.scaled_pressure_encode(ms, frame.pressure_hpa, 0.0, ISA_TEMPERATURE_CDEG, 0))
     if frame.truth is not None:
         data = np.asarray(frame.truth, float).tolist() + _ZEROS[:_FLOAT_ARRAY_LEN - 20]
-        msgs.append(mav.debug_float_array_encode(usec(frame.t), TRUTH_NAME, TRUTH_ID, data))
-    data = (np.concatenate((frame.alpha, frame.alpha_dot, frame.gamma, frame.gamma_dot)).tolist() + [frame.t]
-            + _ZEROS[:_FLOAT_ARRAY_LEN - 9])
-    msgs.append(mav.debug_float_array_encode(usec(frame.t), SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
+        msgs.append(mav.debug_float_array_encode(us, TRUTH_NAME, TRUTH_ID, data))
+    data = (frame.alpha.tolist() + frame.alpha_dot.tolist() + frame.gamma.tolist() + frame.gamma_dot.tolist()
+            + [t] + _ZEROS[:_FLOAT_ARRAY_LEN - 9])
+    msgs.append(mav.debug_float_array_encode(us, SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
     return msgs
 
 
@@ -142,58 +163,87 @@ class SensorFrameDecoder:
         self._pressure: dict[int, float] = {}
         self._fixes: list[GpsFix] = []
         self.rejected = 0
+        self._by_type = {"GPS_RAW_INT": self._gps, "HIL_GPS": self._gps, "ATTITUDE": self._attitude,
+                         "SCALED_PRESSURE": self._scaled_pressure, "DEBUG_FLOAT_ARRAY": self._float_array}
 
     def feed(self, msg) -> SensorFrame | None:
-        kind = msg.get_type()
-        if kind in ("GPS_RAW_INT", "HIL_GPS"):
-            fix = self.gps.feed(msg)
-            if fix is not None:
-                self._fixes.append(fix)
-            return None
-        if kind == "ATTITUDE":
-            vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-            if not all(math.isfinite(v) for v in vals):
-                self.rejected += 1
-                return None
-            self._att[msg.time_boot_ms] = vals
-            _trim(self._att)
-            return None
-        if kind == "SCALED_PRESSURE":
-            if math.isfinite(msg.press_abs) and 0.0 < msg.press_abs < 1200.0:
-                self._pressure[msg.time_boot_ms] = float(msg.press_abs)
+        """One message (pymavlink or :class:`wire.LightMessage`); the frame once its "servo_load" arrived."""
+        handler = self._by_type.get(msg.get_type())
+        return handler(msg) if handler is not None else None
+
+    def _gps(self, msg) -> None:
+        fix = self.gps.feed(msg)
+        if fix is not None:
+            self._fixes.append(fix)
+
+    def _attitude(self, msg) -> None:
+        vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        if not _all_finite(vals):
+            self.rejected += 1
+            return
+        att = self._att
+        att[msg.time_boot_ms] = vals
+        if len(att) > _KEEP:
+            _trim(att)
+
+    def _scaled_pressure(self, msg) -> None:
+        press = msg.press_abs
+        if math.isfinite(press) and 0.0 < press < 1200.0:
+            self._pressure[msg.time_boot_ms] = float(press)
+            if len(self._pressure) > _KEEP:
                 _trim(self._pressure)
-            else:
-                self.rejected += 1
-            return None
-        if kind != "DEBUG_FLOAT_ARRAY":
-            return None
-        if msg.array_id == TRUTH_ID:
+        else:
+            self.rejected += 1
+
+    def _float_array(self, msg) -> SensorFrame | None:
+        """ "truth" is kept for its frame; "servo_load" completes the frame of its time.
+
+        Attitude and rates come back ENU/FLU as :func:`frames.euler_ned_to_enu` and
+        :func:`frames.body_rates_frd_to_flu` map them (phi = roll, theta = -pitch,
+        psi = wrap(pi/2 - yaw); (p, -q, -r)).
+        """
+        array_id = msg.array_id
+        if array_id == TRUTH_ID:
             truth = msg.data[:20]
-            if all(math.isfinite(v) for v in truth):
+            if _all_finite(truth):
                 self._truth[msg.time_usec] = np.array(truth, dtype=float)
-                _trim(self._truth)
+                if len(self._truth) > _KEEP:
+                    _trim(self._truth)
+            return None
+        if array_id != SERVO_LOAD_ID:
             return None
         values = msg.data[:9]
-        if msg.array_id != SERVO_LOAD_ID or not all(math.isfinite(v) for v in values):
-            self.rejected += int(msg.array_id == SERVO_LOAD_ID)
+        if not _all_finite(values):
+            self.rejected += 1
             return None
-        data = np.array(values, dtype=float)
-        t = msg.time_usec * 1e-6
-        att = self._att.pop(msec(t), None)
+        time_usec = msg.time_usec
+        t = time_usec * 1e-6
+        ms = msec(t)
+        att = self._att.pop(ms, None)
         if att is None:
             self.rejected += 1
             return None
-        phi, theta, psi = euler_ned_to_enu(*att[:3])
-        fixes, self._fixes = tuple(self._fixes), []
-        return SensorFrame(t=t, eta=np.array([phi, theta, psi]), omega_body=np.array(body_rates_frd_to_flu(*att[3:])),
-                           alpha=data[0:2].copy(), alpha_dot=data[2:4].copy(), gamma=data[4:6].copy(),
-                           gamma_dot=data[6:8].copy(), fixes=fixes, truth=self._truth.pop(msg.time_usec, None),
-                           pressure_hpa=self._pressure.pop(msec(t), math.nan))
+        roll, pitch, yaw, p, q, r = att
+        fixes = tuple(self._fixes) if self._fixes else ()
+        self._fixes = []
+        # one array, disjoint views: eta | omega_body | alpha | alpha_dot | gamma | gamma_dot
+        v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r] + values[:8], dtype=float)
+        return SensorFrame(t=t, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
+                           gamma_dot=v[12:14], fixes=fixes, truth=self._truth.pop(time_usec, None),
+                           pressure_hpa=self._pressure.pop(ms, math.nan))
 
 
-def _trim(d: dict, keep: int = 8) -> None:
+_KEEP = 8      # frames' parts kept waiting for their "servo_load"
+
+
+def _trim(d: dict, keep: int = _KEEP) -> None:
     while len(d) > keep:
         d.pop(next(iter(d)))
+
+
+def _all_finite(values) -> bool:
+    """All finite, for float32 wire values: their sum overflows no double, so inf or NaN anywhere shows in it."""
+    return math.isfinite(sum(values))
 
 
 # ---------------------------------------------------------------------------- the command
@@ -220,18 +270,24 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-def encode_actuators(mav: mavlink.MAVLink, t: float, u: np.ndarray, scale: ActuatorScale, armed: bool = True):
+_ZERO_CONTROLS = [0.0] * 12      # HIL_ACTUATOR_CONTROLS.controls[4..15], unused
+_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def encode_actuators(mav, t: float, u: np.ndarray, scale: ActuatorScale, armed: bool = True):
     """HIL_ACTUATOR_CONTROLS for input u = [f_R, f_L, tau_aR, tau_aL] (2.60) answering frame ``t``."""
     f, tau = scale.thrust_n, scale.torque_nm
-    controls = [_clip(float(u[0]) / f, 0.0, 1.0), _clip(float(u[1]) / f, 0.0, 1.0),
-                _clip(float(u[2]) / tau, -1.0, 1.0), _clip(float(u[3]) / tau, -1.0, 1.0)] + [0.0] * 12
-    mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-    return mav.hil_actuator_controls_encode(usec(t), controls, mode, 0)
+    u0, u1, u2, u3 = u[:4].tolist() if type(u) is np.ndarray else (float(x) for x in u[:4])
+    controls = [_clip(u0 / f, 0.0, 1.0), _clip(u1 / f, 0.0, 1.0),
+                _clip(u2 / tau, -1.0, 1.0), _clip(u3 / tau, -1.0, 1.0)] + _ZERO_CONTROLS
+    return mav.hil_actuator_controls_encode(usec(t), controls, _ARMED if armed else 0, 0)
 
 
 def decode_actuators(msg, scale: ActuatorScale) -> tuple[float, np.ndarray]:
     """(frame time, u) from HIL_ACTUATOR_CONTROLS; non-finite entries become 0."""
-    c = [v if math.isfinite(v) else 0.0 for v in msg.controls[:4]]
+    c = msg.controls[:4]
+    if not _all_finite(c):
+        c = [v if math.isfinite(v) else 0.0 for v in c]
     f, tau = scale.thrust_n, scale.torque_nm
     u = np.array([_clip(c[0], 0.0, 1.0) * f, _clip(c[1], 0.0, 1.0) * f,
                   _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
@@ -240,11 +296,14 @@ def decode_actuators(msg, scale: ActuatorScale) -> tuple[float, np.ndarray]:
 
 # ---------------------------------------------------------------------------- reference and estimate
 
-def encode_position_target(mav: mavlink.MAVLink, t: float, pos_enu, vel_enu, psi: float):
-    """POSITION_TARGET_LOCAL_NED of a reference (ENU position, velocity, yaw psi)."""
-    return mav.position_target_local_ned_encode(msec(t), mavlink.MAV_FRAME_LOCAL_NED, _TARGET_MASK,
-                                                *enu_to_ned_floats(pos_enu), *enu_to_ned_floats(vel_enu),
-                                                0.0, 0.0, 0.0, yaw_enu_to_ned(psi), 0.0)
+def encode_position_target(mav, t: float, pos_enu, vel_enu, psi: float):
+    """POSITION_TARGET_LOCAL_NED of a reference (ENU position, velocity, yaw psi; NED as :mod:`frames` maps them)."""
+    return mav.position_target_local_ned_encode(msec(t), _FRAME_LOCAL_NED, _TARGET_MASK,
+                                                *_ned_floats(pos_enu), *_ned_floats(vel_enu),
+                                                0.0, 0.0, 0.0, _wrap_pi(_HALF_PI - psi), 0.0)
+
+
+_FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 
 
 def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarray, float] | None:
@@ -255,20 +314,26 @@ def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarr
     p = _enu_or_none(msg)
     if p is None:
         return None
-    return p, (yaw_ned_to_enu(msg.yaw, psi_near) if math.isfinite(msg.yaw) else float("nan"))
+    yaw = msg.yaw
+    if not math.isfinite(yaw):
+        return p, float("nan")
+    psi = _wrap_pi(_HALF_PI - yaw)                  # frames.yaw_ned_to_enu, inlined
+    if psi_near is not None and math.isfinite(psi_near):
+        psi = psi_near + _wrap_pi(psi - psi_near)
+    return p, psi
 
 
 def _enu_or_none(msg) -> np.ndarray | None:
     """The ENU position of a message's NED x, y, z fields (:func:`frames.ned_to_enu`), None if not finite."""
     n, e, d = msg.x, msg.y, msg.z
-    if not (math.isfinite(n) and math.isfinite(e) and math.isfinite(d)):
+    if not math.isfinite(n + e + d):               # float32 fields: no overflow, inf/NaN show in the sum
         return None
-    return ned_floats_to_enu(n, e, d)
+    return np.array([e, n, -d])
 
 
-def encode_local_position(mav: mavlink.MAVLink, t: float, pos_enu, vel_enu):
+def encode_local_position(mav, t: float, pos_enu, vel_enu):
     """LOCAL_POSITION_NED of an estimate (ENU position and velocity)."""
-    return mav.local_position_ned_encode(msec(t), *enu_to_ned_floats(pos_enu), *enu_to_ned_floats(vel_enu))
+    return mav.local_position_ned_encode(msec(t), *_ned_floats(pos_enu), *_ned_floats(vel_enu))
 
 
 def decode_local_position(msg) -> np.ndarray | None:
@@ -283,13 +348,15 @@ class WireCodec:
 
     The offline runner passes every frame and command through a pair of these,
     so it computes with exactly the values the UDP pair exchanges; the codec is
-    the one :class:`runtime.udp.MavUdp` uses (:mod:`mavlink_contract.wire`).
+    the one :class:`runtime.udp.MavUdp` uses (:mod:`mavlink_contract.wire`):
+    ``pack`` takes pymavlink messages, :class:`wire.Encoded` payloads and
+    :class:`wire.LightMessage` s; ``unpack`` returns light messages.
     """
 
     def __init__(self, sysid: int, compid: int):
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self._encoder = FastEncoder(sysid, compid)
-        self._decoder = FastDecoder()
+        self._decoder = LightDecoder()
 
     def pack(self, msgs) -> bytes:
         return self._encoder.pack_many(msgs)

@@ -16,6 +16,17 @@ one CRC call:
   strings, header, ``_msgbuf``, ``_crc``), so ``get_type()``,
   ``get_fieldnames()``, ``get_srcSystem()``, ``to_dict()`` and ``==`` work.
 
+The SITL link itself goes thinner still, both ways on the same bytes:
+
+- :data:`MESSAGES` stands in for a ``mavlink.MAVLink`` as the ``mav`` of
+  ``*_encode(...)`` calls and returns :class:`Encoded` payloads (one struct call,
+  no message object); :class:`FastEncoder` frames them with its ids, sequence
+  number and CRC, so the packets are the ones pymavlink packs from the same values;
+- :class:`LightDecoder` parses into :class:`LightMessage` s: the fields (the
+  values pymavlink decodes, bit for bit) and the header, ``get_type()``,
+  ``get_fieldnames()``, ``get_srcSystem()``, ``to_dict()``, and
+  ``to_pymavlink()`` for anything that needs the real object.
+
 The CRC is the function pymavlink's ``x25crc`` uses, ``fastcrc``'s ``mcrf4xx``
 (pymavlink 2.4.50 requires fastcrc); without fastcrc, pymavlink's pure-Python
 ``x25crc`` (then the codec is 4-10x slower, about pymavlink's own speed; see
@@ -30,7 +41,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["FastEncoder", "FastDecoder", "crc16"]
+__all__ = ["FastEncoder", "FastDecoder", "LightDecoder", "LightMessage", "Encoded", "MESSAGES", "crc16"]
 
 _MAGIC_V2, _MAGIC_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
 _IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
@@ -61,7 +72,8 @@ else:   # pymavlink's pure-Python fallback
 class _Spec:
     """One message class compiled: its payload packers, its field builder and its framing constants."""
 
-    __slots__ = ("cls", "msgid", "extra", "size", "unpack", "pack_msg", "pack_args", "build")
+    __slots__ = ("cls", "msgid", "extra", "size", "unpack", "pack_msg", "pack_args", "build", "light",
+                 "build_light", "encoded")
 
     def __init__(self, cls):
         for name in cls.fieldnames:
@@ -113,21 +125,160 @@ class _Spec:
                 items.append(f"'{name}': list(t[{p}:{p + kind}])")
             else:
                 items.append(f"'{name}': t[{p}]")
+        # the light message: slots for the fields (and the raw bytes of strings), the same values
+        slots, sets = [], ""
+        for name in cls.fieldnames:
+            p, kind = tuple_pos[name]
+            if kind == "str":
+                slots += [name, f"_{name}_raw"]
+                sets += (f"    r = t[{p}].rstrip(b'\\x00')\n    m._{name}_raw = r\n"
+                         f"    m.{name} = r.split(b'\\x00', 1)[0].decode('ascii', errors='replace')\n")
+            elif kind:
+                slots.append(name)
+                sets += f"    m.{name} = list(t[{p}:{p + kind}])\n"
+            else:
+                slots.append(name)
+                sets += f"    m.{name} = t[{p}]\n"
+        self.light = ns["_L"] = type(f"Light_{cls.msgname}", (LightMessage,),
+                                     {"__slots__": tuple(slots), "_type": cls.msgname, "_msgid": self.msgid,
+                                      "_fieldnames": tuple(cls.fieldnames), "_cls": cls, "__module__": __name__})
+        ns["_new"], ns["_Encoded"], ns["_spec"] = object.__new__, Encoded, self
         src = (f"def pack_msg(m):\n    return _pack({', '.join(a for a, _ in wire_args)})\n"
                f"def pack_args({', '.join(params)}):\n    return _pack({', '.join(b for _, b in wire_args)})\n"
-               f"def build(t, hdr, msgbuf, payload, crc):\n{strs}    return {{{', '.join(items)}}}\n")
+               f"def encoded({', '.join(params)}):\n"
+               f"    return _Encoded(_spec, _pack({', '.join(b for _, b in wire_args)}))\n"
+               f"def build(t, hdr, msgbuf, payload, crc):\n{strs}    return {{{', '.join(items)}}}\n"
+               f"def build_light(t, sysid, compid, seq):\n    m = _new(_L)\n"
+               f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{sets}    return m\n")
         exec(compile(src, f"<wire:{cls.msgname}>", "exec"), ns)
         self.pack_msg, self.pack_args, self.build = ns["pack_msg"], ns["pack_args"], ns["build"]
+        self.build_light, self.encoded = ns["build_light"], ns["encoded"]
 
 
 _SPECS: dict[type, _Spec] = {}
 
 
 def _spec_of(cls) -> _Spec:
+    """The compiled spec of a pymavlink message class (or of its light class)."""
     spec = _SPECS.get(cls)
     if spec is None:
         spec = _SPECS[cls] = _Spec(cls)
+        _SPECS[spec.light] = spec
     return spec
+
+
+# ---------------------------------------------------------------------------- light messages
+
+class LightMessage:
+    """A decoded message without pymavlink's bookkeeping: the fields as attributes, the header's ids.
+
+    One subclass per message type (``Light_ATTITUDE`` ...), made from pymavlink's
+    class metadata; field values are the ones pymavlink's decode gives, bit for
+    bit (strings: the text up to the first NUL, the bytes in ``_<name>_raw``).
+    """
+
+    __slots__ = ("_srcSystem", "_srcComponent", "_seq")
+    _type = "UNKNOWN"
+    _msgid = -1
+    _fieldnames: tuple = ()
+    _cls = None
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_msgId(self) -> int:
+        return self._msgid
+
+    def get_fieldnames(self) -> list:
+        return list(self._fieldnames)
+
+    def get_srcSystem(self) -> int:
+        return self._srcSystem
+
+    def get_srcComponent(self) -> int:
+        return self._srcComponent
+
+    def get_seq(self) -> int:
+        return self._seq
+
+    def to_dict(self) -> dict:
+        """``{"mavpackettype": type, field: value, ...}``, as pymavlink's ``to_dict``."""
+        d = {"mavpackettype": self._type}
+        for name in self._fieldnames:
+            d[name] = getattr(self, name)
+        return d
+
+    def to_pymavlink(self):
+        """The pymavlink message object of the same fields and ids (header fields, not ``_msgbuf``)."""
+        spec = _SPECS[type(self)]
+        args = {name: getattr(self, f"_{name}_raw") if t == "char" else getattr(self, name)
+                for name, t in zip(spec.cls.fieldnames, spec.cls.fieldtypes)}
+        msg = spec.cls(**args)
+        msg._header = _Header(self._msgid, 0, 0, 0, self._seq, self._srcSystem, self._srcComponent)
+        return msg
+
+    def __eq__(self, other) -> bool:
+        return (type(other) is type(self) and self._srcSystem == other._srcSystem
+                and self._srcComponent == other._srcComponent and self._seq == other._seq
+                and all(getattr(self, f) == getattr(other, f) for f in self._fieldnames))
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return f"{self._type} {{" + ", ".join(f"{f} : {getattr(self, f)}" for f in self._fieldnames) + "}"
+
+
+class Encoded:
+    """One message's payload packed in wire order (not yet truncated), waiting for its header and CRC.
+
+    :data:`MESSAGES` ``.<name>_encode(...)`` makes it; :class:`FastEncoder` frames
+    it with its ids and sequence number: the packet pymavlink packs from the
+    same constructor arguments.
+    """
+
+    __slots__ = ("spec", "payload")
+
+    def __init__(self, spec: "_Spec", payload: bytes):
+        self.spec, self.payload = spec, payload
+
+    def get_type(self) -> str:
+        return self.spec.cls.msgname
+
+    def to_light(self, sysid: int = 0, compid: int = 0, seq: int = 0) -> LightMessage:
+        """The fields this payload decodes to, as a :class:`LightMessage`."""
+        return self.spec.build_light(self.spec.unpack(self.payload), sysid, compid, seq)
+
+    def to_pymavlink(self):
+        """The pymavlink message object of these fields (for a link that packs and signs with pymavlink)."""
+        return self.to_light().to_pymavlink()
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        """pymavlink's ``msg.pack(mav)`` of these fields (ids, sequence number and signing from ``mav``)."""
+        return self.to_pymavlink().pack(mav, force_mavlink1=force_mavlink1)
+
+    def __getattr__(self, name: str):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self.to_light(), name)
+
+
+class _EncodedMessages:
+    """A stand-in for a ``mavlink.MAVLink`` as the ``mav`` of ``*_encode`` calls: each returns an :class:`Encoded`.
+
+    The arguments are the message class's constructor's (same order, same
+    defaults); string fields take bytes, as pymavlink's do.
+    """
+
+    def __getattr__(self, name: str):
+        if not name.endswith("_encode"):
+            raise AttributeError(name)
+        fn = _spec_of(_class_named(name)).encoded
+        setattr(self, name, fn)     # later look-ups skip __getattr__
+        return fn
+
+
+#: ``MESSAGES.attitude_encode(...)`` etc.: payloads for :class:`FastEncoder`, no message objects.
+MESSAGES = _EncodedMessages()
 
 
 def _class_named(name: str, dialect=mavlink):
@@ -184,7 +335,9 @@ class FastEncoder:
         return b"\xfd" + body + _CRC.pack(crc16(body, spec.extra))
 
     def pack(self, msg) -> bytes:
-        """The packet of one pymavlink message object."""
+        """The packet of one message: an :class:`Encoded`, a :class:`LightMessage` or a pymavlink object."""
+        if type(msg) is Encoded:
+            return self._frame(msg.spec, msg.payload)
         spec = _SPECS.get(type(msg)) or _spec_of(type(msg))
         return self._frame(spec, spec.pack_msg(msg))
 
@@ -259,6 +412,8 @@ class FastDecoder:
     v1 packets are decoded too. Signed packets are accepted without checking the
     signature, as pymavlink's parser does when it has no secret key.
     """
+
+    _light = False
 
     def __init__(self, dialect=mavlink):
         self._map = dialect.mavlink_map
@@ -345,8 +500,17 @@ class FastDecoder:
             payload = data[start:stop] + bytes(size - plen)    # MAVLink 2 truncation: the zeros come back
         else:
             payload = data[start:start + size]
+        if self._light:
+            return spec.build_light(spec.unpack(payload), sysid, compid, seq), end
         msgbuf = bytearray(data[i:end])
         msg = object.__new__(spec.cls)
         hdr = _Header(msgid, incompat, compat, plen, seq, sysid, compid)
         msg.__dict__ = spec.build(spec.unpack(payload), hdr, msgbuf, msgbuf[6:stop - i], crc)   # pymavlink's _payload
         return msg, end
+
+
+class LightDecoder(FastDecoder):
+    """:class:`FastDecoder` whose messages are :class:`LightMessage` s: the same packets accepted and
+    rejected, the same field values, a fraction of the cost (what the SITL link uses)."""
+
+    _light = True

@@ -8,13 +8,14 @@ through the precompiled codec of :mod:`mavlink_contract.wire`.
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_contract.wire import FastDecoder, FastEncoder
+from mavlink_contract.wire import FastEncoder, LightDecoder
 
 
 class MavUdp:
@@ -27,57 +28,80 @@ class MavUdp:
     """
 
     def __init__(self, sysid: int, compid: int, bind: tuple[str, int] | None = None,
-                 remote: tuple[str, int] | None = None, accept_peer=None):
+                 remote: tuple[str, int] | None = None, accept_peer=None, clock=None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(bind if bind is not None else ("127.0.0.1", 0))
         self.sock.setblocking(False)
-        self.remote = remote
+        self.remote = tuple(remote[:2]) if remote is not None else None
         self._learn = remote is None   # a listening endpoint locks onto its peer
         self._accept_peer = accept_peer or (lambda msg: True)
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)   # builds the messages
         self._encoder = FastEncoder(sysid, compid)
-        self._decoder = FastDecoder()
+        self._decoder = LightDecoder()
+        self._poll = select.poll()
+        self._poll.register(self.sock, select.POLLIN)
         self.rx_packets = 0
         self.rx_errors = 0
         self.foreign = 0
         self.last_rx = 0.0
+        self.clock = clock     # a runtime.profiling.StageClock: laps "wait", "io" (syscalls), "codec"
 
     @property
     def port(self) -> int:
         return self.sock.getsockname()[1]
 
-    def recv(self, timeout: float = 0.0, max_datagrams: int = 2000, spin_s: float = 0.0) -> list:
-        """Messages from the datagrams waiting (waiting up to ``timeout`` for the first).
+    def wait(self, timeout: float, spin_s: float = 0.0) -> bool:
+        """True once a datagram is waiting, False after ``timeout`` seconds without one.
 
-        ``spin_s`` polls the socket without sleeping for that long before blocking in
-        ``select``: in lockstep the peer answers within a fraction of a millisecond,
-        and a sleeping process takes longer than that to be woken.
+        ``spin_s`` polls the socket without sleeping for that long (bounded, and only
+        what the caller asks: in lockstep, while the peer's answer is due) before
+        sleeping in ``poll``, yielding the processor to any other runnable process
+        between two polls: on a busy machine a spinning process would take the
+        core its peer needs.
         """
+        poll = self._poll.poll
+        if poll(0):
+            return True
+        if spin_s > 0.0:
+            clock, yield_cpu = time.perf_counter, os.sched_yield
+            end = clock() + min(spin_s, timeout)
+            while clock() < end:
+                if poll(0):
+                    return True
+                yield_cpu()
+            timeout -= spin_s
+        return bool(timeout > 0.0 and poll(timeout * 1e3))
+
+    def recv(self, timeout: float = 0.0, max_datagrams: int = 2000, spin_s: float = 0.0) -> list:
+        """Messages from the datagrams waiting (waiting up to ``timeout`` for the first, see :meth:`wait`)."""
         out = []
-        if timeout > 0:
-            end = time.perf_counter() + min(spin_s, timeout)
-            ready = select.select([self.sock], [], [], 0)[0]
-            while not ready and time.perf_counter() < end:
-                ready = select.select([self.sock], [], [], 0)[0]
-            if not ready:
-                ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout - spin_s))
-            if not ready:
-                return out
+        clock = self.clock
+        if timeout > 0 and not self.wait(timeout, spin_s):
+            if clock is not None:
+                clock.lap("wait")
+            return out
+        if clock is not None:
+            clock.lap("wait")
+        sock, decoder = self.sock, self._decoder
         for _ in range(max_datagrams):
             try:
-                data, addr = self.sock.recvfrom(65535)
+                data, addr = sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
                 self.rx_errors += 1
                 break
-            if self.remote is not None and addr[:2] != tuple(self.remote[:2]):
+            if clock is not None:
+                clock.lap("io")
+            if self.remote is not None and addr[:2] != self.remote:
                 self.foreign += 1
                 continue
-            rejected = self._decoder.rejected
-            good = self._decoder.parse(data)        # never raises; garbage is counted
-            self.rx_errors += self._decoder.rejected - rejected
+            rejected = decoder.rejected
+            good = decoder.parse(data)        # never raises; garbage is counted
+            self.rx_errors += decoder.rejected - rejected
+            if clock is not None:
+                clock.lap("codec")
             if self._learn:
                 if not any(self._accept_peer(m) for m in good):
                     self.foreign += len(good)
@@ -88,6 +112,8 @@ class MavUdp:
                 self.rx_packets += len(good)
                 self.last_rx = time.monotonic()
                 out.extend(good)
+        if clock is not None:
+            clock.lap("io")
         return out
 
     def send(self, msg) -> None:
@@ -103,15 +129,21 @@ class MavUdp:
         """Send several messages packed back to back in as few datagrams as fit (as ArduPilot does)."""
         if self.remote is None:
             return
-        buf = bytearray()
-        for m in msgs:
-            packet = self._encoder.pack(m)
+        clock = self.clock
+        pack = self._encoder.pack
+        packets = [pack(m) for m in msgs]
+        if clock is not None:
+            clock.lap("codec")
+        buf = b""
+        for packet in packets:
             if buf and len(buf) + len(packet) > max_datagram:
-                self._sendto(bytes(buf))
-                buf = bytearray()
+                self._sendto(buf)
+                buf = b""
             buf += packet
         if buf:
-            self._sendto(bytes(buf))
+            self._sendto(buf)
+        if clock is not None:
+            clock.lap("io")
 
     def _sendto(self, data: bytes) -> None:
         try:

@@ -92,21 +92,52 @@ class RunResult:
 # ---------------------------------------------------------------------------- the loop
 
 class LogRecorder:
-    """Rows of the SITL's log kept in memory (and optionally written on through ``tee``)."""
+    """Rows of the SITL's log kept in memory, in preallocated blocks (and optionally written on through ``tee``).
+
+    A row is t, x (20), u (4), reference position (3) and yaw, disturbance (3), estimate position (3, NaN
+    when none) and the tether columns (6, NaN when none): :data:`_COLUMNS` values.
+    """
+
+    BLOCK_ROWS = 1024
 
     def __init__(self, tee=None):
-        self.rows: list[tuple] = []
         self.tee = tee
+        self._blocks: list[np.ndarray] = []
+        self._n = self.BLOCK_ROWS             # rows used in the last block
+        self.has_tether = False
 
     def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None, tether=None) -> None:
-        self.rows.append((t, np.array(x, float), np.array(u, float), np.array(ref_pos, float), float(ref_psi),
-                          np.array(d, float), np.array(est_pos, float), tether))
+        if self._n == self.BLOCK_ROWS:
+            self._blocks.append(np.full((self.BLOCK_ROWS, _COLUMNS), np.nan))
+            self._n = 0
+        row = self._blocks[-1][self._n]
+        self._n += 1
+        row[0] = t
+        row[1:21] = x
+        row[21:25] = u
+        row[25:28] = ref_pos
+        row[28] = ref_psi
+        row[29:32] = d
+        if est_pos is not None:
+            row[32:35] = est_pos
+        if tether is not None:
+            row[35:41] = tether
+            self.has_tether = True
         if self.tee is not None:
             self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
+
+    def table(self) -> np.ndarray:
+        """Every row so far, shape (rows, :data:`_COLUMNS`)."""
+        if not self._blocks:
+            return np.zeros((0, _COLUMNS))
+        return np.concatenate(self._blocks[:-1] + [self._blocks[-1][:self._n]])
 
     def close(self) -> None:
         if self.tee is not None:
             self.tee.close()
+
+
+_COLUMNS = 41
 
 
 @dataclass
@@ -145,14 +176,16 @@ def control_period(flight: Flight) -> np.ndarray | None:
 
 def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:
     """Why the flight at state ``x`` (reference ``ref_pos``) must stop, or None."""
-    if not np.isfinite(x).all():
+    ax = np.abs(x)
+    largest = ax.max()
+    if not largest < RATE_BOUND and not np.isfinite(x).all():
         return ExitStatus.NONFINITE, f"non-finite state at t = {t:.2f} s"
     err = float(np.abs(x[:3] - ref_pos).max())
     if err > POSITION_BOUND:               # NaN before the first reference: no error yet
         return ExitStatus.DIVERGED, f"position error {err:.1f} m at t = {t:.2f} s"
-    if max(abs(x[3]), abs(x[4])) > TILT_BOUND:
+    if ax[3] > TILT_BOUND or ax[4] > TILT_BOUND:
         return ExitStatus.DIVERGED, f"attitude beyond {TILT_BOUND:.1f} rad at t = {t:.2f} s"
-    if np.abs(x[10:]).max() > RATE_BOUND:
+    if not largest < RATE_BOUND and ax[10:].max() > RATE_BOUND:
         return ExitStatus.DIVERGED, f"velocity beyond {RATE_BOUND:.0f} at t = {t:.2f} s"
     return None
 
@@ -297,18 +330,17 @@ def build_flight(plan: FlightPlan) -> Flight:
 
 def flight_log(flight: Flight, meta: dict) -> FlightLog:
     """The recorded rows as a :class:`FlightLog` (with the autopilot's disturbance estimate beside them)."""
-    rows = flight.recorder.rows
+    rows = flight.recorder.table()
     m = len(rows)
-    cols = list(zip(*rows))
     d_est = np.full((m, 3), np.nan)
     k = min(m, len(flight.est_dist))
     if k:
         d_est[:k] = np.array(flight.est_dist[:k])
     filtered = flight.autopilot.ap.estimator.kind != "truth"
-    return FlightLog(t=np.array(cols[0]), x=np.array(cols[1]), u=np.array(cols[2]), ref_pos=np.array(cols[3]),
-                     ref_psi=np.array(cols[4]), dist=np.array(cols[5]), est_pos=np.array(cols[6]) if filtered else None,
-                     est_dist=d_est if filtered else None,
-                     tether=np.array(cols[7]) if m and cols[7][0] is not None else None, meta=meta)
+    return FlightLog(t=rows[:, 0].copy(), x=rows[:, 1:21].copy(), u=rows[:, 21:25].copy(),
+                     ref_pos=rows[:, 25:28].copy(), ref_psi=rows[:, 28].copy(), dist=rows[:, 29:32].copy(),
+                     est_pos=rows[:, 32:35].copy() if filtered else None, est_dist=d_est if filtered else None,
+                     tether=rows[:, 35:41].copy() if flight.recorder.has_tether else None, meta=meta)
 
 
 def _initial_state(sc: Scenario) -> dict[int, float]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from mavlink_contract import sim_link
+from mavlink_contract.wire import MESSAGES
 
 from .vehicle import SitlVehicle
 
@@ -21,7 +22,9 @@ class SitlEndpoint:
     ----------
     vehicle : SitlVehicle
     mav : pymavlink MAVLink
-        Encoder of this end (its system and component ids).
+        Encoder of this end (its system and component ids), for the link's own
+        messages; the frames are :data:`mavlink_contract.wire.MESSAGES` payloads,
+        which the link's encoder frames with these ids.
     log : flightlog.log.CsvLogWriter, optional
         Receives one row per control period: the state at t_k, the input
         (saturated) held over [t_k, t_k+1), reference, disturbance, estimate.
@@ -38,14 +41,22 @@ class SitlEndpoint:
         self.bad_fields = 0
 
     def frame_messages(self) -> list:
-        """The sensor frame at the vehicle's current time t_k, encoded.
+        """The sensor frame at the vehicle's current time t_k, encoded (:meth:`sensor_frame`, :meth:`encode_frame`)."""
+        return self.encode_frame(self.sensor_frame())
+
+    def sensor_frame(self) -> sim_link.SensorFrame:
+        """The sensor frame at the vehicle's current time t_k.
 
         The true state rides along when ``send_truth`` is set, and always with
         the first frame: the surveyed spawn state the estimator starts from
         (the thesis's known initial condition, section 5.5).
         """
-        frame = self.v.sensors(truth=self.v.config.send_truth or self.v.k == 0)
-        return sim_link.encode_sensor_frame(self.mav, frame)
+        return self.v.sensors(truth=self.v.config.send_truth or self.v.k == 0)
+
+    @staticmethod
+    def encode_frame(frame: sim_link.SensorFrame) -> list:
+        """The frame's messages, as payloads the link's encoder frames."""
+        return sim_link.encode_sensor_frame(MESSAGES, frame)
 
     def absorb(self, msg) -> tuple[float, np.ndarray] | None:
         """Record a reference/estimate message; return (t, u) for an actuator message, else None."""
@@ -67,12 +78,26 @@ class SitlEndpoint:
 
     def log_row(self, u: np.ndarray | None = None) -> None:
         """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""
+        self.write_row(self.row(u))
+
+    def row(self, u: np.ndarray | None = None) -> tuple | None:
+        """Row k's values, taken now (the state copied): :meth:`write_row` may write them after the update.
+
+        None without a log.
+        """
         if self.log is None:
-            return
+            return None
         v = self.v
         u = v.params.saturate(np.asarray(u, float)) if u is not None else v.u
         d = v.disturbance(v.t)[:3] if v.disturbance is not None else np.zeros(3)
-        self.log.write(v.t, v.state.x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos, tether=v.tether_row(u))
+        return v.t, v.state.x.copy(), u, self.ref_pos, self.ref_psi, d, self.est_pos, v.tether_row(u)
+
+    def write_row(self, row: tuple | None) -> None:
+        """Write a row of :meth:`row` to the log."""
+        if row is None:
+            return
+        t, x, u, ref_pos, ref_psi, d, est_pos, tether = row
+        self.log.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
     def advance(self, u: np.ndarray) -> None:
         """Log row k under ``u``, then advance the vehicle to t_k+1."""

@@ -231,17 +231,17 @@ class DgpsEmulator:
         sig = np.array([prm.pos_sigma_m] * 3 + [prm.vel_sigma_m_s] * 3)
         pm = p + np.outer(tk - t, v) + z[:, :3] * sig[:3]
         vm = v + z[:, 3:] * sig[3:]
-        lat, lon, alt = (np.atleast_1d(a) for a in enu_to_geodetic(pm[:, 0], pm[:, 1], pm[:, 2], self.home))
         self.fixes_taken += m
         for i, k in enumerate(ks):
             k = int(k)
             if lost[i] or self._in_outage(tk[i]):
                 self.fixes_dropped += 1
                 continue
+            lat, lon, alt = enu_to_geodetic(*pm[i].tolist(), self.home)
             self._pending.append(GpsFix(
                 seq=k, t_validity=float(tk[i]), t_available=float(tk[i]) + prm.latency_s,
                 time_usec=self._fix_usec(k),
                 p_enu=tuple(float(c) for c in pm[i]), v_enu=tuple(float(c) for c in vm[i]),
-                lat_deg=float(lat[i]), lon_deg=float(lon[i]), alt_m=float(alt[i]),
+                lat_deg=lat, lon_deg=lon, alt_m=alt,
                 h_acc_m=prm.pos_sigma_m, v_acc_m=prm.pos_sigma_m, vel_acc_m_s=prm.vel_sigma_m_s,
                 fix_type=GPS_FIX_TYPE_DGPS, satellites_visible=prm.satellites))

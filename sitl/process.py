@@ -6,9 +6,18 @@ answering t_k arrives; the frame is re-sent if no answer comes within
 ``LOCKSTEP_RESEND_S``. Real time: the plant advances every control period on
 absolute wall-clock deadlines under the latest command; when the autopilot is
 silent the last command is held for ``silent_hold_s``, then thrust is cut.
-Either way, an autopilot silent for ``peer_timeout_s`` ends the run, as does a
+Either way, an autopilot silent for ``peer_timeout_s`` ends the run (in lockstep,
+``FIRST_ANSWER_TIMEOUT_S`` for the first answer, which waits for the
+autopilot's kernels to load), as does a
 crash (a touchdown faster than ``crash_touchdown_speed_m_s``, tipping over on
 the ground, or the body below it: ``SitlVehicle.crash_reason``).
+
+While it waits for an answer the lockstep loop sleeps in ``poll`` (a spin of
+``LOCKSTEP_SPIN_S`` right after a frame is allowed, 0 by default: on the shared
+two-core machine a spinning process takes the core its peer needs). Row k of
+the log is taken before the update and written after frame k+1 is out, while
+the autopilot computes. Each period's wall time is kept per stage
+(:class:`runtime.profiling.StageClock`, ``SitlReport.stages``).
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightlog.log import CsvLogWriter
 from mavlink_contract import sim_link
+from runtime.profiling import StageClock, profiled, write_stages
 from runtime.timing import PeriodicSchedule
 from runtime.udp import MavUdp
 
@@ -30,7 +40,9 @@ from .endpoint import SitlEndpoint
 from .vehicle import SitlVehicle
 
 
-LOCKSTEP_SPIN_S = 0.002   # s of polling for the autopilot's answer before sleeping in select
+LOCKSTEP_SPIN_S = 0.0     # s of polling for the autopilot's answer after a frame, before sleeping (0: sleep at once)
+FIRST_ANSWER_TIMEOUT_S = 30.0   # lockstep: s the first answer may take (the autopilot loads, or compiles, its kernels)
+STAGES = ("wait", "io", "codec", "plant", "sensors", "log_row", "log_write", "loop")   # a period, StageClock
 
 
 class SitlExit(enum.Enum):
@@ -48,6 +60,8 @@ class SitlReport:
     wall_s: float
     resent_frames: int
     rx_errors: int
+    stages: dict | None = None     # us per period of each of STAGES, cpu_s and wall_s of the loop
+
 
     @property
     def realtime_factor(self) -> float:
@@ -61,8 +75,9 @@ class SitlProcess:
                  log_path: str | None = None, log_meta: dict | None = None, say=print, view=None):
         self.v = vehicle
         self.cfg = vehicle.config
+        self.clock = StageClock(STAGES)
         self.link = MavUdp(sim_link.SITL_SYSID, sim_link.SITL_COMPID, bind=("127.0.0.1", port),
-                           accept_peer=sim_link.is_autopilot_heartbeat)
+                           accept_peer=sim_link.is_autopilot_heartbeat, clock=self.clock)
         self.lockstep = lockstep
         self.duration = duration
         self.say = say
@@ -71,6 +86,7 @@ class SitlProcess:
             self.log = view(vehicle, log_meta or {}, self.log)
         self.end = SitlEndpoint(vehicle, self.link.mav, self.log)
         self.resent = 0
+        self._pending_row = None        # lockstep: row k, written while the autopilot computes answer k+1
         self._last_hb = -1.0
         self._silence_reported = False
 
@@ -87,9 +103,14 @@ class SitlProcess:
             self.log.event(self.v.t, text)
         self.link.send(self.link.mav.statustext_encode(severity, text[:50].encode()))
 
+    def _write_pending_row(self) -> None:
+        row, self._pending_row = self._pending_row, None
+        self.end.write_row(row)
+
     def _crash_check(self) -> bool:
         if not self.v.crashed():
             return False
+        self._write_pending_row()
         self.end.log_row()
         self._statustext(mavlink.MAV_SEVERITY_CRITICAL, f"CRASH: {self.v.crash_reason}")
         return True
@@ -104,47 +125,76 @@ class SitlProcess:
         return False
 
     def run(self) -> SitlReport:
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        k0 = self.v.k
         try:
-            status = self._run_lockstep() if self.lockstep else self._run_realtime()
+            with profiled("sitl"):
+                status = self._run_lockstep() if self.lockstep else self._run_realtime()
         except KeyboardInterrupt:
             status = SitlExit.INTERRUPTED
         finally:
+            self._write_pending_row()
             if self.log is not None:
                 self.log.close()
-        report = SitlReport(status, self.v.t, self.v.k, time.perf_counter() - wall0, self.resent,
-                            self.link.rx_errors + self.end.bad_fields)
+        wall = time.perf_counter() - wall0
+        stages = {**self.clock.summary(self.v.k - k0), "cpu_s": round(time.process_time() - cpu0, 3),
+                  "wall_s": round(wall, 3)}
+        write_stages("sitl", stages)
+        report = SitlReport(status, self.v.t, self.v.k, wall, self.resent,
+                            self.link.rx_errors + self.end.bad_fields, stages)
         self.link.close()
         return report
 
     def _done(self) -> bool:
         return self.duration is not None and self.v.t >= self.duration - 1e-9
 
+    def _send_frame(self) -> list:
+        """Frame k (the sensors at t_k) encoded and sent; returns its messages (for a re-send)."""
+        clock = self.clock
+        frame = self.end.sensor_frame()
+        clock.lap("sensors")
+        msgs = self.end.encode_frame(frame)
+        self.link.send_many(msgs)       # laps "codec", then "io"
+        return msgs
+
     def _run_lockstep(self) -> SitlExit:
-        frame = self.end.frame_messages()
-        self.link.send_many(frame)
+        clock, end, v = self.clock, self.end, self.v
+        clock.restart()
+        frame = self._send_frame()
         sent_at = last_rx = time.monotonic()
+        silence_limit = max(self.cfg.peer_timeout_s, FIRST_ANSWER_TIMEOUT_S)    # until the first answer
         while not self._done():
             now = time.monotonic()
             self._heartbeat(now)
             answered = None
-            for msg in self.link.recv(timeout=0.05, spin_s=LOCKSTEP_SPIN_S):
+            clock.lap("loop")
+            spin = LOCKSTEP_SPIN_S if now - sent_at < LOCKSTEP_SPIN_S else 0.0     # only while the answer is due
+            msgs = self.link.recv(timeout=0.05, spin_s=spin)   # laps "wait", "io", "codec"
+            for msg in msgs:
                 last_rx = now
-                r = self.end.absorb(msg)
-                if r is not None and abs(r[0] - self.v.t) < 0.5e-6:
+                r = end.absorb(msg)
+                if r is not None and abs(r[0] - v.t) < 0.5e-6:
                     answered = r[1]
+            clock.lap("codec")
             if answered is not None:
-                self.end.advance(answered)
+                silence_limit = self.cfg.peer_timeout_s
+                # end.advance(answered), with row k written after frame k+1 is out: while the autopilot computes
+                self._pending_row = end.row(answered)
+                clock.lap("log_row")
+                v.update(answered)
+                clock.lap("plant")
                 if self._crash_check():
                     return SitlExit.CRASHED
-                frame = self.end.frame_messages()
-                self.link.send_many(frame)
+                clock.lap("loop")
+                frame = self._send_frame()
                 sent_at = time.monotonic()
+                self._write_pending_row()
+                clock.lap("log_write")
                 continue
             now = time.monotonic()
-            if now - last_rx > self.cfg.peer_timeout_s:
+            if now - last_rx > silence_limit:
                 self._statustext(mavlink.MAV_SEVERITY_ERROR,
-                                 f"autopilot silent for {self.cfg.peer_timeout_s:g} s at t={self.v.t:.2f} s")
+                                 f"autopilot silent for {silence_limit:g} s at t={self.v.t:.2f} s")
                 return SitlExit.AUTOPILOT_SILENT
             if now - sent_at > sim_link.LOCKSTEP_RESEND_S:
                 self.link.send_many(frame)     # lost frame or lost answer: ask again
@@ -154,17 +204,21 @@ class SitlProcess:
         return SitlExit.COMPLETED
 
     def _run_realtime(self) -> SitlExit:
+        clock = self.clock
         sched = PeriodicSchedule(self.v.dt)
         u = self.v.initial_input.copy()
         last_cmd = time.monotonic()
+        clock.restart()
         while not self._done():
             now = time.monotonic()
             self._heartbeat(now)
+            clock.lap("loop")
             for msg in self.link.recv():
                 r = self.end.absorb(msg)
                 if r is not None:
                     u, last_cmd = r[1], now
                     self._silence_reported = False
+            clock.lap("codec")
             silent = now - last_cmd
             if silent > self.cfg.peer_timeout_s and self.link.last_rx and now - self.link.last_rx > self.cfg.peer_timeout_s:
                 self._statustext(mavlink.MAV_SEVERITY_ERROR, f"autopilot silent, stopping at t={self.v.t:.2f} s")
@@ -175,11 +229,16 @@ class SitlProcess:
                                      f"no actuator command for {self.cfg.silent_hold_s:g} s: thrust cut")
                     self._silence_reported = True
                 u = np.array([0.0, 0.0, 0.0, 0.0])
-            self.end.advance(u)
+            self.end.log_row(u)
+            clock.lap("log_write")
+            self.v.update(u)
+            clock.lap("plant")
             if self._crash_check():
                 return SitlExit.CRASHED
-            self.link.send_many(self.end.frame_messages())
+            clock.lap("loop")
+            self._send_frame()
             sched.wait()
+            clock.lap("wait")
         self.end.log_row()
         return SitlExit.COMPLETED
 

@@ -29,6 +29,20 @@ from mavlink_contract.geodesy import isa_pressure_hpa
 from mavlink_contract.sim_link import SensorFrame
 
 from .config import SitlConfig
+from .gps import DgpsEmulator, SensorParams
+
+#: State indices of the readings of :meth:`SitlVehicle.sensors` in frame order: eta, (body rates, computed),
+#: alpha, alpha_dot, gamma, gamma_dot.
+_SENSED = np.array([3, 4, 5, 13, 14, 15, 6, 7, 16, 17, 8, 9, 18, 19])
+
+
+def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
+    """Which readings of :data:`_SENSED` get white noise and their sigmas (None: no noise at all)."""
+    groups = ((0, 3, c.attitude_sigma_rad), (3, 6, c.gyro_sigma_rad_s), (6, 8, c.servo_sigma_rad),
+              (8, 10, c.servo_rate_sigma_rad_s), (10, 12, c.load_sigma_rad), (12, 14, c.load_rate_sigma_rad_s))
+    at = [i for lo, hi, s in groups if s > 0 for i in range(lo, hi)]
+    sig = [s for lo, hi, s in groups if s > 0 for _ in range(lo, hi)]
+    return np.array(at, dtype=int), (np.array(sig) if sig else None)
 
 
 def _with_initial(x0: np.ndarray, spawn: np.ndarray, initial: dict[int, float] | None) -> np.ndarray:
@@ -37,7 +51,6 @@ def _with_initial(x0: np.ndarray, spawn: np.ndarray, initial: dict[int, float] |
     for i, v in (initial or {}).items():
         x[i] = spawn[i] + v if i < 3 else v
     return x
-from .gps import DgpsEmulator, SensorParams
 
 
 class SitlVehicle:
@@ -87,6 +100,7 @@ class SitlVehicle:
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
         self._baro_rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))   # its own: the others unchanged
         self._baro_sigma = sensors.baro_sigma3_m / 3.0
+        self._noise_at, self._noise_sigma = _noise_layout(config)
         self._home_alt = sensors.home_alt_m
         self.disturbance = disturbance
         self.t = 0.0
@@ -182,17 +196,12 @@ class SitlVehicle:
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
-        c, r = self.config, self._rng
-
-        def noisy(v, sigma):
-            return v + r.normal(0.0, sigma, np.shape(v)) if sigma > 0 else np.array(v, dtype=float)
-
-        omega = euler_rate_matrix(x[3], x[4]) @ x[13:16]
+        v = x[_SENSED]                                        # eta, (rates), alpha, alpha_dot, gamma, gamma_dot
+        v[3:6] = euler_rate_matrix(x[3], x[4]) @ x[13:16]     # body rates omega_B = W_eta eta_dot (2.39)
         fixes = self.gps.sample(self.t, x[0:3], x[10:13])
-        return SensorFrame(t=self.t, eta=noisy(x[3:6], c.attitude_sigma_rad),
-                            omega_body=noisy(omega, c.gyro_sigma_rad_s),
-                            alpha=noisy(x[6:8], c.servo_sigma_rad), alpha_dot=noisy(x[16:18], c.servo_rate_sigma_rad_s),
-                            gamma=noisy(x[8:10], c.load_sigma_rad), gamma_dot=noisy(x[18:20], c.load_rate_sigma_rad_s),
-                            fixes=tuple(fixes), truth=x.copy() if truth else None,
-                            pressure_hpa=isa_pressure_hpa(self._home_alt + x[2] + self._baro_rng.normal(0.0, self._baro_sigma)
-                                                          if self._baro_sigma > 0 else self._home_alt + x[2]))
+        if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
+            v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
+        alt = self._home_alt + x[2] + (self._baro_rng.normal(0.0, self._baro_sigma) if self._baro_sigma > 0 else 0.0)
+        return SensorFrame(t=self.t, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
+                           gamma_dot=v[12:14], fixes=tuple(fixes), truth=x.copy() if truth else None,
+                           pressure_hpa=isa_pressure_hpa(alt))

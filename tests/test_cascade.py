@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from autopilot.control.analysis import continuous_closed_loop
-from autopilot.control.cascade import (_BLOCK3, _I_LEVEL3, CascadeController, CascadeState, RefPoint, cascade_step,
+from autopilot.control.cascade import (CascadeController, CascadeState, RefPoint, cascade_step,
                                        cascade_terms, level1_input, level2_tilt, level3_attitude, solution1_attitude,
                                        solution2_attitude)
 from autopilot.control.gains import load_controllers
@@ -189,10 +189,71 @@ def test_level3_attitude_points_the_thrust_at_the_demanded_force(model, hover, c
         l3 = level3_attitude(mode, terms, ref, model, g, cs)
         assert not l3.saturated and l3.state is cs
         qd = terms.qd
-        hb = terms.C[_BLOCK3] @ qd[_I_LEVEL3] + terms.G[_I_LEVEL3]
-        mb_inv = np.linalg.inv(terms.M[_BLOCK3])
+        level3 = [0, 1, 8, 9]      # x, y, gamma_1, gamma_2
+        block = np.ix_(level3, level3)
+        hb = model.coriolis_matrix(terms.q, qd)[block] @ qd[level3] + model.gravity(terms.q)[level3]
+        mb_inv = np.linalg.inv(model.mass_matrix(terms.q)[block])
         np.testing.assert_allclose(mb_inv[:2, :2] @ l3.force_xy - mb_inv[:2, 2:] @ hb[2:], l3.accel_xy, atol=1e-10)
         fb = body_thrust(terms.q[6], terms.q[7], terms.f_r, terms.f_l, p.beta)
         r_ref = rotation_body_to_world(l3.phi_ref, l3.theta_ref, terms.q[5])
         world = terms.R[:2, :2] @ fb[:2] + r_ref[:2, 2] * max(fb[2], g.thrust_floor)
         np.testing.assert_allclose(world, l3.force_xy + hb[:2], atol=1e-10)
+
+
+def test_compiled_kinematics_are_the_python_forms_bit_for_bit(rng):
+    """The kernels the compiled levels call (dynamics.kinematics, "compiled kernels") print the same
+    expressions as the Python functions of the module: equal to the last bit on random angles."""
+    from dynamics import kinematics as k
+
+    for _ in range(2000):
+        a = rng.normal(0.0, 2.0, 5)
+        f = [float(v) for v in a]
+        assert np.array_equal(k.rotation_body_to_world_kernel(*f[:3]), k.rotation_body_to_world(*f[:3]))
+        assert np.array_equal(k.euler_rate_matrix_kernel(*f[:2]), k.euler_rate_matrix(*f[:2]))
+        assert np.array_equal(k.load_offset_kernel(f[0], f[1], 2.0), k.load_offset(f[0], f[1], 2.0))
+        assert np.array_equal(k.load_offset_jacobian_kernel(f[0], f[1], 2.0), k.load_offset_jacobian(f[0], f[1], 2.0))
+        assert np.array_equal(k.body_thrust_kernel(*f), k.body_thrust(*f))
+        assert k.wrap_angle_kernel(10.0 * f[0]) == k.wrap_angle(10.0 * f[0])
+        A, v = rng.normal(size=(4, 3)), rng.normal(size=3)
+        np.testing.assert_allclose(k.matvec(A, v), A @ v, rtol=1e-14, atol=1e-15)
+
+
+def test_level_wrappers_compose_to_the_compiled_step(model, hover, controllers, rng):
+    """cascade_step (one compiled call) equals level 3 -> level 2 -> level 1 through their Python wrappers,
+    bit for bit, in every mode, including the bumpless transfer of a mode change."""
+    from autopilot.control.cascade import MODES
+
+    g = controllers.gains("default")
+    for mode in MODES:
+        for prev in ("nlpt", mode):
+            cs = CascadeState(mode=prev, x=0.01, y=-0.02, z=0.003, psi=0.001, thrust=hover.u[:2] * 1.02)
+            for x, ref in _near_hover(hover, rng):
+                out = cascade_step(x, ref, model, g, cs, 0.01, mode)
+                terms = cascade_terms(x, model, cs, g.thrust_floor)
+                l3 = level3_attitude(mode, terms, ref, model, g, cs)
+                l2 = level2_tilt(mode, terms, ref, model, g, l3.state, l3.theta_ref)
+                l1 = level1_input(mode, terms, ref, model, g, l3.state, l3.phi_ref, l2.alpha_ref)
+                assert np.array_equal(out.u, l1.u)
+                assert (out.phi_ref, out.theta_ref, out.alpha_ref) == (l3.phi_ref, l3.theta_ref, l2.alpha_ref)
+                assert out.state.mode == mode
+
+
+def test_nominal_terms_are_pinocchios_m_g_and_christoffel_products(model, hover, rng):
+    """The compiled terms the levels use: M and G of the compiled tree, C(q, q_dot) w by polarisation of the
+    Coriolis vector, against Pinocchio's M, G and Christoffel matrix (2.46). Measured 8.5e-16 of the largest
+    term; bound 1e-12."""
+    from autopilot.control.cascade import nominal_terms
+
+    K = model._kernel_params
+    for _ in range(200):
+        x = hover.x + rng.normal(0.0, 0.3, 20) * np.r_[[1.0] * 10, [5.0] * 10]
+        q, qd = x[:10], x[10:]
+        M, G, c, c3, c2 = nominal_terms(K, x)
+        C = model.coriolis_matrix(q, qd)
+        scale = np.abs(C @ qd).max() + np.abs(model.gravity(q)).max()
+        np.testing.assert_allclose(M, model.mass_matrix(q), rtol=0, atol=1e-12 * np.abs(M).max())
+        np.testing.assert_allclose(G, model.gravity(q), rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(c, C @ qd, rtol=0, atol=1e-12 * scale)
+        level3 = [0, 1, 8, 9]
+        np.testing.assert_allclose(c3, C[:, level3] @ qd[level3], rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(c2, C[:, 4:6] @ qd[4:6], rtol=0, atol=1e-12 * scale)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import json
 import math
 import re
@@ -13,6 +15,7 @@ import pytest
 from dynamics.kinematics import COORDINATE_NAMES, INPUT_NAMES, euler_rate_matrix
 from flightlog import (CSV_COLUMNS, CsvLogWriter, FlightLog, FlightLogError, from_tlog, plot_flight, read_csv,
                        read_log, read_npz)
+from flightlog.log import TETHER_COLUMNS
 from flightlog.plot import flight_figure
 from mavlink_contract.frames import enu_to_ned, euler_enu_to_ned
 
@@ -130,6 +133,27 @@ def test_streaming_writer_matches_write_csv(tmp_path):
             w.write(log.t[k], log.x[k], log.u[k], log.ref_pos[k], log.ref_psi[k], log.dist[k],
                     est_pos=log.est_pos[k], est_dist=log.est_dist[k])
     assert a.read_text() == b.read_text()
+
+
+def test_csv_writer_prints_what_numpy_savetxt_prints(tmp_path):
+    """The writer formats its buffered block with one printf over the block (about 7 us a row instead of
+    savetxt's 10, and no per-row array building): the text is savetxt's, across blocks, NaNs and infinities,
+    rows given one by one or as arrays."""
+    rng = np.random.default_rng(3)
+    n_cols = len(CSV_COLUMNS) + 3 + len(TETHER_COLUMNS)
+    rows = rng.normal(0.0, 50.0, (CsvLogWriter.BLOCK_ROWS * 2 + 37, n_cols)) * 10.0 ** rng.integers(-12, 12, n_cols)
+    rows[:, 0] = np.arange(len(rows)) * 0.01
+    rows[5, 3], rows[6, 4], rows[7, 5] = np.nan, np.inf, -np.inf
+    path = tmp_path / "w.csv"
+    half = len(rows) // 2
+    with CsvLogWriter(path, {}, est_pos=True, tether=True) as w:
+        for r in rows[:half]:
+            w.write(r[0], r[1:21], r[21:25], r[25:28], r[28], r[29:32], est_pos=r[32:35], tether=r[35:])
+        w.write_array(rows[half:])
+    body = "".join(path.read_text().splitlines(keepends=True)[2:])
+    expected = io.StringIO()
+    np.savetxt(expected, rows, delimiter=",", fmt="%.9g")
+    assert body == expected.getvalue()
 
 
 def test_header_only_csv_is_an_empty_log(tmp_path):

@@ -140,3 +140,22 @@ def test_degE7_quantisation_error_below_1p2_cm():
     assert horiz.max() <= math.hypot(half_unit, half_unit * math.cos(math.radians(home.lat_deg))) * 1.01
     # half a millimetre, plus the horizontal error seen tilted by up to 10 km / R = 1.6 mrad
     assert np.abs(d[2]).max() < 0.5e-3 + 2e-5
+
+
+def test_scalar_paths_agree_with_the_array_paths_and_give_the_same_mavlink_integers():
+    """One point in floats takes the math-module path (the DGPS's per-fix conversions, ~13x faster than
+    numpy on 1-element arrays). Measured: lat/lon within 3e-14 deg, heights and ENU within 3e-9 m (the
+    ECEF subtraction at 6.4e6 m, ulp 1e-9 m); over 2000 points no degE7/mm integer differs. Bounds 1e-12 deg,
+    1e-8 m."""
+    rng = np.random.default_rng(4)
+    for home in HOMES:
+        for e, n, u in rng.normal(0.0, 200.0, (500, 3)):
+            arr = [float(v[0]) for v in enu_to_geodetic(np.array([e]), np.array([n]), np.array([u]), home)]
+            sca = enu_to_geodetic(float(e), float(n), float(u), home)
+            assert all(isinstance(v, float) for v in sca)
+            assert abs(arr[0] - sca[0]) < 1e-12 and abs(arr[1] - sca[1]) < 1e-12 and abs(arr[2] - sca[2]) < 1e-8
+            assert geodetic_to_mavlink(*arr) == geodetic_to_mavlink(*sca)
+            back = geodetic_to_enu(*sca, home)
+            back_arr = geodetic_to_enu(np.array([sca[0]]), np.array([sca[1]]), np.array([sca[2]]), home)
+            np.testing.assert_allclose(back, [e, n, u], atol=1e-6)
+            np.testing.assert_allclose(back, np.ravel(back_arr), rtol=0, atol=1e-8)

@@ -210,30 +210,9 @@ def test_constrained_gain_properties(rng):
     assert np.array_equal(constrained_gain(Pxy, Pyy, None, None)[0], K)
 
 
-class _VacuousLkfui(Lkfui):
-    """LKFUI with F_k = K_k E_k: the constraint holds for the Kalman gain itself."""
-
-    def _constraint(self, gbar, C, P_xy, P_yy):
-        E = C @ gbar
-        return E, (P_xy @ np.linalg.inv(P_yy)) @ E
-
-
-def test_lkf_equals_lkfui_when_constraint_vacuous():
-    kf, vac = ClassicKf(PRM), _VacuousLkfui(PRM_THESIS)           # same Q (5.38) as the KF
-    posts = []
-
-    def record(k, e, t, p, v):
-        if k == "kf":
-            posts.append((e.state.x_post.copy(), e.state.P_post.copy()))
-        else:
-            xk, Pk = posts[-1]
-            assert np.allclose(e.state.x_post, xk, atol=1e-9, rtol=0)
-            assert np.allclose(e.state.P_post, Pk, atol=1e-12, rtol=0)
-            assert np.allclose(e.state.x_prior, kf.state.x_prior, atol=1e-9, rtol=0)
-        return e.estimate.position
-
-    simulate({"kf": kf, "vac": vac}, seed=3, duration=10.0, on_step=record)
-    assert kf.state.fixes_used == vac.state.fixes_used == 101
+# The classic KF as the constrained-gain filter with a vacuous constraint (F_k = K_k E_k): see
+# tests/test_lkfui_compiled.py::test_compiled_lkf_equals_lkfui_when_constraint_vacuous (the filters' gain
+# is compiled; the vacuous filter there is the former numpy LKFUI).
 
 
 # ------------------------------------------------------------------------------ bias, tracking

@@ -5,10 +5,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink
 
 from dynamics.params import load_vehicle
-from mavlink_contract import sim_link
-from mavlink_contract.geodesy import field_home
+from mavlink_contract import frames, sim_link
+from mavlink_contract import gps as gps_module
+from mavlink_contract.geodesy import DEG_E7, MM_PER_M, deg_to_e7, field_home, m_to_mm
+from mavlink_contract.wire import MESSAGES
 from sitl.gps import DgpsEmulator, load_sensors
 
 HOME = field_home()
@@ -93,3 +96,93 @@ def test_setpoint_yaw_is_wrapped_on_the_wire_and_unwrapped_in_the_log():
         pos, got = sim_link.decode_position_target(msg, psi_near=psi_prev)
         assert got == pytest.approx(psi, abs=1e-6) and np.allclose(pos, [1, 2, 3])
         psi_prev = got
+
+
+# ---------------------------------------------------------------------------- the thin codec of the endpoints
+
+def _same_bits(a, b) -> bool:
+    return np.asarray(a, float).tobytes() == np.asarray(b, float).tobytes()
+
+
+def _pymavlink_parser():
+    p = mavlink.MAVLink(None)
+    p.robust_parsing = True
+    return p
+
+
+def test_the_endpoints_datagrams_are_mavlink_2_that_pymavlink_reads_the_same():
+    """Frames (fixes, barometer, truth) and answers as the endpoints send them: pymavlink parses every byte into
+    the messages our decoder gives, with the same values, and the frame decoder builds the same frame from both."""
+    gps = DgpsEmulator(load_sensors(), seed=5)
+    sitl, ap = sim_link.WireCodec(sim_link.SITL_SYSID, sim_link.SITL_COMPID), sim_link.WireCodec(1, 1)
+    ours, theirs = sim_link.SensorFrameDecoder(HOME), sim_link.SensorFrameDecoder(HOME)
+    parser = _pymavlink_parser()
+    rng = np.random.default_rng(11)
+    n_fixes = 0
+    for k in range(60):
+        t = round(0.01 * k, 2)
+        fixes = gps.sample(t, rng.normal(0, 20, 3), rng.normal(0, 2, 3))
+        frame = replace(_frame(t=t, fixes=fixes, truth=rng.normal(size=20) if k % 3 == 0 else None),
+                        pressure_hpa=float(rng.uniform(850, 1000)))
+        data = sitl.pack(sim_link.encode_sensor_frame(MESSAGES, frame))
+        want = parser.parse_buffer(bytearray(data))
+        got = ap.unpack(data)
+        assert parser.buf_len() == 0 and [m.get_type() for m in want] == [m.get_type() for m in got]
+        assert all(m.get_type() != "BAD_DATA" for m in want)
+        for a, b in zip(want, got):
+            assert a.get_msgbuf()[0] == mavlink.PROTOCOL_MARKER_V2
+            assert all(_same_bits(getattr(a, f), getattr(b, f)) for f in a.get_fieldnames()
+                       if not isinstance(getattr(a, f), str))
+        (fa,) = [f for f in map(theirs.feed, want) if f is not None]
+        (fb,) = [f for f in map(ours.feed, got) if f is not None]
+        for name in ("eta", "omega_body", "alpha", "alpha_dot", "gamma", "gamma_dot"):
+            assert _same_bits(getattr(fa, name), getattr(fb, name)) and getattr(fb, name).shape == getattr(fa, name).shape
+        assert fa.t == fb.t == pytest.approx(t, abs=1e-9) and _same_bits(fa.pressure_hpa, fb.pressure_hpa)
+        assert fa.fixes == fb.fixes
+        assert (fa.truth is None) == (fb.truth is None) and (fa.truth is None or _same_bits(fa.truth, fb.truth))
+        n_fixes += len(fb.fixes)
+        scale = sim_link.ActuatorScale()
+        u = rng.normal(8, 4, 4)
+        answer = [sim_link.encode_position_target(MESSAGES, t, rng.normal(size=3), rng.normal(size=3), 7 * rng.normal()),
+                  sim_link.encode_local_position(MESSAGES, t, rng.normal(size=3), rng.normal(size=3)),
+                  sim_link.encode_actuators(MESSAGES, t, u, scale)]
+        data = ap.pack(answer)
+        want, got = parser.parse_buffer(bytearray(data)), sitl.unpack(data)
+        assert [m.get_type() for m in want] == [m.get_type() for m in got] == \
+            ["POSITION_TARGET_LOCAL_NED", "LOCAL_POSITION_NED", "HIL_ACTUATOR_CONTROLS"]
+        ta, ua = sim_link.decode_actuators(want[2], scale)
+        tb, ub = sim_link.decode_actuators(got[2], scale)
+        assert ta == tb == pytest.approx(t, abs=1e-9) and _same_bits(ua, ub)
+        pa, pb = sim_link.decode_position_target(want[0], 0.3), sim_link.decode_position_target(got[0], 0.3)
+        assert _same_bits(pa[0], pb[0]) and _same_bits(pa[1], pb[1])
+    assert n_fixes >= 5 and ours.rejected == theirs.rejected == 0
+
+
+def test_the_inlined_frame_maps_are_the_frames_modules_bit_for_bit():
+    """sim_link's yaw wrap and NED floats are frames.yaw_enu_to_ned / yaw_ned_to_enu / enu_to_ned_floats exactly."""
+    rng = np.random.default_rng(2)
+    values = list(rng.uniform(-20, 20, 2000)) + [k * math.pi / 2 for k in range(-9, 10)] + [0.0, -0.0, 1e-300, 1e5]
+    for psi in values:
+        assert _same_bits(sim_link._wrap_pi(math.pi / 2 - psi), frames.yaw_enu_to_ned(psi))
+        assert _same_bits(sim_link._wrap_pi(math.pi / 2 - psi), frames.yaw_ned_to_enu(psi))
+        near = float(rng.uniform(-10, 10))
+        got = sim_link.decode_position_target(
+            sim_link.WireCodec(1, 1).unpack(sim_link.WireCodec(1, 1).pack(
+                [sim_link.encode_position_target(MESSAGES, 1.0, [1, 2, 3], [0, 0, 0], psi)]))[0], near)[1]
+        (msg,) = _pymavlink_parser().parse_buffer(bytearray(sim_link.WireCodec(1, 1).pack(
+            [sim_link.encode_position_target(MESSAGES, 1.0, [1, 2, 3], [0, 0, 0], psi)])))
+        assert _same_bits(got, frames.yaw_ned_to_enu(msg.yaw, near)) and type(got) is float
+    v = rng.normal(size=3)
+    assert sim_link._ned_floats(v) == frames.enu_to_ned_floats(v) == sim_link._ned_floats(list(v))
+
+
+def test_fix_integers_are_the_geodesy_encodings():
+    """gps._wire_int (round half to even) is geodesy.deg_to_e7 / m_to_mm, ties and range errors included."""
+    rng = np.random.default_rng(3)
+    for deg in list(rng.uniform(-180, 180, 3000)) + [0.5e-7, 1.5e-7, 2.5e-7, -0.5e-7, 214.7483647, 12.25e-7]:
+        assert gps_module._wire_int(deg, DEG_E7, deg_to_e7) == deg_to_e7(deg)
+    for m in list(rng.uniform(-500, 9000, 3000)) + [0.0005, 0.0015, 0.0025, -0.0005, 2147483.647]:
+        assert gps_module._wire_int(m, MM_PER_M, m_to_mm) == m_to_mm(m)
+    for bad in (math.nan, math.inf, 2147483.6485, -3e6):
+        with pytest.raises(ValueError):
+            gps_module._wire_int(bad, MM_PER_M, m_to_mm)

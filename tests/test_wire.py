@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from mavlink_contract import sim_link
 from mavlink_contract.geodesy import Home
 from mavlink_contract.gps import GpsFix
-from mavlink_contract.wire import FastDecoder, FastEncoder
+from mavlink_contract.wire import MESSAGES, Encoded, FastDecoder, FastEncoder, LightDecoder, LightMessage
 
 SITL_LINK = ("ATTITUDE", "DEBUG_FLOAT_ARRAY", "GPS_RAW_INT", "HIL_GPS", "HIL_ACTUATOR_CONTROLS",
              "POSITION_TARGET_LOCAL_NED", "LOCAL_POSITION_NED", "HEARTBEAT", "STATUSTEXT")
@@ -380,3 +380,88 @@ def test_fast_codec_beats_pymavlink_on_a_control_period():
     assert enc.pack_many(msgs) == data and len(dec.parse(data)) == 5
     assert best(lambda: b"".join([m.pack(mav) for m in msgs])) > 1.5 * best(lambda: enc.pack_many(msgs))
     assert best(lambda: parser.parse_buffer(bytearray(data))) > 1.5 * best(lambda: dec.parse(data))
+
+
+# ---------------------------------------------------------------------------- the thin path: Encoded and light messages
+
+def _repacked(msg) -> bytes:
+    """A light message packed again with its own header's ids and sequence number."""
+    return FastEncoder(msg.get_srcSystem(), msg.get_srcComponent(), seq=msg.get_seq()).pack(msg)
+
+
+@pytest.mark.parametrize("name", SITL_LINK)
+def test_encoded_payloads_frame_to_pymavlinks_bytes(name):
+    """MESSAGES.<name>_encode(...) framed by FastEncoder: pymavlink's packet of the same arguments."""
+    cls, rng = _cls(name), random.Random(name + "encoded")
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=25)
+    enc = FastEncoder(1, 25, advance_seq=False)
+    make = getattr(MESSAGES, f"{name.lower()}_encode")
+    for k in range(200):
+        args = _args(cls, rng, zeros=(k % 25 == 0))
+        ref = cls(*args).pack(mav)
+        encoded = make(*args)
+        assert isinstance(encoded, Encoded) and encoded.get_type() == name
+        assert enc.pack(encoded) == ref
+        assert encoded.pack(mav) == ref                  # what a pymavlink-packing link (GcsLink) sends
+
+
+@pytest.mark.parametrize("name", SITL_LINK)
+def test_light_decoder_reads_pymavlinks_values_bit_for_bit(name):
+    """LightDecoder: pymavlink's field values (floats bit for bit, NaN included), ids and sequence numbers."""
+    cls, rng = _cls(name), random.Random(name + "light")
+    enc, light, parser = FastEncoder(1, 25), LightDecoder(), _parser()
+    for k in range(200):
+        args = _args(cls, rng, zeros=(k % 20 == 0))
+        packet = enc.pack(cls(*args))
+        (ref,) = parser.parse_buffer(bytearray(packet))
+        (got,) = light.parse(packet)
+        assert isinstance(got, LightMessage) and got.get_type() == name and got.get_msgId() == cls.id
+        assert got.get_fieldnames() == cls.fieldnames
+        assert (got.get_srcSystem(), got.get_srcComponent(), got.get_seq()) == (1, 25, k % 256)
+        for field, ftype in zip(cls.fieldnames, cls.fieldtypes):
+            assert _same(getattr(got, field), getattr(ref, field)), field
+            if ftype == "char":
+                assert getattr(got, f"_{field}_raw") == getattr(ref, f"_{field}_raw")
+        assert _repacked(got) == packet                  # a light message packs back to its packet
+        back = got.to_pymavlink()
+        assert type(back) is cls and back.pack(mavlink.MAVLink(None, 1, 25)) == \
+            FastEncoder(1, 25, advance_seq=False).pack(ref)
+        if not _has_nan(ref):
+            assert got.to_dict() == ref.to_dict()
+    assert light.rejected == 0 and light.accepted == 200
+
+
+def test_light_messages_serve_the_link():
+    """What sim_link, the GPS forwarding and the processes read: attributes, get_fieldnames, to_dict, ==, str."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=25)
+    raw = mav.gps_raw_int_encode(1234567, 4, -198699000, -439606000, 850123, 65535, 65535, 120, 9000, 12,
+                                 850123, 500, 800, 50, 0, 0)
+    packet = FastEncoder(1, 25).pack(raw)
+    (ref,) = _parser().parse_buffer(bytearray(packet))
+    (got,) = LightDecoder().parse(packet)
+    (again,) = LightDecoder().parse(packet)
+    assert {f: getattr(got, f) for f in got.get_fieldnames()} == {f: getattr(ref, f) for f in ref.get_fieldnames()}
+    assert got.to_dict() == ref.to_dict() and got.lat == -198699000 and got.h_acc == 500
+    assert got == again and got != LightDecoder().parse(FastEncoder(1, 26).pack(raw))[0]
+    text = mav.statustext_encode(mavlink.MAV_SEVERITY_CRITICAL, b"crash: load hit the ground")
+    (st,) = LightDecoder().parse(FastEncoder(1, 25).pack(text))
+    assert st.text == "crash: load hit the ground" and st.severity == 2 and str(st) == str(text)
+    assert MESSAGES.statustext_encode(2, b"crash").text == "crash"      # an Encoded reads as its fields
+
+
+@pytest.mark.parametrize("seed", [5, 8])
+def test_light_decoder_accepts_and_rejects_what_the_fast_decoder_does(seed):
+    """The same framing code: bit flips and truncations drop the same packets and count the same stretches."""
+    data, packets = _datagram(6, seed=seed)
+    rng = random.Random(seed)
+    for _ in range(400):
+        flipped = bytearray(data)
+        if rng.random() < 0.5:
+            bit = rng.randrange(8 * len(data))
+            flipped[bit // 8] ^= 1 << (bit % 8)
+        else:
+            del flipped[rng.randrange(len(flipped)):]
+        fast, light = FastDecoder(), LightDecoder()
+        want = [bytes(m.get_msgbuf()) for m in fast.parse(bytes(flipped))]
+        assert [_repacked(m) for m in light.parse(bytes(flipped))] == want
+        assert (light.rejected, light.accepted) == (fast.rejected, fast.accepted)

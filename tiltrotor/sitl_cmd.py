@@ -96,5 +96,5 @@ def _reporter(path: str | None, log_path: str | None, vehicle=None):
                             "t_end": float(rep.t_end), "steps": int(rep.steps), "wall_s": float(rep.wall_s),
                             "realtime_factor": rep.realtime_factor if rep.wall_s > 0 else None,
                             "resent_frames": int(rep.resent_frames), "bad_packets": int(rep.rx_errors),
-                            "log": log_path, "gamma_eq": gamma_eq})
+                            "log": log_path, "gamma_eq": gamma_eq, "stages": rep.stages})
     return write

@@ -38,26 +38,21 @@ the control rate with a zero-order hold. Conventions of the implementation:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dynamics.kinematics import (body_thrust, drag_torque_ratio, euler_rate_matrix, load_offset, load_offset_jacobian,
-                                 rotation_body_to_world, wrap_angle)
+from dynamics.compiled import G as _K_GRAVITY
+from dynamics.compiled import bias_force, mass_matrix
+from dynamics.jit import kernel
+from dynamics.kinematics import (body_thrust_kernel, drag_torque_ratio, euler_rate_matrix_kernel,
+                                 load_offset_jacobian_kernel, load_offset_kernel, matmul, matvec,
+                                 rotation_body_to_world_kernel, wrap_angle_kernel)
 from dynamics.model import TiltrotorModel
 
-from .gains import GainSet, OuterGains
+from .gains import PID, GainSet, InnerGains, OuterGains
 
 MODES = ("nlpt", "nlls", "pendulum", "nlsd")
-
-_I_LEVEL1 = [2, 3, 6, 7]     # z, phi, alpha_R, alpha_L
-_I_LEVEL3 = [0, 1, 8, 9]     # x, y, gamma_1, gamma_2
-_BLOCK3 = np.ix_(_I_LEVEL3, _I_LEVEL3)
-
-
-def sigma(p: float) -> float:
-    """Saturation of (4.47), keeping arcsin defined."""
-    return 1.0 if p > 1.0 else (-1.0 if p < -1.0 else p)
 
 
 @dataclass
@@ -113,7 +108,131 @@ class RefPoint:
     snap: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
-def solution2_attitude(c1: float, c2: float, psi: float) -> tuple[float, float, bool]:
+# ---------------------------------------------------------------------------- packed inputs of the kernels
+# The compiled levels take flat float arrays; these are their layouts.
+
+# Reference point: position, velocity, acceleration (ENU), yaw and its rates, jerk, snap.
+R_POS, R_VEL, R_ACC, R_PSI, R_PSI_DOT, R_PSI_DDOT, R_JERK, R_SNAP, R_LEN = 0, 3, 6, 9, 10, 11, 12, 15, 18
+# Controller state: the integrators (CascadeState order) and the thrust memory.
+STATE_FIELDS = ("z", "psi", "x", "y", "load_x", "load_y", "d_x", "d_y")
+S_THRUST, S_LEN = 8, 10
+# One mode's gains (its inner loops resolved): level 1/2 PIDs, then level 3.
+(G_Z_KP, G_Z_KI, G_Z_KD, G_PHI_KP, G_PHI_KD, G_TH_KP, G_TH_KD, G_PSI_KP, G_PSI_KI, G_PSI_KD, G_AL_KP, G_AL_KD,
+ G_X_KP, G_X_KI, G_X_KD, G_Y_KP, G_Y_KI, G_Y_KD, G_LOAD_KP, G_LOAD_KI, G_D_KP, G_D_KI, G_D_KD, G_SW_KP, G_SW_KD,
+ G_ACCEL_LIMIT, G_LEN) = range(27)
+# Options shared by the modes of a gain set.
+O_MAX_TILT, O_FLOOR, O_INTEGRATOR_LIMIT, O_SOLUTION, O_THRUST_TAU, O_FREE_LOAD, O_LEN = range(7)
+# Nominal model: cable length, gravity, rotor cant, k_tau/b, arms d_y d_z, friction mu, actuator limits.
+P_L, P_G, P_BETA, P_KB, P_DY, P_DZ, P_MU, P_UMIN, P_UMAX, P_LEN = 0, 1, 2, 3, 4, 5, 6, 16, 20, 24
+# The kernel's output: u, u_raw, attitude and tilt references, demands, flags, errors, next state,
+# state after any bumpless transfer, level-3 integrand rates (NaN: not integrated this step).
+(O_U, O_U_RAW, O_PHI_REF, O_THETA_REF, O_ALPHA_REF, O_ACCEL, O_FORCE, O_TORQUE, O_SAT3, O_SAT2, O_SAT_THRUST,
+ O_SAT_SERVO, O_E_Z, O_E_PSI, O_NEXT, O_TRANSFERRED, O_RATES, O_OUT_LEN) = (0, 4, 8, 9, 10, 12, 14, 16, 18, 19, 20, 21,
+                                                                          22, 23, 24, 34, 44, 52)
+NLPT, NLLS, PENDULUM, NLSD = range(4)
+
+
+def reference_vector(ref) -> np.ndarray:
+    """The reference point as the kernels take it (R_* layout); missing ``jerk``/``snap`` count as zero."""
+    r = np.zeros(R_LEN)
+    r[R_POS:R_POS + 3] = ref.pos
+    r[R_VEL:R_VEL + 3] = ref.vel
+    r[R_ACC:R_ACC + 3] = ref.acc
+    r[R_PSI], r[R_PSI_DOT], r[R_PSI_DDOT] = ref.psi, ref.psi_dot, ref.psi_ddot
+    jerk, snap = getattr(ref, "jerk", None), getattr(ref, "snap", None)
+    if jerk is not None:
+        r[R_JERK:R_JERK + 3] = jerk
+    if snap is not None:
+        r[R_SNAP:R_SNAP + 3] = snap
+    return r
+
+
+def state_vector(cs: CascadeState) -> np.ndarray:
+    """The controller state as the kernels take it (S_* layout)."""
+    s = np.empty(S_LEN)
+    s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7] = cs.z, cs.psi, cs.x, cs.y, cs.load_x, cs.load_y, cs.d_x, cs.d_y
+    s[S_THRUST:] = cs.thrust
+    return s
+
+
+def state_from_vector(mode: str, s: np.ndarray) -> CascadeState:
+    v = s.tolist()
+    return CascadeState(mode, v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], s[S_THRUST:].copy())
+
+
+def _gain_row(outer: OuterGains, inner) -> np.ndarray:
+    return np.array([inner.z.kp, inner.z.ki, inner.z.kd, inner.phi.kp, inner.phi.kd, inner.theta.kp, inner.theta.kd,
+                     inner.psi.kp, inner.psi.ki, inner.psi.kd, inner.alpha.kp, inner.alpha.kd,
+                     outer.x.kp, outer.x.ki, outer.x.kd, outer.y.kp, outer.y.ki, outer.y.kd, outer.load.kp,
+                     outer.load.ki, outer.d.kp, outer.d.ki, outer.d.kd, outer.swing.kp, outer.swing.kd,
+                     outer.accel_limit], dtype=float)
+
+
+_PACKED: dict[int, tuple] = {}
+
+
+def packed_gains(gains: GainSet) -> tuple[np.ndarray, np.ndarray]:
+    """(table, options): one G_* row per mode of :data:`MODES` (NaN where the set has no gains) and the O_* options.
+
+    Packed once per gain set (kept while the set lives).
+    """
+    hit = _PACKED.get(id(gains))
+    if hit is not None and hit[0] is gains:
+        return hit[1], hit[2]
+    table = np.full((len(MODES), G_LEN), np.nan)
+    for i, mode in enumerate(MODES):
+        if mode in gains.modes:
+            table[i] = _gain_row(gains.outer(mode), gains.inner_for(mode))
+    opts = np.array([gains.max_tilt, gains.thrust_floor, gains.integrator_limit, gains.level3_solution,
+                     gains.thrust_filter_tau, 1.0 if gains.level2_inertia == "free_load" else 0.0])
+    _PACKED[id(gains)] = (gains, table, opts)
+    return table, opts
+
+
+_MODEL_VECTORS: dict[int, tuple] = {}
+
+
+def model_vector(model: TiltrotorModel) -> np.ndarray:
+    """The nominal model's figures the levels use (P_* layout), packed once per model."""
+    hit = _MODEL_VECTORS.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    p = model.params
+    v = np.concatenate([[p.l, p.g, p.beta, drag_torque_ratio(p), p.d_y, p.d_z], np.asarray(p.mu, float),
+                        np.asarray(p.u_min, float), np.asarray(p.u_max, float)])
+    _MODEL_VECTORS[id(model)] = (model, v)
+    return v
+
+
+def _mode_index(mode: str) -> int:
+    if mode not in MODES:
+        raise ValueError(f"unknown cascade mode {mode!r} (known: {', '.join(MODES)})")
+    return MODES.index(mode)
+
+
+# ---------------------------------------------------------------------------- the levels, compiled
+
+@kernel
+def sigma(p):
+    """Saturation of (4.47), keeping arcsin defined."""
+    return 1.0 if p > 1.0 else (-1.0 if p < -1.0 else p)
+
+
+@kernel
+def _clamp(v, lim):
+    """max(-lim, min(lim, v)) with Python's argument order (a NaN clamps to +lim)."""
+    m = v if v < lim else lim
+    return m if m > -lim else -lim
+
+
+@kernel
+def _floored(v, floor):
+    """max(v, floor) with Python's argument order: the thrust memory floored (a saturated rotor gives 0)."""
+    return v if not floor > v else floor
+
+
+@kernel
+def solution2_attitude(c1, c2, psi):
     """Exact inverse of (4.64) for any yaw: (phi, theta, saturated).
 
     From s_psi s_phi + c_psi s_theta c_phi = c1 and s_psi s_theta c_phi - c_psi s_phi = c2
@@ -124,12 +243,13 @@ def solution2_attitude(c1: float, c2: float, psi: float) -> tuple[float, float, 
     sp, cp = math.sin(psi), math.cos(psi)
     s_phi = c1 * sp - c2 * cp
     phi = math.asin(sigma(s_phi))
-    arg = (c1 * cp + c2 * sp) / max(math.cos(phi), 1e-6)
+    c = math.cos(phi)
+    arg = (c1 * cp + c2 * sp) / (c if not 1e-6 > c else 1e-6)
     return phi, math.asin(sigma(arg)), abs(s_phi) > 1.0 or abs(arg) > 1.0
 
 
-def solution1_attitude(ups1_h1: float, ups2_h2: float, phi: float, psi: float, fz: float,
-                       floor: float) -> tuple[float, float, bool]:
+@kernel
+def solution1_attitude(ups1_h1, ups2_h2, phi, psi, fz, floor):
     """(4.61): theta = asin(sigma((U1 + h1) / (c_psi c_phi f_z))), phi = asin(sigma((U2 + h2) / (-c_psi f_z))).
 
     Valid for psi near 0 only (section 4.3.3, Solution 1).
@@ -137,109 +257,426 @@ def solution1_attitude(ups1_h1: float, ups2_h2: float, phi: float, psi: float, f
     cp, cf = math.cos(psi), math.cos(phi)
     den_t = cp * cf * fz
     den_p = -cp * fz
-    den_t = den_t if abs(den_t) > floor else math.copysign(floor, den_t or 1.0)
-    den_p = den_p if abs(den_p) > floor else math.copysign(floor, den_p or -1.0)
+    den_t = den_t if abs(den_t) > floor else math.copysign(floor, den_t if den_t != 0.0 else 1.0)
+    den_p = den_p if abs(den_p) > floor else math.copysign(floor, den_p if den_p != 0.0 else -1.0)
     arg_t, arg_p = ups1_h1 / den_t, ups2_h2 / den_p
     return math.asin(sigma(arg_p)), math.asin(sigma(arg_t)), abs(arg_t) > 1.0 or abs(arg_p) > 1.0
 
 
-def load_relative(q: np.ndarray, qd: np.ndarray, l: float, R: np.ndarray, W: np.ndarray):
+@kernel
+def load_relative_kernel(q, qd, l, R, W):
     """d = R_IB d4 (4.82) and its time derivative d_dot = R_IB (omega x d4 + L gamma_dot)."""
-    d4 = load_offset(q[8], q[9], l)
-    w = W @ qd[3:6]
-    d4_dot = load_offset_jacobian(q[8], q[9], l) @ qd[8:10]
-    cross = np.array([w[1] * d4[2] - w[2] * d4[1], w[2] * d4[0] - w[0] * d4[2], w[0] * d4[1] - w[1] * d4[0]])
-    return R @ d4, R @ (cross + d4_dot)
+    d4 = load_offset_kernel(q[8], q[9], l)
+    w = matvec(W, qd[3:6])
+    d4_dot = matvec(load_offset_jacobian_kernel(q[8], q[9], l), qd[8:10])
+    v = np.empty(3)
+    v[0] = w[1] * d4[2] - w[2] * d4[1] + d4_dot[0]
+    v[1] = w[2] * d4[0] - w[0] * d4[2] + d4_dot[1]
+    v[2] = w[0] * d4[1] - w[1] * d4[0] + d4_dot[2]
+    return matvec(R, d4), matvec(R, v)
 
 
-def reference_load_offset(ref, l: float, gravity: float) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal load offset d_ref (m) and its rate (m/s) that the reference's own motion drives (NLSD).
-
-    The load hangs from the vehicle like a pendulum; the load position is a flat output, so a
-    vehicle flying the reference with acceleration a, jerk j, snap s carries its load at
-    d = -l w / |w|, w = a + g e_z (the cable along the specific force, as at hover, where it
-    hangs plumb), plus the pendulum's lag: per axis d_ddot + (g/l) d = -a gives, to second
-    order, d = -(l/g) a + (l/g)^2 s (|w| in place of g). d_dot_ref is the time derivative of
-    -l w / |w| (the snap term's rate, which needs the fifth derivative, is left out).
-    A reference without ``jerk`` or ``snap`` counts them as zero.
-    """
-    acc = np.asarray(ref.acc, float)
-    jerk = np.asarray(getattr(ref, "jerk", np.zeros(3)), float)
-    snap = np.asarray(getattr(ref, "snap", np.zeros(3)), float)
-    w = np.array([acc[0], acc[1], acc[2] + gravity])
-    nw = float(np.linalg.norm(w))
-    d_ref = -l * w / nw
-    d_dot_ref = -l * (jerk / nw - w * float(w @ jerk) / nw ** 3)
+@kernel
+def reference_load_offset_kernel(ref, l, gravity):
+    """:func:`reference_load_offset` on a packed reference (R_* layout)."""
+    acc, jerk, snap = ref[R_ACC:R_ACC + 3], ref[R_JERK:R_JERK + 3], ref[R_SNAP:R_SNAP + 3]
+    w0, w1, w2 = acc[0], acc[1], acc[2] + gravity
+    nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    wj = w0 * jerk[0] + w1 * jerk[1] + w2 * jerk[2]
     lg = l / nw
-    return d_ref[:2] + lg * lg * snap[:2], d_dot_ref[:2]
+    d_ref = np.empty(2)
+    d_dot = np.empty(2)
+    for i, wi in ((0, w0), (1, w1)):
+        d_ref[i] = -l * wi / nw + lg * lg * snap[i]
+        d_dot[i] = -l * (jerk[i] / nw - wi * wj / nw ** 3)
+    return d_ref, d_dot
 
 
-def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d, d_dot, l: float,
-                       gravity: float) -> tuple[np.ndarray, dict]:
-    """Level-3 acceleration demand v = [v_x, v_y] of the mode and its integrand rates.
+@kernel
+def outer_acceleration_kernel(mode, g, q, qd, ref, s, d, d_dot, l, gravity):
+    """Level-3 demand v = [v_x, v_y] of ``mode`` and its integrand rates (S_* layout, NaN: none).
 
-    NLPT (4.79)-(4.80), NLLS (4.83)-(4.84), PENDULUM (4.85)-(4.90) with
-    d_ref = a l^2 / (g d_z) (4.89). NLSD: the NLPT demand plus ``swing`` gains on the load
-    offset and its rate about :func:`reference_load_offset`, the whole feedback part bounded
-    in norm by ``accel_limit`` (no integrand rates while bounded: conditional integration).
+    NLPT (4.79)-(4.80), NLLS (4.83)-(4.84), PENDULUM (4.85)-(4.90) with d_ref = a l^2 / (g d_z)
+    (4.89). NLSD: the NLPT demand plus the ``swing`` gains on the load offset and its rate about
+    :func:`reference_load_offset`, the feedback part bounded in norm by ``accel_limit`` (no
+    integrand rates while bounded: conditional integration).
     """
-    e = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1]])
-    e_dot = np.array([qd[0] - ref.vel[0], qd[1] - ref.vel[1]])
-    acc = np.array([ref.acc[0], ref.acc[1]])
-    kp = np.array([g.x.kp, g.y.kp])
-    ki = np.array([g.x.ki, g.y.ki])
-    kd = np.array([g.x.kd, g.y.kd])
-    if mode == "pendulum":
-        a = acc + kp * e + kd * e_dot
-        d_z = d[2] if abs(d[2]) > 1e-3 else math.copysign(1e-3, d[2] or 1.0)
-        d_ref = a * l * l / (gravity * d_z)
-        e_d = d[:2] - d_ref
-        integ = np.array([cs.d_x, cs.d_y])
-        v = g.d.kd * d_dot[:2] + g.d.kp * e_d + g.d.ki * integ
-        return v, {"d_x": e_d[0], "d_y": e_d[1]}
-    integ = np.array([cs.x, cs.y])
-    if mode == "nlsd":
-        d_ref, d_dot_ref = reference_load_offset(ref, l, gravity)
-        fb = kd * e_dot + kp * e + ki * integ + g.swing.kp * (d[:2] - d_ref) + g.swing.kd * (d_dot[:2] - d_dot_ref)
-        n = float(np.hypot(fb[0], fb[1]))
-        if n > g.accel_limit:
-            return acc + fb * (g.accel_limit / n), {}
-        return acc + fb, {"x": e[0], "y": e[1]}
-    v = acc + kd * e_dot + kp * e + ki * integ
-    rates = {"x": e[0], "y": e[1]}
-    if mode == "nlls":
-        v = v + g.load.kp * d_dot[:2] + g.load.ki * np.array([cs.load_x, cs.load_y])
-        rates.update(load_x=d_dot[0], load_y=d_dot[1])
+    rates = np.full(8, np.nan)
+    v = np.empty(2)
+    e = (q[0] - ref[R_POS], q[1] - ref[R_POS + 1])
+    e_dot = (qd[0] - ref[R_VEL], qd[1] - ref[R_VEL + 1])
+    acc = (ref[R_ACC], ref[R_ACC + 1])
+    kp = (g[G_X_KP], g[G_Y_KP])
+    ki = (g[G_X_KI], g[G_Y_KI])
+    kd = (g[G_X_KD], g[G_Y_KD])
+    if mode == PENDULUM:
+        d_z = d[2] if abs(d[2]) > 1e-3 else math.copysign(1e-3, d[2] if d[2] != 0.0 else 1.0)
+        for i in range(2):
+            a = acc[i] + kp[i] * e[i] + kd[i] * e_dot[i]
+            d_ref = a * l * l / (gravity * d_z)
+            e_d = d[i] - d_ref
+            v[i] = g[G_D_KD] * d_dot[i] + g[G_D_KP] * e_d + g[G_D_KI] * s[6 + i]
+            rates[6 + i] = e_d
+        return v, rates
+    if mode == NLSD:
+        d_ref, d_dot_ref = reference_load_offset_kernel(ref, l, gravity)
+        fb = np.empty(2)
+        for i in range(2):
+            fb[i] = (kd[i] * e_dot[i] + kp[i] * e[i] + ki[i] * s[2 + i] + g[G_SW_KP] * (d[i] - d_ref[i])
+                     + g[G_SW_KD] * (d_dot[i] - d_dot_ref[i]))
+        n = math.hypot(fb[0], fb[1])
+        if n > g[G_ACCEL_LIMIT]:
+            for i in range(2):
+                v[i] = acc[i] + fb[i] * (g[G_ACCEL_LIMIT] / n)
+            return v, rates
+        for i in range(2):
+            v[i] = acc[i] + fb[i]
+            rates[2 + i] = e[i]
+        return v, rates
+    for i in range(2):
+        v[i] = acc[i] + kd[i] * e_dot[i] + kp[i] * e[i] + ki[i] * s[2 + i]
+        rates[2 + i] = e[i]
+    if mode == NLLS:
+        for i in range(2):
+            v[i] = v[i] + g[G_LOAD_KP] * d_dot[i] + g[G_LOAD_KI] * s[4 + i]
+            rates[4 + i] = d_dot[i]
     return v, rates
 
 
+@kernel
+def bumpless_transfer_kernel(old_mode, new_mode, table, lim, q, qd, ref, s, d, d_dot, l, gravity):
+    """Controller state for ``new_mode`` whose level-3 demand equals the old mode's now.
+
+    The old law's demand is computed from the current state; the new law's integrator (position
+    error for NLPT/NLLS/NLSD, load offset for PENDULUM) absorbs the difference, within the
+    anti-windup clamp. Where the new law has no integral gain, the demand is allowed to step.
+    """
+    v_old, _ = outer_acceleration_kernel(old_mode, table[old_mode], q, qd, ref, s, d, d_dot, l, gravity)
+    new = s.copy()
+    new[2:8] = 0.0
+    g = table[new_mode]
+    v_new, _ = outer_acceleration_kernel(new_mode, g, q, qd, ref, new, d, d_dot, l, gravity)
+    if new_mode == PENDULUM:
+        if g[G_D_KI] != 0:
+            for i in range(2):
+                val = (v_old[i] - v_new[i]) / g[G_D_KI]
+                new[6 + i] = -lim if val < -lim else (lim if val > lim else val)
+    else:
+        for i, ki in ((0, g[G_X_KI]), (1, g[G_Y_KI])):
+            val = (v_old[i] - v_new[i]) / ki if ki != 0 else 0.0
+            new[2 + i] = -lim if val < -lim else (lim if val > lim else val)
+    return new
+
+
+_LEVEL3 = np.array([0, 1, 8, 9])     # x, y, gamma_1, gamma_2
+_LEVEL1 = np.array([2, 3, 6, 7])     # z, phi, alpha_R, alpha_L
+
+
+@kernel
+def lu_solve(A, B):
+    """X with A X = B (A n x n, B n x m) by Gaussian elimination with partial pivoting (LAPACK's dgesv).
+
+    Raises ValueError on an exactly singular A, as numpy.linalg.solve does (the core then reports the law
+    as failed).
+    """
+    n, m = A.shape[0], B.shape[1]
+    a, b = A.copy(), B.copy()
+    for k in range(n):
+        p, big = k, abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                p, big = i, abs(a[i, k])
+        if big == 0.0:
+            raise ValueError("singular matrix in the cascade")
+        if p != k:
+            for j in range(n):
+                a[k, j], a[p, j] = a[p, j], a[k, j]
+            for j in range(m):
+                b[k, j], b[p, j] = b[p, j], b[k, j]
+        for i in range(k + 1, n):
+            f = a[i, k] / a[k, k]
+            for j in range(k + 1, n):
+                a[i, j] -= f * a[k, j]
+            for j in range(m):
+                b[i, j] -= f * b[k, j]
+    for i in range(n - 1, -1, -1):
+        for j in range(m):
+            acc = b[i, j]
+            for c in range(i + 1, n):
+                acc -= a[i, c] * b[c, j]
+            b[i, j] = acc / a[i, i]
+    return b
+
+
+@kernel
+def lu_solve_vector(A, v):
+    """x with A x = v (:func:`lu_solve` of one right-hand side)."""
+    return lu_solve(A, v.copy().reshape((v.shape[0], 1)))[:, 0]
+
+
+@kernel
+def christoffel_times(K, q, v, w):
+    """C(q, v) w for the Christoffel matrix of (2.46), from the Coriolis vector c(q, v) = C(q, v) v alone.
+
+    C is Christoffel-consistent (C(q, v) w = C(q, w) v, :meth:`dynamics.model.TiltrotorModel.coriolis_matrix`),
+    so c(q, v + w) = c(q, v) + c(q, w) + 2 C(q, v) w: three recursive Newton-Euler passes without gravity
+    (:func:`dynamics.compiled.bias_force`).
+    """
+    vw = v + w
+    return 0.5 * ((bias_force(K, q, vw, 10, 0.0) - bias_force(K, q, v, 10, 0.0)) - bias_force(K, q, w, 10, 0.0))
+
+
+@kernel
+def nominal_terms(K, x):
+    """The nominal model's terms of (2.66) the three levels use, at the estimate x = [q, q_dot].
+
+    Returns M(q); G(q); C(q, q_dot) q_dot (level 1); the block products C[I3, I3] q_dot[I3] over
+    I3 = x, y, gamma_1, gamma_2 (level 3, 4.53) and C[:, theta..psi] q_dot[theta..psi] (level 2, 4.42), each as
+    C(q, q_dot) w with w the rates of those coordinates (zeros elsewhere). ``K``: the compiled model's parameters
+    (:func:`dynamics.compiled.model_parameters`).
+    """
+    q, qd = x[:10], x[10:]
+    zero = np.zeros(10)
+    w3 = np.zeros(10)
+    for i in _LEVEL3:
+        w3[i] = qd[i]
+    w2 = np.zeros(10)
+    w2[4], w2[5] = qd[4], qd[5]
+    return (mass_matrix(K, q, 10), bias_force(K, q, zero, 10, K[_K_GRAVITY]), bias_force(K, q, qd, 10, 0.0),
+            christoffel_times(K, q, qd, w3), christoffel_times(K, q, qd, w2))
+
+
+@kernel
+def level3_kernel(mode, old_mode, x, ref, M, G, c_level3, P, table, opts, s):
+    """Level 3, (4.53)-(4.80): (phi_ref, theta_ref, v, U, rates, saturated, state after any transfer).
+
+    The mode's acceleration demand v (4.79)-(4.90) is mapped through the x, y rows of the reduced
+    model over [x, y, gamma_1, gamma_2] (4.53)-(4.58) to the horizontal world force
+    U = Delta^-1 (v - b); the attitude that points the body thrust f^B (2.53)-(2.54) along it comes
+    from Solution 1 (4.59)-(4.61, psi near 0) or the exact inverse of Solution 2 (4.62)-(4.64),
+    then is clamped to ``max_tilt``.
+    """
+    q, qd = x[:10], x[10:]
+    phi, theta, psi = q[3], q[4], q[5]
+    l, gravity, floor = P[P_L], P[P_G], opts[O_FLOOR]
+    R = rotation_body_to_world_kernel(phi, theta, psi)
+    W = euler_rate_matrix_kernel(phi, theta)
+    d, d_dot = load_relative_kernel(q, qd, l, R, W)
+    if mode != old_mode:
+        s = bumpless_transfer_kernel(old_mode, mode, table, opts[O_INTEGRATOR_LIMIT], q, qd, ref, s, d, d_dot, l,
+                                     gravity)
+    v_xy, rates = outer_acceleration_kernel(mode, table[mode], q, qd, ref, s, d, d_dot, l, gravity)
+    Mb = np.empty((4, 4))
+    hb = np.empty(4)
+    for i in range(4):
+        for j in range(4):
+            Mb[i, j] = M[_LEVEL3[i], _LEVEL3[j]]
+        hb[i] = c_level3[_LEVEL3[i]] + G[_LEVEL3[i]]
+    Mb_inv = lu_solve(Mb, np.eye(4))
+    delta3 = np.ascontiguousarray(Mb_inv[:2, :2])
+    b3 = matvec(-Mb_inv[:2, 2:], hb[2:])
+    ups = lu_solve_vector(delta3, v_xy - b3)
+    f_r, f_l = _floored(s[S_THRUST], floor), _floored(s[S_THRUST + 1], floor)
+    fb = body_thrust_kernel(q[6], q[7], f_r, f_l, P[P_BETA])     # (4.56)
+    fz = fb[2] if not floor > fb[2] else floor
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    tx_xy = cp * ct * fb[0] + (cp * st * sf - sp * cf) * fb[1]
+    ty_xy = sp * ct * fb[0] + (sp * st * sf + cp * cf) * fb[1]
+    if opts[O_SOLUTION] == 1:
+        h1 = hb[0] - (tx_xy + sp * sf * fb[2])
+        h2 = hb[1] - (ty_xy + sp * st * cf * fb[2])
+        phi_ref, theta_ref, sat = solution1_attitude(ups[0] + h1, ups[1] + h2, phi, psi, fz, floor)
+    else:
+        h1 = hb[0] - tx_xy
+        h2 = hb[1] - ty_xy
+        phi_ref, theta_ref, sat = solution2_attitude((ups[0] + h1) / fz, (ups[1] + h2) / fz, psi)
+    max_tilt = opts[O_MAX_TILT]
+    if abs(phi_ref) > max_tilt or abs(theta_ref) > max_tilt:
+        sat = True
+        phi_ref = max(-max_tilt, min(max_tilt, phi_ref))
+        theta_ref = max(-max_tilt, min(max_tilt, theta_ref))
+    return phi_ref, theta_ref, v_xy, ups, rates, sat, s
+
+
+@kernel
+def level2_kernel(mode, x, ref, M, G, c_level2, P, table, opts, s, theta_ref):
+    """Level 2, (4.39)-(4.52): (alpha_R,ref, alpha_L,ref, torque theta, torque psi, saturated, e_psi).
+
+    The theta and psi rows of the attitude dynamics in Euler torques, J W_eta (4.40) with h_5, h_6
+    of (4.42), give the torque demand Upsilon_2 = M_bar [v_5, v_6] (4.50) of the PD on theta and the
+    PID on psi (wrapped error); the tilts that produce it follow from the rotor thrusts through the
+    arcsin of (4.48)-(4.49), saturated by sigma (4.47). ``free_load`` picks the attitude inertia
+    with the load hinge free, M_ee - M_eg M_gg^-1 M_ge, instead of the locked J of (2.35).
+    """
+    q, qd = x[:10], x[10:]
+    g = table[mode]
+    floor = opts[O_FLOOR]
+    f_r, f_l = _floored(s[S_THRUST], floor), _floored(s[S_THRUST + 1], floor)
+    theta, psi, ar, al = q[4], q[5], q[6], q[7]
+    beta, kb = P[P_BETA], P[P_KB]
+    sb, cb = math.sin(beta), math.cos(beta)
+    e_theta = theta - theta_ref
+    e_psi = wrap_angle_kernel(psi - ref[R_PSI])
+    v5 = g[G_TH_KD] * qd[4] + g[G_TH_KP] * e_theta
+    v6 = (ref[R_PSI_DDOT] + g[G_PSI_KD] * (qd[5] - ref[R_PSI_DOT]) + g[G_PSI_KP] * e_psi
+          + g[G_PSI_KI] * s[1])
+    W = euler_rate_matrix_kernel(q[3], q[4])
+    w_inv_t = lu_solve(np.ascontiguousarray(W.T), np.eye(3))
+    m_eta = np.ascontiguousarray(M[3:6, 3:6])
+    if opts[O_FREE_LOAD] != 0.0:
+        m_eta = m_eta - matmul(np.ascontiguousarray(M[3:6, 8:10]),
+                               lu_solve(np.ascontiguousarray(M[8:10, 8:10]), np.ascontiguousarray(M[8:10, 3:6])))
+    j_w = matmul(w_inv_t, m_eta)                      # J W_eta (4.40)
+    c_bar = matvec(w_inv_t, c_level2[3:6])            # rows of W^-T C (4.42) times [theta_dot, psi_dot]
+    g_bar = matvec(w_inv_t, G[3:6])
+    diff = -math.cos(ar) * f_r + math.cos(al) * f_l
+    h5 = c_bar[1] + g_bar[1] + kb * sb * diff         # (4.42)
+    h6 = c_bar[2] + g_bar[2] + kb * cb * diff
+    tq5 = (j_w[1, 1] * v5 + j_w[1, 2] * v6) + h5         # Upsilon_2 (4.50) + h
+    tq6 = (j_w[2, 1] * v5 + j_w[2, 2] * v6) + h6
+    dy, dz = P[P_DY], P[P_DZ]
+    arg_r = (tq5 / dz + tq6 / dy) / (2.0 * f_r)
+    arg_l = (tq5 / dz - tq6 / dy) / (2.0 * f_l)
+    sat = abs(arg_r) > 1.0 or abs(arg_l) > 1.0
+    return math.asin(sigma(arg_r)), math.asin(sigma(arg_l)), tq5, tq6, sat, e_psi    # (4.48), (4.49)
+
+
+@kernel
+def input_matrix_kernel(q, P):
+    """B(q) (10 x 4) of (2.60): thrust columns [R_IB r; W_eta^T tau] (2.53)-(2.59), the servo torques."""
+    phi, th, psi, ar, al = q[3], q[4], q[5], q[6], q[7]
+    car, sar, cal, sal = math.cos(ar), math.sin(ar), math.cos(al), math.sin(al)
+    sb, cb, kb, dy, dz = math.sin(P[P_BETA]), math.cos(P[P_BETA]), P[P_KB], P[P_DY], P[P_DZ]
+    R = rotation_body_to_world_kernel(phi, th, psi)
+    WT = np.ascontiguousarray(euler_rate_matrix_kernel(phi, th).T)
+    r = np.empty((3, 2))
+    tau = np.empty((3, 2))
+    r[0, 0], r[1, 0], r[2, 0] = sar, car * sb, car * cb
+    r[0, 1], r[1, 1], r[2, 1] = sal, -cal * sb, cal * cb
+    tau[0, 0], tau[1, 0], tau[2, 0] = -car * cb * dy - kb * sar, sar * dz + kb * car * sb, sar * dy + kb * car * cb
+    tau[0, 1], tau[1, 1], tau[2, 1] = cal * cb * dy + kb * sal, sal * dz - kb * cal * sb, -sal * dy - kb * cal * cb
+    B = np.zeros((10, 4))
+    B[:3, :2] = matmul(R, r)
+    B[3:6, :2] = matmul(WT, tau)
+    B[6, 2] = 1.0
+    B[7, 3] = 1.0
+    return B
+
+
+@kernel
+def level1_kernel(mode, x, ref, M, G, c_all, P, table, s, phi_ref, alpha_ref_r, alpha_ref_l):
+    """Level 1, (4.27)-(4.37): (u, u_raw, thrust saturated, servo saturated, e_z).
+
+    The outputs' accelerations are Delta u + b with Delta, b the rows of M^-1 B and
+    M^-1 (-C q_dot - mu q_dot - G) (4.32)-(4.33); u = Delta^-1 (v - b) (4.37) makes them equal the
+    PID on z and the PDs on phi, alpha_R, alpha_L (4.35)-(4.36); then u is saturated to the
+    actuator limits of section 2.6.
+    """
+    q, qd = x[:10], x[10:]
+    g = table[mode]
+    e_z = q[2] - ref[R_POS + 2]
+    v = np.empty(4)
+    v[0] = ref[R_ACC + 2] + g[G_Z_KD] * (qd[2] - ref[R_VEL + 2]) + g[G_Z_KP] * e_z + g[G_Z_KI] * s[0]
+    v[1] = g[G_PHI_KD] * qd[3] + g[G_PHI_KP] * (q[3] - phi_ref)
+    v[2] = g[G_AL_KD] * qd[6] + g[G_AL_KP] * (q[6] - alpha_ref_r)
+    v[3] = g[G_AL_KD] * qd[7] + g[G_AL_KP] * (q[7] - alpha_ref_l)
+    rhs = np.empty((10, 5))
+    rhs[:, :4] = input_matrix_kernel(q, P)
+    for i in range(10):
+        rhs[i, 4] = -c_all[i] - P[P_MU + i] * qd[i] - G[i]
+    sol = lu_solve(M, rhs)
+    delta1 = np.empty((4, 4))
+    for i in range(4):
+        delta1[i] = sol[_LEVEL1[i], :4]
+        v[i] = v[i] - sol[_LEVEL1[i], 4]                # v - b (4.33)
+    u_raw = lu_solve_vector(delta1, v)
+    u = np.minimum(np.maximum(u_raw, P[P_UMIN:P_UMIN + 4]), P[P_UMAX:P_UMAX + 4])
+    return u, u_raw, u[0] != u_raw[0] or u[1] != u_raw[1], u[2] != u_raw[2] or u[3] != u_raw[3], e_z
+
+
+@kernel
+def cascade_kernel(mode, old_mode, x, ref, K, P, table, opts, s, dt):
+    """One step of the cascade on packed inputs: the O_* output vector (see :func:`cascade_step`).
+
+    The nominal model's terms at the estimate (:func:`nominal_terms`), level 3, level 2, level 1, then the integrators (forward Euler, clamped to
+    ``integrator_limit``) advance only where no limit in their own chain is active: the thrusts
+    for z; the tilt arcsin, the servos or the thrusts for psi; the attitude or the thrusts for
+    level 3. The thrust memory is low-passed with ``thrust_filter_tau``.
+    """
+    out = np.empty(O_OUT_LEN)
+    M, G, c_all, c_level3, c_level2 = nominal_terms(K, x)
+    phi_ref, theta_ref, v_xy, ups, rates, sat3, s = level3_kernel(mode, old_mode, x, ref, M, G, c_level3, P, table,
+                                                                  opts, s)
+    ar_ref, al_ref, tq5, tq6, sat2, e_psi = level2_kernel(mode, x, ref, M, G, c_level2, P, table, opts, s, theta_ref)
+    u, u_raw, sat_f, sat_s, e_z = level1_kernel(mode, x, ref, M, G, c_all, P, table, s, phi_ref, ar_ref, al_ref)
+    lim, tau = opts[O_INTEGRATOR_LIMIT], opts[O_THRUST_TAU]
+    lam = 1.0 if tau <= 0 else (dt / tau if dt / tau < 1.0 else 1.0)
+    nxt = s.copy()
+    for i in range(2):
+        nxt[S_THRUST + i] = s[S_THRUST + i] + lam * (u[i] - s[S_THRUST + i])
+    if not sat_f:
+        nxt[0] = _clamp(s[0] + e_z * dt, lim)
+    if not (sat2 or sat_s or sat_f):
+        nxt[1] = _clamp(s[1] + e_psi * dt, lim)
+    if not (sat3 or sat_f):
+        for k in range(2, 8):
+            if not math.isnan(rates[k]):
+                nxt[k] = _clamp(s[k] + rates[k] * dt, lim)
+    out[O_U:O_U + 4] = u
+    out[O_U_RAW:O_U_RAW + 4] = u_raw
+    out[O_PHI_REF], out[O_THETA_REF] = phi_ref, theta_ref
+    out[O_ALPHA_REF], out[O_ALPHA_REF + 1] = ar_ref, al_ref
+    out[O_ACCEL:O_ACCEL + 2] = v_xy
+    out[O_FORCE:O_FORCE + 2] = ups
+    out[O_TORQUE], out[O_TORQUE + 1] = tq5, tq6
+    out[O_SAT3], out[O_SAT2], out[O_SAT_THRUST], out[O_SAT_SERVO] = sat3, sat2, sat_f, sat_s
+    out[O_E_Z], out[O_E_PSI] = e_z, e_psi
+    out[O_NEXT:O_NEXT + S_LEN] = nxt
+    out[O_TRANSFERRED:O_TRANSFERRED + S_LEN] = s
+    out[O_RATES:O_RATES + 8] = rates
+    return out
+
+
+# ---------------------------------------------------------------------------- the Python face
+
 @dataclass(frozen=True)
 class CascadeTerms:
-    """The nominal model at the estimate, computed once per step and shared by the three levels.
+    """The nominal model at the estimate, shared by the three levels (:func:`nominal_terms`).
 
-    ``q``, ``qd``: the estimate x = [q, q_dot] (2.63); ``R``: R_IB (A.7); ``W``: W_eta (2.39);
-    ``M``, ``C``, ``G``: mass, Coriolis and gravity terms of (2.66); ``f_r``, ``f_l``: the
-    thrust memory floored at ``thrust_floor``, the divisors of (4.48), (4.49), (4.61), (4.64).
+    ``x`` = [q, q_dot] (2.63), contiguous; ``R``: R_IB (A.7); ``W``: W_eta (2.39); ``M``, ``G``: mass matrix and
+    gravity of (2.66); ``c``: C(q, q_dot) q_dot; ``c_level3``, ``c_level2``: the Coriolis block products of
+    levels 3 and 2; ``f_r``, ``f_l``: the thrust memory floored at ``thrust_floor``, the divisors of (4.48),
+    (4.49), (4.61), (4.64).
     """
 
-    q: np.ndarray
-    qd: np.ndarray
+    x: np.ndarray
     R: np.ndarray
     W: np.ndarray
     M: np.ndarray
-    C: np.ndarray
     G: np.ndarray
+    c: np.ndarray
+    c_level3: np.ndarray
+    c_level2: np.ndarray
     f_r: float
     f_l: float
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[:10]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.x[10:]
 
 
 def cascade_terms(x: np.ndarray, model: TiltrotorModel, cs: CascadeState, floor: float) -> CascadeTerms:
     """Evaluate :class:`CascadeTerms` at the estimate ``x`` with the thrust memory of ``cs``."""
-    q, qd = x[:10], x[10:]
-    phi, theta, psi = q[3], q[4], q[5]
-    return CascadeTerms(q=q, qd=qd, R=rotation_body_to_world(phi, theta, psi), W=euler_rate_matrix(phi, theta),
-                        M=model.mass_matrix(q), C=model.coriolis_matrix(q, qd), G=model.gravity(q),
-                        f_r=max(cs.thrust[0], floor), f_l=max(cs.thrust[1], floor))
+    x = np.ascontiguousarray(x, dtype=float)
+    M, G, c, c3, c2 = nominal_terms(model._kernel_params, x)
+    return CascadeTerms(x=x, R=rotation_body_to_world_kernel(x[3], x[4], x[5]), W=euler_rate_matrix_kernel(x[3], x[4]),
+                        M=M, G=G, c=c, c_level3=c3, c_level2=c2, f_r=_floored(float(cs.thrust[0]), floor),
+                        f_l=_floored(float(cs.thrust[1]), floor))
 
 
 @dataclass(frozen=True)
@@ -283,195 +720,117 @@ class Level1Output:
     e_z: float
 
 
+def _rates_dict(rates: np.ndarray) -> dict:
+    return {STATE_FIELDS[k]: float(rates[k]) for k in range(2, 8) if not math.isnan(rates[k])}
+
+
+def _packed(mode: str, model: TiltrotorModel, gains: GainSet, ref):
+    gains.outer(mode)                      # ParamError if the set has no gains for it
+    table, opts = packed_gains(gains)
+    return _mode_index(mode), reference_vector(ref), model_vector(model), table, opts
+
+
 def level3_attitude(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet,
                     cs: CascadeState) -> Level3Output:
-    """Level 3, (4.53)-(4.80): x, y (and the load) -> phi_ref, theta_ref.
-
-    The mode's acceleration demand v (4.79)-(4.90) is mapped through the x, y rows of the
-    reduced model over [x, y, gamma_1, gamma_2] (4.53)-(4.58) to the horizontal world force
-    U = Delta^-1 (v - b); the attitude that points the body thrust f^B (2.53)-(2.54) along it
-    comes from Solution 1 (4.59)-(4.61, psi near 0) or the exact inverse of Solution 2
-    (4.62)-(4.64), then is clamped to ``max_tilt``. A mode change first moves the state
-    through :func:`bumpless_transfer`.
-    """
-    p = model.params
-    q, qd, M, C, G = terms.q, terms.qd, terms.M, terms.C, terms.G
-    phi, theta, psi = q[3], q[4], q[5]
-    floor = gains.thrust_floor
-    d, d_dot = load_relative(q, qd, p.l, terms.R, terms.W)
-    outer = gains.outer(mode)
-    if mode != cs.mode:
-        cs = bumpless_transfer(cs, mode, gains, q, qd, ref, d, d_dot, p.l, p.g)
-    v_xy, rates3 = outer_acceleration(mode, outer, q, qd, ref, cs, d, d_dot, p.l, p.g)
-    Mb = M[_BLOCK3]
-    hb = C[_BLOCK3] @ qd[_I_LEVEL3] + G[_I_LEVEL3]
-    Mb_inv = np.linalg.inv(Mb)
-    delta3 = Mb_inv[:2, :2]
-    b3 = -Mb_inv[:2, 2:] @ hb[2:]
-    ups = np.linalg.solve(delta3, v_xy - b3)
-    fb = body_thrust(q[6], q[7], terms.f_r, terms.f_l, p.beta)     # (4.56)
-    fz = max(fb[2], floor)
-    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    tx_xy = cp * ct * fb[0] + (cp * st * sf - sp * cf) * fb[1]
-    ty_xy = sp * ct * fb[0] + (sp * st * sf + cp * cf) * fb[1]
-    if gains.level3_solution == 1:
-        h1 = hb[0] - (tx_xy + sp * sf * fb[2])
-        h2 = hb[1] - (ty_xy + sp * st * cf * fb[2])
-        phi_ref, theta_ref, sat = solution1_attitude(ups[0] + h1, ups[1] + h2, phi, psi, fz, floor)
-    else:
-        h1 = hb[0] - tx_xy
-        h2 = hb[1] - ty_xy
-        phi_ref, theta_ref, sat = solution2_attitude((ups[0] + h1) / fz, (ups[1] + h2) / fz, psi)
-    max_tilt = gains.max_tilt
-    if abs(phi_ref) > max_tilt or abs(theta_ref) > max_tilt:
-        sat = True
-        phi_ref = max(-max_tilt, min(max_tilt, phi_ref))
-        theta_ref = max(-max_tilt, min(max_tilt, theta_ref))
-    return Level3Output(phi_ref=phi_ref, theta_ref=theta_ref, accel_xy=v_xy, force_xy=ups, rates=rates3,
-                        saturated=sat, state=cs)
+    """Level 3 (:func:`level3_kernel`); a mode change first moves the state through the bumpless transfer."""
+    m, r, P, table, opts = _packed(mode, model, gains, ref)
+    phi_ref, theta_ref, v, ups, rates, sat, s = level3_kernel(m, _mode_index(cs.mode), terms.x, r, terms.M, terms.G,
+                                                              terms.c_level3, P, table, opts, state_vector(cs))
+    return Level3Output(phi_ref=phi_ref, theta_ref=theta_ref, accel_xy=v, force_xy=ups, rates=_rates_dict(rates),
+                        saturated=bool(sat), state=cs if mode == cs.mode else state_from_vector(mode, s))
 
 
 def level2_tilt(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
                 theta_ref: float) -> Level2Output:
-    """Level 2, (4.39)-(4.52): theta, psi -> alpha_R,ref, alpha_L,ref.
-
-    The theta and psi rows of the attitude dynamics in Euler torques, J W_eta (4.40) with
-    h_5, h_6 of (4.42), give the torque demand Upsilon_2 = M_bar [v_5, v_6] (4.50) of the PD on
-    theta and the PID on psi (wrapped error); the tilt angles that produce it follow from the
-    rotor thrusts through the arcsin of (4.48)-(4.49), saturated by sigma (4.47).
-    ``level2_inertia`` picks the attitude inertia (module docstring).
-    """
-    p = model.params
-    qd, M, C, G = terms.qd, terms.M, terms.C, terms.G
-    theta, psi = terms.q[4], terms.q[5]
-    f_r, f_l = terms.f_r, terms.f_l
-    ar, al = terms.q[6], terms.q[7]
-    sb, cb, kb = math.sin(p.beta), math.cos(p.beta), drag_torque_ratio(p)
-    gi = gains.inner_for(mode)
-    e_theta = theta - theta_ref
-    e_psi = wrap_angle(psi - ref.psi)
-    v5 = gi.theta.kd * qd[4] + gi.theta.kp * e_theta
-    v6 = ref.psi_ddot + gi.psi.kd * (qd[5] - ref.psi_dot) + gi.psi.kp * e_psi + gi.psi.ki * cs.psi
-    w_inv_t = np.linalg.inv(terms.W.T)
-    m_eta = M[3:6, 3:6]
-    if gains.level2_inertia == "free_load":
-        m_eta = m_eta - M[3:6, 8:10] @ np.linalg.solve(M[8:10, 8:10], M[8:10, 3:6])
-    j_w = w_inv_t @ m_eta                           # J W_eta (4.40)
-    c_bar = w_inv_t @ C[3:6, 3:6]
-    g_bar = w_inv_t @ G[3:6]
-    m_bar = j_w[1:3, 1:3]
-    diff = -math.cos(ar) * f_r + math.cos(al) * f_l
-    h5 = c_bar[1, 1:3] @ qd[4:6] + g_bar[1] + kb * sb * diff     # (4.42)
-    h6 = c_bar[2, 1:3] @ qd[4:6] + g_bar[2] + kb * cb * diff
-    ups2 = m_bar @ np.array([v5, v6])                # (4.50)
-    dy, dz = p.d_y, p.d_z
-    tq5, tq6 = ups2[0] + h5, ups2[1] + h6
-    arg_r = (tq5 / dz + tq6 / dy) / (2.0 * f_r)
-    arg_l = (tq5 / dz - tq6 / dy) / (2.0 * f_l)
-    sat = abs(arg_r) > 1.0 or abs(arg_l) > 1.0
-    return Level2Output(alpha_ref=(math.asin(sigma(arg_r)), math.asin(sigma(arg_l))),   # (4.48), (4.49)
-                        torque=(float(tq5), float(tq6)), saturated=sat, e_psi=e_psi)
+    """Level 2 (:func:`level2_kernel`)."""
+    m, r, P, table, opts = _packed(mode, model, gains, ref)
+    ar, al, tq5, tq6, sat, e_psi = level2_kernel(m, terms.x, r, terms.M, terms.G, terms.c_level2, P, table, opts,
+                                                 state_vector(cs), float(theta_ref))
+    return Level2Output(alpha_ref=(ar, al), torque=(tq5, tq6), saturated=bool(sat), e_psi=e_psi)
 
 
 def level1_input(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
                  phi_ref: float, alpha_ref: tuple[float, float]) -> Level1Output:
-    """Level 1, (4.27)-(4.37): z, phi, alpha_R, alpha_L -> u = [f_R, f_L, tau_aR, tau_aL].
+    """Level 1 (:func:`level1_kernel`)."""
+    m, r, P, table, _ = _packed(mode, model, gains, ref)
+    u, u_raw, sat_f, sat_s, e_z = level1_kernel(m, terms.x, r, terms.M, terms.G, terms.c, P, table,
+                                                state_vector(cs), float(phi_ref), float(alpha_ref[0]),
+                                                float(alpha_ref[1]))
+    return Level1Output(u=u, u_raw=u_raw, thrust_saturated=bool(sat_f), servo_saturated=bool(sat_s), e_z=e_z)
 
-    The outputs' accelerations are Delta u + b with Delta, b the rows of M^-1 B and
-    M^-1 (-C q_dot - mu q_dot - G) (4.32)-(4.33); u = Delta^-1 (v - b) (4.37) makes them
-    equal the PID on z and the PDs on phi, alpha_R, alpha_L (4.35)-(4.36), then u is
-    saturated to the actuator limits of section 2.6.
+
+def load_relative(q: np.ndarray, qd: np.ndarray, l: float) -> tuple[np.ndarray, np.ndarray]:
+    """d = R_IB d4 (4.82) and d_dot (:func:`load_relative_kernel`) at the state (q, q_dot)."""
+    q, qd = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float)
+    return load_relative_kernel(q, qd, float(l), rotation_body_to_world_kernel(q[3], q[4], q[5]),
+                                euler_rate_matrix_kernel(q[3], q[4]))
+
+
+def reference_load_offset(ref, l: float, gravity: float) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal load offset d_ref (m) and its rate (m/s) that the reference's own motion drives (NLSD).
+
+    The load hangs from the vehicle like a pendulum; the load position is a flat output, so a
+    vehicle flying the reference with acceleration a, jerk j, snap s carries its load at
+    d = -l w / |w|, w = a + g e_z (the cable along the specific force, as at hover, where it
+    hangs plumb), plus the pendulum's lag: per axis d_ddot + (g/l) d = -a gives, to second
+    order, d = -(l/g) a + (l/g)^2 s (|w| in place of g). d_dot_ref is the time derivative of
+    -l w / |w| (the snap term's rate, which needs the fifth derivative, is left out).
+    A reference without ``jerk`` or ``snap`` counts them as zero.
     """
-    p = model.params
-    q, qd, M, C, G = terms.q, terms.qd, terms.M, terms.C, terms.G
-    gi = gains.inner_for(mode)
-    e_z = q[2] - ref.pos[2]
-    v1 = ref.acc[2] + gi.z.kd * (qd[2] - ref.vel[2]) + gi.z.kp * e_z + gi.z.ki * cs.z
-    v2 = gi.phi.kd * qd[3] + gi.phi.kp * (q[3] - phi_ref)
-    v3 = gi.alpha.kd * qd[6] + gi.alpha.kp * (q[6] - alpha_ref[0])
-    v4 = gi.alpha.kd * qd[7] + gi.alpha.kp * (q[7] - alpha_ref[1])
-    B = model.input_matrix(q)
-    rhs = -(C @ qd) - np.asarray(p.mu) * qd - G
-    sol = np.linalg.solve(M, np.column_stack([B, rhs]))
-    delta1 = sol[_I_LEVEL1, :4]                      # (4.32)
-    b1 = sol[_I_LEVEL1, 4]                           # (4.33)
-    u_raw = np.linalg.solve(delta1, np.array([v1, v2, v3, v4]) - b1)
-    u = p.saturate(u_raw)
-    return Level1Output(u=u, u_raw=u_raw, thrust_saturated=bool(np.any(u[:2] != u_raw[:2])),
-                        servo_saturated=bool(np.any(u[2:] != u_raw[2:])), e_z=e_z)
+    r = np.zeros(R_LEN)
+    r[R_ACC:R_ACC + 3] = ref.acc
+    for key, at in (("jerk", R_JERK), ("snap", R_SNAP)):
+        if getattr(ref, key, None) is not None:
+            r[at:at + 3] = getattr(ref, key)
+    return reference_load_offset_kernel(r, float(l), float(gravity))
 
 
-def integrate_errors(cs: CascadeState, mode: str, gains: GainSet, l3: Level3Output, l2: Level2Output,
-                     l1: Level1Output, dt: float) -> CascadeState:
-    """Controller state for the next step: integrators with conditional integration, thrust memory.
-
-    An integrator advances (forward Euler, clamped to +-``integrator_limit``) only when no
-    limit in its own chain is active: the thrusts for z; the tilt arcsin, the servos or the
-    thrusts for psi; the attitude (sigma of 4.47 or ``max_tilt``) or the thrusts for level 3.
-    The thrust memory is low-passed with ``thrust_filter_tau``.
-    """
-    lim = gains.integrator_limit
-    clamp = lambda v: max(-lim, min(lim, v))
-    tau = gains.thrust_filter_tau
-    lam = 1.0 if tau <= 0 else min(1.0, dt / tau)
-    u = l1.u
-    new = replace(cs, mode=mode, thrust=cs.thrust + lam * (u[:2] - cs.thrust))
-    if not l1.thrust_saturated:
-        new.z = clamp(cs.z + l1.e_z * dt)
-    if not (l2.saturated or l1.servo_saturated or l1.thrust_saturated):
-        new.psi = clamp(cs.psi + l2.e_psi * dt)
-    if not (l3.saturated or l1.thrust_saturated):
-        for k, rate in l3.rates.items():
-            setattr(new, k, clamp(getattr(cs, k) + rate * dt))
-    return new
+def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d, d_dot, l: float,
+                       gravity: float) -> tuple[np.ndarray, dict]:
+    """Level-3 demand v and its integrand rates of ``mode`` with the outer gains ``g`` (:func:`outer_acceleration_kernel`)."""
+    zero = PID()
+    row = _gain_row(g, InnerGains(zero, zero, zero, zero, zero))
+    r = np.zeros(R_LEN)
+    r[R_POS:R_POS + 3], r[R_VEL:R_VEL + 3], r[R_ACC:R_ACC + 3] = ref.pos, ref.vel, ref.acc
+    for key, at in (("jerk", R_JERK), ("snap", R_SNAP)):
+        if getattr(ref, key, None) is not None:
+            r[at:at + 3] = getattr(ref, key)
+    v, rates = outer_acceleration_kernel(_mode_index(mode), row, np.asarray(q, float), np.asarray(qd, float), r,
+                                         state_vector(cs), np.asarray(d, float), np.asarray(d_dot, float), float(l),
+                                         float(gravity))
+    return v, _rates_dict(rates)
 
 
 def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
                  dt: float, mode: str | None = None) -> CascadeOutput:
     """One step of the cascade: state estimate x = [q, q_dot] (2.63), reference, nominal model.
 
-    Level 3 (:func:`level3_attitude`), level 2 (:func:`level2_tilt`), level 1
-    (:func:`level1_input`) on the shared :func:`cascade_terms`, then
-    :func:`integrate_errors`. Returns the saturated command and the state for the next step.
+    One compiled call, :func:`cascade_kernel`: the nominal model's terms at the estimate, level 3, level 2,
+    level 1 and the integrators. Returns the saturated
+    command and the state for the next step.
     """
     mode = mode or cs.mode
-    if mode not in MODES:
-        raise ValueError(f"unknown cascade mode {mode!r} (known: {', '.join(MODES)})")
-    terms = cascade_terms(x, model, cs, gains.thrust_floor)
-    l3 = level3_attitude(mode, terms, ref, model, gains, cs)
-    cs = l3.state
-    l2 = level2_tilt(mode, terms, ref, model, gains, cs, l3.theta_ref)
-    l1 = level1_input(mode, terms, ref, model, gains, cs, l3.phi_ref, l2.alpha_ref)
-    saturated = l1.thrust_saturated or l1.servo_saturated or l2.saturated or l3.saturated
-    new = integrate_errors(cs, mode, gains, l3, l2, l1, dt)
-    return CascadeOutput(u=l1.u, phi_ref=l3.phi_ref, theta_ref=l3.theta_ref, alpha_ref=l2.alpha_ref,
-                         accel_xy=(float(l3.accel_xy[0]), float(l3.accel_xy[1])), saturated=saturated, state=new)
+    m, r, P, table, opts = _packed(mode, model, gains, ref)
+    x = np.ascontiguousarray(x, dtype=float)
+    o = cascade_kernel(m, _mode_index(cs.mode), x, r, model._kernel_params, P, table, opts, state_vector(cs),
+                       float(dt))
+    saturated = bool(o[O_SAT3] or o[O_SAT2] or o[O_SAT_THRUST] or o[O_SAT_SERVO])
+    return CascadeOutput(u=o[O_U:O_U + 4].copy(), phi_ref=float(o[O_PHI_REF]), theta_ref=float(o[O_THETA_REF]),
+                         alpha_ref=(float(o[O_ALPHA_REF]), float(o[O_ALPHA_REF + 1])),
+                         accel_xy=(float(o[O_ACCEL]), float(o[O_ACCEL + 1])), saturated=saturated,
+                         state=state_from_vector(mode, o[O_NEXT:O_NEXT + S_LEN]))
 
 
-def bumpless_transfer(cs: CascadeState, new_mode: str, gains: GainSet, q, qd, ref, d, d_dot, l: float,
-                      gravity: float) -> CascadeState:
-    """Controller state for ``new_mode`` whose level-3 demand equals the old mode's now.
-
-    The old law's acceleration demand v_old is computed from the current state;
-    the new law's integrator (position error for NLPT/NLLS, load offset for
-    PENDULUM) absorbs the difference, within the anti-windup clamp. Where the
-    new law has no integral gain, the demand is allowed to step.
-    """
-    v_old, _ = outer_acceleration(cs.mode, gains.outer(cs.mode), q, qd, ref, cs, d, d_dot, l, gravity)
-    new = replace(cs, mode=new_mode, load_x=0.0, load_y=0.0, d_x=0.0, d_y=0.0, x=0.0, y=0.0)
-    g = gains.outer(new_mode)
-    v_new, _ = outer_acceleration(new_mode, g, q, qd, ref, new, d, d_dot, l, gravity)
-    lim = gains.integrator_limit
-    if new_mode == "pendulum":
-        if g.d.ki != 0:
-            new.d_x, new.d_y = (float(np.clip((v_old[i] - v_new[i]) / g.d.ki, -lim, lim)) for i in range(2))
-    else:
-        ki = (g.x.ki, g.y.ki)
-        vals = [float(np.clip((v_old[i] - v_new[i]) / ki[i], -lim, lim)) if ki[i] != 0 else 0.0
-                for i in range(2)]
-        new.x, new.y = vals
-    return new
+def bumpless_transfer(cs: CascadeState, new_mode: str, gains: GainSet, x: np.ndarray, ref,
+                      model: TiltrotorModel) -> CascadeState:
+    """Controller state for ``new_mode`` whose level-3 demand equals ``cs.mode``'s at the estimate ``x``
+    (:func:`bumpless_transfer_kernel`)."""
+    _, r, P, table, opts = _packed(new_mode, model, gains, ref)
+    x = np.ascontiguousarray(x, dtype=float)
+    d, d_dot = load_relative(x[:10], x[10:], P[P_L])
+    s = bumpless_transfer_kernel(_mode_index(cs.mode), _mode_index(new_mode), table, opts[O_INTEGRATOR_LIMIT],
+                                 x[:10], x[10:], r, state_vector(cs), d, d_dot, P[P_L], P[P_G])
+    return state_from_vector(new_mode, s)
 
 
 class CascadeController:

@@ -100,6 +100,21 @@ centroid, half a window back. The status says how old the last fix
 is and whether the filter is predicting through a gap. The reported
 covariance does not include the uncertainty of the disturbance estimate used
 in the prediction.
+
+Implementation
+--------------
+The arithmetic of :meth:`Estimator.predict`, :meth:`Estimator.correct` and
+:attr:`Estimator.estimate` is done by the compiled kernels of
+:mod:`autopilot.estimation.filter_kernels` (numba, IEEE arithmetic, loaded
+from the on-disk cache at the first call), on the filter's memory packed in
+two arrays (:class:`FilterState`); the classes here keep the interface, the
+checks' messages and the status. Prediction and estimate are the same
+element-wise operations as before (the same bits); a correction's small
+matrix products and solves (LU with partial pivoting) round differently from
+numpy's BLAS and LAPACK, by about 1e-15 relative
+(``tests/test_lkfui_compiled.py`` checks them against the former numpy code).
+:class:`Estimate` views one array of values made per step, and assembles its
+``status`` only when it is read.
 """
 
 from __future__ import annotations
@@ -107,7 +122,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -116,15 +130,16 @@ import numpy as np
 
 from dynamics.kinematics import body_thrust
 
+from . import filter_kernels as fk
+
 FILTERS = ("lkfui", "lkf")
 G_MATRICES = ("Ts", "tau_s")
 Q_MODELS = ("white_force", "diag")
-TIME_EPS_S = 1e-9   # s, tolerance when comparing times computed in different ways
+TIME_EPS_S = fk.TIME_EPS_S   # s, 1e-9, tolerance when comparing times computed in different ways
 
 _KEYS = ("filter", "tau_s", "gps_period_s", "g_matrix", "mass_kg", "gravity_m_s2", "q_diag",
          "q_model", "force_sigma_n", "r_diag", "p0_diag", "d0", "gap_factor", "history_s", "gap_disturbance_window_s", "baro_r_m2")
 
-_E3 = np.array([0.0, 0.0, 1.0])
 _I6 = np.eye(6)
 
 
@@ -392,9 +407,13 @@ def constrained_gain(P_xy: np.ndarray, P_yy: np.ndarray, E: np.ndarray | None,
 
 
 # ---------------------------------------------------------------------------- state, output
-@dataclass
 class FilterState:
     """Everything the filter remembers (no hidden state elsewhere).
+
+    The numbers live in two packed arrays, ``z`` (float64) and ``zi`` (int64),
+    that the compiled kernels of :mod:`~autopilot.estimation.filter_kernels`
+    update in place (layout there); the array attributes below are views of
+    ``z``, the scalars read from it.
 
     Attributes
     ----------
@@ -403,40 +422,81 @@ class FilterState:
     t_anchor : float
         Time of the last correction (or of the initialisation), s.
     x_post, P_post : ndarray
-        ``x_k|k`` and ``P_k|k`` at ``t_anchor``.
+        ``x_k|k`` (6,) and ``P_k|k`` (6, 6) at ``t_anchor``.
     x_prior : ndarray, shape (6,)
         Prior chain (5.11) propagated from ``x_post`` to ``t``, without ``d``.
     d_hat : ndarray, shape (3,)
         Disturbance estimate (5.36) used in (5.37), N.
-    d_recent : deque of ndarray
-        The last ``d_hat`` values (``gap_disturbance_window_s``).
+    d_recent : tuple of ndarray
+        The last ``d_hat`` values (``gap_disturbance_window_s``), oldest first (copies).
     d_mean : ndarray, shape (3,)
         Their least-squares mean (:func:`window_weights`), used beyond the first ``T_s`` of a gap.
-    history : deque of (t, x_prior, force)
+    history : tuple of (t, x_prior, force)
         Prior chain at each step since ``t_anchor`` (at most ``history_s``
         back) and the known force ``u`` over the step ending at ``t``, for
-        late fixes.
+        late fixes, oldest first (copies).
     last_fix_t, last_fix_seq
         Validity time and sequence number of the last assimilated fix.
+    last_innovation : ndarray or None
+        Innovation (5.12) of the last assimilated fix, the observed rows only.
     """
 
-    t: float
-    t_anchor: float
-    x_post: np.ndarray
-    P_post: np.ndarray
-    x_prior: np.ndarray
-    d_hat: np.ndarray
-    d_recent: deque
-    d_mean: np.ndarray
-    history: deque
-    last_fix_t: float = -math.inf
-    last_fix_seq: int | None = None
-    fixes_used: int = 0
-    fixes_rejected: int = 0
-    last_fix_rejected_reason: str | None = None
-    last_fix_late_s: float = 0.0
-    last_fix_partial: str | None = None
-    last_innovation: np.ndarray | None = None
+    __slots__ = ("z", "zi", "d_len", "hist_len", "last_fix_seq", "fixes_used", "fixes_rejected",
+                 "last_fix_rejected_reason", "last_fix_late_s", "last_fix_partial")
+
+    def __init__(self, t0: float, x0: np.ndarray, P0: np.ndarray, d0: np.ndarray, d_len: int, hist_len: int):
+        self.d_len, self.hist_len = d_len, hist_len
+        z = np.zeros(fk.state_size(d_len, hist_len))
+        z[fk.Z_T] = z[fk.Z_T_ANCHOR] = t0
+        z[fk.Z_LAST_FIX_T] = -math.inf
+        z[fk.Z_X_POST:fk.Z_X_POST + 6] = x0
+        z[fk.Z_P_POST:fk.Z_P_POST + 36] = P0.reshape(36)
+        z[fk.Z_X_PRIOR:fk.Z_X_PRIOR + 6] = x0
+        z[fk.Z_D_HAT:fk.Z_D_HAT + 3] = d0
+        z[fk.Z_D_MEAN:fk.Z_D_MEAN + 3] = d0
+        z[fk.Z_INNOVATION:fk.Z_INNOVATION + 6] = math.nan
+        z[fk.Z_D_RECENT:fk.Z_D_RECENT + 3] = d0
+        h0 = fk.history_offset(d_len)
+        z[h0] = t0
+        z[h0 + 1:h0 + 7] = x0                    # first history entry: (t0, x0, no force)
+        zi = np.zeros(fk.ZI_SIZE, dtype=np.int64)
+        zi[fk.ZI_HIST_LEN] = zi[fk.ZI_DREC_LEN] = 1
+        self.z, self.zi = z, zi
+        self.last_fix_seq = None
+        self.fixes_used = self.fixes_rejected = 0
+        self.last_fix_rejected_reason = None
+        self.last_fix_late_s = 0.0
+        self.last_fix_partial = None
+
+    t = property(lambda self: float(self.z[fk.Z_T]), doc="Time of the current estimate, s.")
+    t_anchor = property(lambda self: float(self.z[fk.Z_T_ANCHOR]), doc="Time of the last correction, s.")
+    last_fix_t = property(lambda self: float(self.z[fk.Z_LAST_FIX_T]),
+                          doc="Validity time of the last assimilated fix (-inf if none), s.")
+    x_post = property(lambda self: self.z[fk.Z_X_POST:fk.Z_X_POST + 6], doc="x_k|k (view).")
+    P_post = property(lambda self: self.z[fk.Z_P_POST:fk.Z_P_POST + 36].reshape(6, 6), doc="P_k|k (view).")
+    x_prior = property(lambda self: self.z[fk.Z_X_PRIOR:fk.Z_X_PRIOR + 6], doc="Prior chain at t (view).")
+    d_hat = property(lambda self: self.z[fk.Z_D_HAT:fk.Z_D_HAT + 3], doc="d_hat (5.36), N (view).")
+    d_mean = property(lambda self: self.z[fk.Z_D_MEAN:fk.Z_D_MEAN + 3], doc="Window mean of d_hat, N (view).")
+
+    @property
+    def d_recent(self) -> tuple:
+        head, n = int(self.zi[fk.ZI_DREC_HEAD]), int(self.zi[fk.ZI_DREC_LEN])
+        at = [fk.Z_D_RECENT + 3 * ((head + k) % self.d_len) for k in range(n)]
+        return tuple(self.z[a:a + 3].copy() for a in at)
+
+    @property
+    def history(self) -> tuple:
+        head, n = int(self.zi[fk.ZI_HIST_HEAD]), int(self.zi[fk.ZI_HIST_LEN])
+        h0 = fk.history_offset(self.d_len)
+        at = [h0 + fk.HISTORY_STRIDE * ((head + k) % self.hist_len) for k in range(n)]
+        return tuple((float(self.z[a]), self.z[a + 1:a + 7].copy(), self.z[a + 7:a + 10].copy()) for a in at)
+
+    @property
+    def last_innovation(self) -> np.ndarray | None:
+        if self.fixes_used == 0:
+            return None
+        nu = self.z[fk.Z_INNOVATION:fk.Z_INNOVATION + 6]
+        return nu[np.isfinite(nu)].copy()
 
 
 @dataclass(frozen=True)
@@ -480,9 +540,12 @@ class EstimatorStatus:
     last_fix_partial: str | None
 
 
-@dataclass(frozen=True)
 class Estimate:
-    """Output of the estimator at one controller step (world ENU, SI).
+    """Output of the estimator at one controller step (world ENU, SI); read-only.
+
+    Built by :attr:`Estimator.estimate` from one array of values (the
+    ``E_*`` layout of :mod:`~autopilot.estimation.filter_kernels`), which the
+    array attributes view; ``status`` is assembled when read.
 
     Attributes
     ----------
@@ -501,21 +564,50 @@ class Estimate:
     status : EstimatorStatus
     """
 
-    t: float
-    position: np.ndarray
-    velocity: np.ndarray
-    disturbance: np.ndarray
-    disturbance_mean: np.ndarray
-    covariance: np.ndarray
-    status: EstimatorStatus
+    __slots__ = ("values", "_fix_info")
+
+    def __init__(self, values: np.ndarray, fix_info: tuple):
+        self.values = values            # E_* layout
+        self._fix_info = fix_info       # (filter, tau_s, gap_s, used, rejected, reason, late_s, partial)
+
+    t = property(lambda self: float(self.values[fk.E_T]), doc="Time, s.")
+    position = property(lambda self: self.values[fk.E_POSITION:fk.E_POSITION + 3], doc="m, ENU.")
+    velocity = property(lambda self: self.values[fk.E_VELOCITY:fk.E_VELOCITY + 3], doc="m/s, ENU.")
+    disturbance = property(lambda self: self.values[fk.E_DISTURBANCE:fk.E_DISTURBANCE + 3], doc="d_hat (5.36), N.")
+    disturbance_mean = property(lambda self: self.values[fk.E_DISTURBANCE_MEAN:fk.E_DISTURBANCE_MEAN + 3],
+                                doc="Window mean of d_hat, N.")
+    covariance = property(lambda self: self.values[fk.E_COVARIANCE:fk.E_COVARIANCE + 36].reshape(6, 6),
+                          doc="Covariance of [p; v] (5.25).")
 
     @property
     def x(self) -> np.ndarray:
         """State ``[p; v]``, shape (6,)."""
-        return np.concatenate([self.position, self.velocity])
+        return self.values[fk.E_POSITION:fk.E_POSITION + 6].copy()
+
+    @property
+    def status(self) -> EstimatorStatus:
+        name, tau_s, gap_s, used, rejected, reason, late_s, partial = self._fix_info
+        v = self.values
+        t = float(v[fk.E_T])
+        age = t - float(v[fk.E_LAST_FIX_T])
+        return EstimatorStatus(
+            filter=name, t=t, gps_age_s=age, steps_since_fix=int(round((t - float(v[fk.E_T_ANCHOR])) / tau_s)),
+            predicting_through_gap=bool(age > gap_s + TIME_EPS_S), fixes_used=used, fixes_rejected=rejected,
+            last_fix_rejected_reason=reason, last_fix_late_s=late_s, last_fix_partial=partial)
 
 
 # ---------------------------------------------------------------------------- filters
+_FIX_REASONS = {fk.FIX_NAN: "nan", fk.FIX_REPEATED: "repeated", fk.FIX_OUT_OF_ORDER: "out_of_order",
+                fk.FIX_FUTURE: "future", fk.FIX_TOO_OLD: "too_old"}
+
+
+def _unpack3(v) -> tuple[float, float, float]:
+    """Three floats of a position or velocity group (tuple, list or array of 3)."""
+    if type(v) is not tuple or len(v) != 3:
+        v = np.asarray(v, dtype=float).reshape(3)
+    return float(v[0]), float(v[1]), float(v[2])
+
+
 class Estimator:
     """Shared machinery of :class:`Lkfui` and :class:`ClassicKf`.
 
@@ -528,9 +620,14 @@ class Estimator:
     position, velocity : array_like, shape (3,), optional
         Initial estimate ``x_0|0`` (default zero); ``P_0|0 = diag(p0_diag)``
         and ``d_0|0 = d0`` from the parameters.
+
+    The numerical work is done by the compiled kernels of
+    :mod:`~autopilot.estimation.filter_kernels`; ``_Q`` and ``_R`` are read at
+    every correction (the autopilot's ``EST_*`` parameters replace them).
     """
 
     name = "base"
+    _uses_disturbance = True
 
     def __init__(self, params: LkfuiParams | None = None, t0: float = 0.0,
                  position=None, velocity=None):
@@ -544,7 +641,10 @@ class Estimator:
         self._G_tau = input_matrix(p.tau_s, self._m)
         self._hist_len = int(math.ceil(p.history_s / p.tau_s)) + 2
         self._d_len = max(1, int(round(p.gap_disturbance_window_s / p.gps_period_s)))
-        self._d_w = [window_weights(n) for n in range(self._d_len + 1)]
+        self._hist0 = fk.history_offset(self._d_len)
+        self._d_w = np.zeros((self._d_len + 1, self._d_len))
+        for n in range(1, self._d_len + 1):
+            self._d_w[n, :n] = window_weights(n)
         self.reset(t0, position, velocity)
 
     # ------------------------------------------------------------------ public API
@@ -561,12 +661,8 @@ class Estimator:
         d0 = np.array(self.params.d0 if disturbance is None else disturbance, dtype=float).reshape(3)
         if not self._uses_disturbance:
             d0 = np.zeros(3)
-        t0 = float(t0)
-        hist: deque = deque(maxlen=self._hist_len)
-        hist.append((t0, x0.copy(), np.zeros(3)))
-        self.state = FilterState(t=t0, t_anchor=t0, x_post=x0.copy(), P_post=P0, x_prior=x0.copy(),
-                                 d_hat=d0, d_recent=deque([d0], maxlen=self._d_len), d_mean=d0.copy(),
-                                 history=hist)
+        self.state = FilterState(float(t0), x0, P0, d0, self._d_len, self._hist_len)
+        self._fix_info_update()
 
     def predict(self, t: float, known_force_enu) -> None:
         """Advance the estimate to time ``t`` at the controller rate (5.37).
@@ -585,20 +681,20 @@ class Estimator:
         ValueError
             If ``t`` is earlier than the current time or the force is not finite.
         """
+        f = known_force_enu
+        if type(f) is not np.ndarray or f.dtype != np.float64:
+            f = np.asarray(f, dtype=float).reshape(3)
         s = self.state
-        t = float(t)
-        dt = t - s.t
-        if dt < -TIME_EPS_S:
-            raise ValueError(f"{type(self).__name__}.predict: time went backwards ({t} < {s.t})")
-        if dt <= TIME_EPS_S:
-            return
-        fx, fy, fz = (float(c) for c in known_force_enu)
-        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
-            raise ValueError(f"{type(self).__name__}.predict: known force is not finite: {(fx, fy, fz)}")
-        f = np.array((fx, fy, fz - self._m * self._g))
-        s.x_prior = _propagate(s.x_prior, f, dt, self._m)          # (5.11), one step of (5.37)
-        s.t = t
-        s.history.append((t, s.x_prior, f))
+        code = fk.predict(s.z, s.zi, self._hist0, self._hist_len, float(t), f, self._m, self._g)
+        if code >= fk.PREDICT_BACKWARDS:
+            self._predict_failed(code, t, f)
+
+    def _predict_failed(self, code: int, t: float, force) -> None:
+        """Raise the error of a rejected :meth:`predict` (``filter_kernels.PREDICT_*`` code)."""
+        if code == fk.PREDICT_BACKWARDS:
+            raise ValueError(f"{type(self).__name__}.predict: time went backwards ({float(t)} < {self.state.t})")
+        raise ValueError(f"{type(self).__name__}.predict: known force is not finite: "
+                         f"{tuple(float(c) for c in force)}")
 
     def correct(self, fix) -> bool:
         """Assimilate one GPS fix (5.13) if it is usable.
@@ -617,145 +713,77 @@ class Estimator:
         s = self.state
         tv = float(fix.t_validity)
         seq = getattr(fix, "seq", None)
-        p = np.asarray(fix.p_enu, dtype=float).reshape(3)
-        v = np.asarray(fix.v_enu, dtype=float).reshape(3)
-        p_ok, v_ok = bool(np.all(np.isfinite(p))), bool(np.all(np.isfinite(v)))
-        reason = None
-        if not math.isfinite(tv) or not (p_ok or v_ok):
-            reason = "nan"
-        elif abs(tv - s.last_fix_t) <= TIME_EPS_S or (seq is not None and seq == s.last_fix_seq):
-            reason = "repeated"
-        elif tv < s.t_anchor - TIME_EPS_S:
-            reason = "out_of_order"
-        elif tv > s.t + TIME_EPS_S:
-            reason = "future"
-        x_tv = None if reason else self._prior_at(tv)
-        if reason is None and x_tv is None:
-            reason = "too_old"
-        if reason:
+        px, py, pz = _unpack3(fix.p_enu)
+        vx, vy, vz = _unpack3(fix.v_enu)
+        code = fk.correct(s.z, s.zi, self._hist0, self._hist_len, self._Q, self._R, self._d_w, self._G_tau,
+                          tv, px, py, pz, vx, vy, vz, seq is not None and seq == s.last_fix_seq,
+                          self._constraint_kind(), self._m, self._ts)
+        if code != fk.FIX_USED:
             s.fixes_rejected += 1
-            s.last_fix_rejected_reason = reason
-            return False
-        rows = (([0, 1, 2] if p_ok else []) + ([3, 4, 5] if v_ok else []))
-        y = np.concatenate([p, v])[rows]
-        self._assimilate(tv, x_tv, y, rows)
-        s.last_fix_t, s.last_fix_seq = tv, seq
-        s.fixes_used += 1
-        s.last_fix_rejected_reason = None
-        s.last_fix_late_s = s.t - tv
-        s.last_fix_partial = None if (p_ok and v_ok) else ("position_only" if p_ok else "velocity_only")
-        return True
+            s.last_fix_rejected_reason = _FIX_REASONS[code]
+        else:
+            rows = int(s.zi[fk.ZI_ROWS])
+            s.last_fix_seq = seq
+            s.fixes_used += 1
+            s.last_fix_rejected_reason = None
+            s.last_fix_late_s = s.t - tv
+            s.last_fix_partial = (None if rows == fk.ROWS_POSITION | fk.ROWS_VELOCITY
+                                  else "position_only" if rows == fk.ROWS_POSITION else "velocity_only")
+        self._fix_info_update()
+        return code == fk.FIX_USED
 
     @property
     def estimate(self) -> Estimate:
         """Current estimate, covariance and status (see :class:`Estimate`)."""
+        values = np.empty(fk.E_SIZE)
+        fk.estimate(self.state.z, self._Q, self._m, self._ts, self._uses_disturbance, values)
+        return Estimate(values, self._fix_info)
+
+    def predict_frame(self, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta: float,
+                      force_noise, estimate_now: bool):
+        """One control period from a sensor frame in one compiled call (for :class:`StateEstimator`).
+
+        Builds x_hat's attitude, servo and load part and the known force ``T^I`` (2.55) with
+        :func:`~autopilot.estimation.filter_kernels.frame_state`, adds ``force_noise`` (array of 3,
+        or an empty array), predicts to ``t`` as :meth:`predict` and, if ``estimate_now`` (no fix
+        to assimilate first), puts the :attr:`estimate` into x_hat.
+
+        Returns
+        -------
+        x : ndarray, shape (20,)
+            x_hat (position and velocity only with ``estimate_now``).
+        force : ndarray, shape (3,)
+            ``T^I`` plus the noise, N.
+        estimate : Estimate or None
+            The estimate at ``t`` with ``estimate_now``.
+        """
         s = self.state
-        dt = s.t - s.t_anchor
-        x = s.x_prior.copy()
-        if self._uses_disturbance:
-            # (5.37) with d_hat for the first T_s after the fix, then d_mean (gap)
-            dt1, dt2 = min(dt, self._ts), max(dt - self._ts, 0.0)
-            if dt2 == 0.0:
-                x[:3] += (0.5 * dt1 * dt1 / self._m) * s.d_hat
-                x[3:] += (dt1 / self._m) * s.d_hat
-            else:
-                x[:3] += (0.5 * dt1 * dt1 + dt1 * dt2) / self._m * s.d_hat + (0.5 * dt2 * dt2 / self._m) * s.d_mean
-                x[3:] += (dt1 / self._m) * s.d_hat + (dt2 / self._m) * s.d_mean
-        P = _covariance_after(s.P_post, dt) + (dt / self._ts) * self._Q
-        age = s.t - s.last_fix_t
-        status = EstimatorStatus(
-            filter=self.name, t=s.t, gps_age_s=age,
-            steps_since_fix=int(round(dt / self.params.tau_s)),
-            predicting_through_gap=bool(age > self.params.gap_factor * self._ts + TIME_EPS_S),
-            fixes_used=s.fixes_used, fixes_rejected=s.fixes_rejected,
-            last_fix_rejected_reason=s.last_fix_rejected_reason,
-            last_fix_late_s=s.last_fix_late_s, last_fix_partial=s.last_fix_partial)
-        return Estimate(t=s.t, position=x[:3].copy(), velocity=x[3:].copy(),
-                        disturbance=s.d_hat.copy(), disturbance_mean=s.d_mean.copy(), covariance=P,
-                        status=status)
+        x, force = np.empty(20), np.empty(3)
+        values = np.empty(fk.E_SIZE if estimate_now else 0)
+        code = fk.frame_predict(
+            s.z, s.zi, self._hist0, self._hist_len, self._Q, self._m, self._g, self._ts, self._uses_disturbance,
+            float(t), eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta, np.tan(eta[1]),
+            force_noise, x, force, values)
+        if code >= fk.PREDICT_BACKWARDS:
+            self._predict_failed(code, t, force)
+        return x, force, (Estimate(values, self._fix_info) if estimate_now else None)
+
+    def estimate_into(self, x: np.ndarray) -> Estimate:
+        """:attr:`estimate`, with its position and velocity also written into x_hat ``x[0:3]``, ``x[10:13]``."""
+        values = np.empty(fk.E_SIZE)
+        fk.estimate_into(self.state.z, self._Q, self._m, self._ts, self._uses_disturbance, values, x)
+        return Estimate(values, self._fix_info)
 
     # ------------------------------------------------------------------ internals
-    _uses_disturbance = True
-
-    def _gbar(self, dt: float) -> np.ndarray:
-        """``sum_j A^j G`` over ``dt``: ``Gbar`` (5.8) for ``dt = T_s``."""
-        return input_matrix(dt, self._m)
-
-    def _constraint(self, gbar: np.ndarray, C: np.ndarray, P_xy, P_yy):
-        """``(E_k, F_k)`` of (5.16), or None for no constraint."""
+    def _constraint_kind(self) -> int:
+        """The constraint (5.16) of the gain: a ``filter_kernels.CONSTRAINT_*`` value."""
         raise NotImplementedError
 
-    def _prior_at(self, tv: float) -> np.ndarray | None:
-        """Prior chain (5.11) at ``tv`` from the stored history (None if not covered)."""
-        hist = self.state.history
-        if tv < hist[0][0] - TIME_EPS_S:
-            return None
-        for i in range(len(hist) - 1, -1, -1):
-            ti, xi, _ = hist[i]
-            if abs(ti - tv) <= TIME_EPS_S:
-                return xi
-            if ti < tv:
-                # tv inside step i -> i+1: hold that step's force over the partial step
-                return _propagate(xi, hist[i + 1][2], tv - ti, self._m)
-        return None
-
-    def _assimilate(self, tv: float, x_prior_tv: np.ndarray, y: np.ndarray, rows: list[int]) -> None:
-        s = self.state
-        dt = tv - s.t_anchor
-        P_prior = _covariance_after(s.P_post, dt) + (dt / self._ts) * self._Q   # (5.25)
-        C = _I6[rows]
-        R = self._R[np.ix_(rows, rows)]
-        P_xy = P_prior @ C.T                                                # (5.27)
-        P_yy = C @ P_xy + R                                                 # (5.26)
-        gbar = self._gbar(dt)
-        # no time for an unknown input to act (fix at the initial time): no constraint
-        ef = self._constraint(gbar, C, P_xy, P_yy) if dt > TIME_EPS_S else None
-        L, _ = constrained_gain(P_xy, P_yy, *(ef if ef is not None else (None, None)))
-        nu = y - C @ x_prior_tv                                             # (5.12), (5.18)
-        x_post = x_prior_tv + L @ nu                                        # (5.13)
-        IKC = _I6 - L @ C
-        P_post = IKC @ P_prior @ IKC.T + L @ R @ L.T                        # (5.24), Joseph form
-        P_post = 0.5 * (P_post + P_post.T)
-        if ef is not None:
-            G_d = self._disturbance_matrix(gbar)
-            s.d_hat = np.linalg.solve(G_d.T @ G_d, G_d.T @ (L @ nu))       # (5.36)
-            s.d_recent.append(s.d_hat)
-            s.d_mean = self._d_w[len(s.d_recent)] @ np.array(s.d_recent)
-        # re-propagate the prior chain from tv to now (exact: the model is linear)
-        shift_hist = deque(maxlen=self._hist_len)
-        shift_hist.append((tv, x_post.copy(), np.zeros(3)))
-        delta0 = x_post - x_prior_tv
-        for ti, xi, fi in s.history:
-            if ti > tv + TIME_EPS_S:
-                shifted = xi + delta0
-                shifted[:3] += (ti - tv) * delta0[3:]
-                shift_hist.append((ti, shifted, fi))
-        s.x_prior = shift_hist[-1][1].copy() if len(shift_hist) > 1 else x_post.copy()
-        s.history = shift_hist
-        s.x_post, s.P_post, s.t_anchor = x_post, P_post, tv
-        s.last_innovation = nu
-
-    def _disturbance_matrix(self, gbar: np.ndarray) -> np.ndarray:
-        return gbar
-
-
-def _covariance_after(P: np.ndarray, dt: float) -> np.ndarray:
-    """``A(dt) P A(dt)^T`` by blocks (A = [[I, dt I], [0, I]])."""
-    out = P.copy()
-    pv = P[:3, 3:] + dt * P[3:, 3:]
-    out[:3, :3] += dt * (P[:3, 3:] + P[3:, :3]) + (dt * dt) * P[3:, 3:]
-    out[:3, 3:] = pv
-    out[3:, :3] = pv.T
-    return out
-
-
-def _propagate(x: np.ndarray, u: np.ndarray, dt: float, m: float) -> np.ndarray:
-    """``A(dt) x + B(dt) u`` (5.6), exact for a force held over ``dt``."""
-    out = np.empty(6)
-    a = u / m
-    out[:3] = x[:3] + dt * x[3:] + (0.5 * dt * dt) * a
-    out[3:] = x[3:] + dt * a
-    return out
+    def _fix_info_update(self) -> None:
+        """The status fields that change only when a fix is offered (for :attr:`Estimate.status`)."""
+        s, p = self.state, self.params
+        self._fix_info = (self.name, p.tau_s, p.gap_factor * self._ts, s.fixes_used, s.fixes_rejected,
+                          s.last_fix_rejected_reason, s.last_fix_late_s, s.last_fix_partial)
 
 
 class Lkfui(Estimator):
@@ -771,12 +799,8 @@ class Lkfui(Estimator):
 
     name = "lkfui"
 
-    def _constraint(self, gbar, C, P_xy, P_yy):
-        Gc = self._G_tau if self.params.g_matrix == "tau_s" else gbar
-        return C @ Gc, Gc
-
-    def _disturbance_matrix(self, gbar):
-        return self._G_tau if self.params.g_matrix == "tau_s" else gbar
+    def _constraint_kind(self) -> int:
+        return fk.CONSTRAINT_G_TAU if self.params.g_matrix == "tau_s" else fk.CONSTRAINT_GBAR
 
 
 class ClassicKf(Estimator):
@@ -789,8 +813,8 @@ class ClassicKf(Estimator):
     name = "lkf"
     _uses_disturbance = False
 
-    def _constraint(self, gbar, C, P_xy, P_yy):
-        return None
+    def _constraint_kind(self) -> int:
+        return fk.CONSTRAINT_NONE
 
 
 def make_estimator(params: LkfuiParams | None = None, t0: float = 0.0, position=None,

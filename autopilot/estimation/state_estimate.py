@@ -6,6 +6,11 @@ velocity come from the LKFUI (or the classic KF) fed with the 10 Hz DGPS and the
 known force T^I of (2.55) computed from the attitude estimate and the thrusts
 commanded over the last period. ``truth`` passes the true state through, for
 research runs (the chapter-4 full-state case).
+
+Per period the attitude, servo and load part of x_hat, the Euler rates, R_IB,
+T^I, the filter's prediction and (without a fix) its estimate are one compiled
+call (:meth:`~autopilot.estimation.lkfui.Estimator.predict_frame`); a period
+with fixes adds one call per fix and one for the estimate.
 """
 
 from __future__ import annotations
@@ -14,10 +19,9 @@ import math
 
 import numpy as np
 
-from dynamics.kinematics import euler_rates, rotation_body_to_world
-
 from .baro import BaroHeight
-from .lkfui import Estimate, LkfuiParams, known_force_enu, load_estimator, make_estimator, steady_covariance
+from .filter_kernels import truth_state
+from .lkfui import Estimate, LkfuiParams, load_estimator, make_estimator, steady_covariance
 
 ESTIMATORS = ("truth", "lkfui", "kf")
 
@@ -75,44 +79,51 @@ class StateEstimator:
         height above that home instead (:class:`~autopilot.estimation.baro.BaroHeight`).
         """
         t, truth, fixes = frame.t, frame.truth, frame.fixes
-        eta = np.asarray(frame.eta, float)
-        alpha = frame.alpha
-        eta_dot = euler_rates(eta[0], eta[1], np.asarray(frame.omega_body, float))
+        eta = frame.eta
         if self.kind == "truth":
             if truth is None:
                 raise ValueError("truth estimator needs the true state")
-            p, v = truth[:3], truth[10:13]
-        else:
-            if self.filter is None:
-                if truth is not None:
-                    self.initialise(t, truth[:3], truth[10:13], known=True)
-                else:
-                    first = fixes[0] if fixes else None
-                    self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3),
-                                    known=False)
-            R = rotation_body_to_world(*eta)
-            force = known_force_enu(R, alpha[0], alpha[1], thrust_applied[0], thrust_applied[1], self.beta)
-            if force_noise is not None:
-                force = force + force_noise()
-            self.filter.predict(t, force)
+            # eta, alpha, gamma and their rates, W_eta^-1 omega_B (2.39): one compiled call
+            x = np.empty(20)
+            truth_state(eta, frame.omega_body, frame.alpha, frame.alpha_dot, frame.gamma, frame.gamma_dot,
+                        self.beta, np.tan(eta[1]), _f64(truth), x)
+            return x
+        if self.filter is None:
+            if truth is not None:
+                self.initialise(t, truth[:3], truth[10:13], known=True)
+            else:
+                first = fixes[0] if fixes else None
+                self.initialise(t, first.p_enu if first else np.zeros(3), first.v_enu if first else np.zeros(3),
+                                known=False)
+        f = self.filter
+        # x_hat's attitude, servo and load part, T^I (2.55), the prediction (5.37) and, without a fix,
+        # the estimate: one compiled call
+        x, force, est = f.predict_frame(t, eta, frame.omega_body, frame.alpha, frame.alpha_dot, frame.gamma,
+                                        frame.gamma_dot, _f64(thrust_applied), self.beta,
+                                        _NO_NOISE if force_noise is None else _f64(force_noise()), not fixes)
+        if fixes:
             for fix in fixes:
-                self.filter.correct(fix)
-            self.last = self.filter.estimate
-            p, v = self.last.position, self.last.velocity
+                f.correct(fix)
+            est = f.estimate_into(x)
+        self.last = est
         if baro_home is None:
             self.baro = None
-        elif self.kind != "truth":
-            reading = frame.baro_height_m(baro_home)
-            m = self.params.mass_kg
-            if self.baro is None and math.isfinite(reading):
-                self.baro = BaroHeight(p[2], v[2], float(self.last.disturbance_mean[2]) / m, reading,
-                                       math.sqrt(self.params.baro_r_m2))
-                self._baro_t = t
-            if self.baro is not None:
-                p, v = p.copy(), v.copy()
-                p[2], v[2] = self.baro.update(t - self._baro_t, force[2] / m - self.params.gravity_m_s2, reading)
-                self._baro_t = t
-        x = np.empty(20)
-        x[0:3], x[3:6], x[6:8], x[8:10] = p, eta, alpha, frame.gamma
-        x[10:13], x[13:16], x[16:18], x[18:20] = v, eta_dot, frame.alpha_dot, frame.gamma_dot
+            return x
+        reading = frame.baro_height_m(baro_home)
+        m = self.params.mass_kg
+        if self.baro is None and math.isfinite(reading):
+            self.baro = BaroHeight(x[2], x[12], float(est.disturbance_mean[2]) / m, reading,
+                                   math.sqrt(self.params.baro_r_m2))
+            self._baro_t = t
+        if self.baro is not None:
+            x[2], x[12] = self.baro.update(t - self._baro_t, force[2] / m - self.params.gravity_m_s2, reading)
+            self._baro_t = t
         return x
+
+
+_NO_NOISE = np.empty(0)
+
+
+def _f64(a) -> np.ndarray:
+    """``a`` as a float64 array (no copy when it already is one)."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)

@@ -248,6 +248,10 @@ class GcsLink:
 
     # --- properties ----------------------------------------------------------------
 
+    def sockets(self) -> list[socket.socket]:
+        """The endpoints' sockets (to wait on them with the caller's other sockets)."""
+        return [ep.sock for ep in self._endpoints]
+
     @property
     def peers(self) -> list[tuple]:
         """Addresses messages are currently sent to."""

@@ -71,6 +71,7 @@ from .vehicle import Telemetry, Vehicle
 STATUSTEXT_LEN = 50
 FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 "force"
 MIN_INTERVAL_S = 0.01  # the services run at the 100 Hz loop rate
+CHANGE_POLL_S = 0.02   # s between looks for a home or arming change when nothing else takes a snapshot
 
 #: Autopilot capabilities advertised in AUTOPILOT_VERSION.
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -231,6 +232,8 @@ class GcsServices:
         self._intended_mode: int = 0
         self._last_home = None
         self._last_state: tuple | None = None
+        self._change_poll_due = -math.inf        # next look for a home or arming change without a cause
+        self._handled = False                     # messages were handled in this update
         self._modes_seq = 0
         self._chunk_id = 0
 
@@ -262,8 +265,10 @@ class GcsServices:
                 s.next_due = now + 0.002 * i   # spread the first burst
         out.extend(self._queue)
         self._queue.clear()
+        self._handled = False
         for msg in received:
             self.stats["messages_in"] += 1
+            self._handled = True
             try:
                 out.extend(self.handle(msg, now))
             except Exception:
@@ -640,24 +645,35 @@ class GcsServices:
             return self._last_mode or 0
 
     def _periodic(self, now: float) -> list:
+        """What is due at ``now``: service replies, change notices, then the streams.
+
+        Home and arming changes are looked for in the vehicle's snapshot whenever
+        one is taken anyway (a stream is due, a message was handled, the mode
+        changed) and otherwise every ``CHANGE_POLL_S``: the snapshot is the costly
+        part of an update, and the lockstep loop updates every ``SERVICES_PERIOD_S``.
+        """
         out: list = []
         out.extend(self.param_service.update(now))
         out.extend(self.mission.update(now))
         mode = self._mode()
+        look = self._handled or now >= self._change_poll_due or mode != self._last_mode \
+            or any(s.interval_s is not None and now >= s.next_due for s in self._streams.values())
         if mode != self._last_mode:
             if self._last_mode is not None:
                 out.append(self._current_mode_msg(mode))
             self._last_mode = mode
         t = None
-        home = self._snapshot().home
-        if home != self._last_home:             # HOME_POSITION on change (the stream sends the first)
-            if self._last_home is not None:
-                out.extend(self._build("HOME_POSITION", self._snapshot(), mode))
-            self._last_home = home
+        if look:
+            self._change_poll_due = now + CHANGE_POLL_S
+            home = self._snapshot().home
+            if home != self._last_home:             # HOME_POSITION on change (the stream sends the first)
+                if self._last_home is not None:
+                    out.extend(self._build("HOME_POSITION", self._snapshot(), mode))
+                self._last_home = home
         if self.mission.take_current_changed():
             t = self._snapshot()
             out.append(self.mission.mission_current_msg(t.mode == modes.FlightMode.MISSION))
-        state = (mode, self._snapshot().armed)
+        state = (mode, self._snapshot().armed) if look else self._last_state
         if state != self._last_state:          # HEARTBEAT at once on a mode or arming change, then at 1 Hz
             if self._last_state is not None:
                 self._streams["HEARTBEAT"].next_due = now

@@ -1,0 +1,64 @@
+"""The compiler of the per-step kernels: numba's ``njit`` with an on-disk cache that cannot go stale.
+
+Numba keys a cached function by its own source file only: a kernel that calls a kernel of another
+file keeps the old callee's machine code after that file changes. So every kernel here is cached
+under a directory named after the state (size, modification time) of all the files that define
+kernels, :data:`KERNEL_FILES`, and numba's version: change any of them and everything recompiles
+once (about 20 s), never a mix. The directory is ``$TILTROTOR_JIT_CACHE`` or
+``~/.cache/tiltrotor-sitl/numba``, so an installed wheel caches too.
+
+Kernels are compiled with IEEE semantics (no ``fastmath``), on the first call, never at import.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+from pathlib import Path
+
+import numba
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Every file whose functions are compiled with :func:`kernel` (relative to the project root).
+KERNEL_FILES = ("dynamics/kinematics.py", "dynamics/compiled.py", "autopilot/control/cascade.py",
+                "autopilot/estimation/filter_kernels.py")
+
+
+def cache_dir() -> Path:
+    """Where the compiled kernels of this source state live."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for rel in KERNEL_FILES:
+        path = ROOT / rel
+        st = path.stat() if path.exists() else None
+        h.update(f"{rel}:{st.st_size if st else -1}:{st.st_mtime_ns if st else -1};".encode())
+    base = Path(os.environ.get("TILTROTOR_JIT_CACHE") or Path.home() / ".cache" / "tiltrotor-sitl" / "numba")
+    return base / h.hexdigest()[:16]
+
+
+KEEP_CACHES = 8       # source states whose compiled kernels are kept (the others are deleted)
+
+
+def _use_cache(path: Path) -> None:
+    """Point numba at ``path``; when it is new, drop all but the :data:`KEEP_CACHES` newest siblings."""
+    if not path.is_dir():
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            others = sorted((p for p in path.parent.iterdir() if p.is_dir() and p != path),
+                            key=lambda p: p.stat().st_mtime, reverse=True)
+            for old in others[KEEP_CACHES - 1:]:
+                shutil.rmtree(old, ignore_errors=True)
+        except OSError:
+            pass          # an unwritable home: numba then compiles without caching
+    numba.config.CACHE_DIR = str(path)
+
+
+_use_cache(cache_dir())
+
+
+def kernel(fn=None, **options):
+    """Compile ``fn`` with numba (nopython, cached under :func:`cache_dir`); ``options`` go to ``numba.njit``
+    (e.g. ``inline="always"``). Use as ``@kernel`` or ``@kernel(inline="always")``."""
+    if fn is None:
+        return lambda f: numba.njit(cache=True, **options)(f)
+    return numba.njit(cache=True, **options)(fn)
