@@ -367,7 +367,7 @@ class Autopilot:
             self.law_error = f"{type(exc).__name__}: {exc}"
             self.say(mavlink.MAV_SEVERITY_CRITICAL, f"law {self.law_name} failed: {exc}"[:50])
             u = self.u
-        if not np.all(np.isfinite(u)):
+        if not math.isfinite(sum(u.tolist())):        # a NaN or an infinity anywhere (cheaper than np.isfinite)
             u = self.u
         self.u = self.model.params.saturate(u)
         return self.u

@@ -3,9 +3,9 @@
 Prints the real-time factor per core (simulated seconds per CPU second of this process, so
 other load on the machine does not count) and wall, for the scenario as given (LKFUI) and with
 the true state (``--estimator truth``), and a per-stage breakdown in microseconds per 10 ms
-control period, measured in a separate run by timing each stage's function in CPU time (exclusive time:
-a stage's nested stages are not counted twice; the timers' own cost, about 0.3 us per call,
-lands in the stages). Goals (issue 14): >= 100x per core with the LKFUI, >= 150x with the
+control period, measured in a separate run by timing each stage's function (exclusive time: a
+stage's nested stages are not counted twice; the timers' own cost per call, measured on a no-op,
+is subtracted; wall time, so run it on a quiet machine). Goals (issue 14): >= 100x per core with the LKFUI, >= 150x with the
 true state. Last line: one JSON object.
 
     .venv/bin/python benchmarks/bench_sim.py [--runs 3] [--scenario square-lkfui]
@@ -49,7 +49,7 @@ def _stages():
 
 
 @contextmanager
-def stage_timers(totals: dict):
+def stage_timers(totals: dict, extra=()):
     """Wrap each stage's function with an exclusive-time perf_counter timer (restored afterwards).
 
     The law is timed through the object ``Autopilot.law()`` returns (its ``step``).
@@ -57,7 +57,7 @@ def stage_timers(totals: dict):
     import autopilot.core as core
 
     stack: list[float] = []          # time spent in nested stages, per open frame
-    clock = time.process_time     # CPU time, as the totals: other load on the machine does not count
+    clock = time.perf_counter
 
     def wrap(fn, stage):
         def timed(*a, **k):
@@ -69,12 +69,15 @@ def stage_timers(totals: dict):
                 dt = clock() - t0
                 inner = stack.pop()
                 totals[stage] += dt - inner
+                calls[stage] += 1
                 if stack:
                     stack[-1] += dt
         return timed
 
+    calls = totals.setdefault("_calls", defaultdict(int))
+
     saved = []
-    for owner, name, stage in _stages():
+    for owner, name, stage in list(_stages()) + list(extra):
         saved.append((owner, name, owner.__dict__[name]))
         setattr(owner, name, wrap(owner.__dict__[name], stage))
     wrapped: dict[int, object] = {}
@@ -95,14 +98,39 @@ def stage_timers(totals: dict):
             setattr(owner, name, fn)
 
 
+def timer_cost() -> float:
+    """Seconds one timed call adds (a wrapped no-op, measured): subtracted from each stage per call."""
+    totals: dict = defaultdict(float)
+
+    class Probe:
+        def noop(self):
+            return None
+
+    with stage_timers(totals, extra=[(Probe, "noop", "probe")]):
+        p, n = Probe(), 20000
+        t0 = time.perf_counter()
+        for _ in range(n):
+            p.noop()
+        wrapped = time.perf_counter() - t0
+    p, t0 = Probe(), time.perf_counter()
+    for _ in range(n):
+        p.noop()
+    return max(0.0, (wrapped - (time.perf_counter() - t0)) / n)
+
+
 def breakdown(scenario: str, estimator: str | None = None) -> dict:
-    """Microseconds per period of each stage (one timed run)."""
+    """Microseconds per period of each stage (one timed run, wall time on a quiet machine, each stage's timer
+    cost subtracted); the remainder of the untimed run's CPU time per period is the runner's loop and the rest."""
+    overhead = timer_cost()
+    _, _, _ = timed_run(scenario, estimator)
+    c_plain, _, steps = timed_run(scenario, estimator)
     totals: dict = defaultdict(float)
     with stage_timers(totals):
-        c, _, steps = timed_run(scenario, estimator)
-    per_step = {k: round(1e6 * v / steps, 1) for k, v in sorted(totals.items())}
-    per_step["runner loop and the rest"] = round(1e6 * c / steps - sum(per_step.values()), 1)
-    per_step["total (timed run)"] = round(1e6 * c / steps, 1)
+        timed_run(scenario, estimator)
+    calls = totals.pop("_calls")
+    per_step = {k: round(1e6 * (v - calls[k] * overhead) / steps, 1) for k, v in sorted(totals.items())}
+    per_step["runner loop and the rest"] = round(1e6 * c_plain / steps - sum(per_step.values()), 1)
+    per_step["total"] = round(1e6 * c_plain / steps, 1)
     return per_step
 
 

@@ -58,7 +58,7 @@ class ContactPoints:
     @property
     def touching(self) -> bool:
         """Whether any point has an anchor (was touching at the end of the last substep)."""
-        return any(a is not None for a in self.anchor)
+        return self.anchor.count(None) != len(self.anchor)
 
     def force(self, i: int, px, py, pz, vx, vy, vz):
         """World force (fx, fy, fz) on point ``i`` at (px, py, pz) moving at (vx, vy, vz); None above the ground."""

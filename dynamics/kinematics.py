@@ -271,6 +271,13 @@ def euler_rate_matrix_kernel(phi, theta):
 
 
 @_kernel
+def body_rates_kernel(phi, theta, eta_dot):
+    """omega_B = W_eta eta_dot (2.39) for floats and a contiguous 3-vector, compiled (numpy's BLAS product: the
+    bits of ``euler_rate_matrix(phi, theta) @ eta_dot``)."""
+    return np.dot(euler_rate_matrix_kernel(phi, theta), eta_dot)
+
+
+@_kernel
 def load_offset_kernel(gamma1, gamma2, l):
     """:func:`load_offset` d4^B (2.1) for floats, compiled."""
     c1, s1, c2, s2 = math.cos(gamma1), math.sin(gamma1), math.cos(gamma2), math.sin(gamma2)

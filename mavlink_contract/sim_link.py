@@ -91,9 +91,12 @@ def _ned_floats(v) -> tuple[float, float, float]:
 
 # ---------------------------------------------------------------------------- the sensor frame
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class SensorFrame:
     """One control period's readings at sim time t (ENU/FLU), the one type that crosses the link.
+
+    A value: nothing changes a frame once it is built (not frozen only because a frozen dataclass costs
+    three times as much to build, twice per control period).
 
     The SITL builds it from the plant (``sitl.vehicle.SitlVehicle.sensors``) and
     encodes it with :func:`encode_sensor_frame`; the autopilot gets the same

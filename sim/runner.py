@@ -19,6 +19,7 @@ reports why in an :class:`ExitStatus`, never a crash or a hang.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -153,6 +154,9 @@ class Flight:
     est_dist_mean: list = field(default_factory=list)
 
 
+_NO_ESTIMATE = np.full(3, np.nan)       # the disturbance estimate of a period without a filter (never written to)
+
+
 def control_period(flight: Flight) -> np.ndarray | None:
     """Frame k out, answer in, as the lockstep pair: returns the command for [t_k, t_k+1) (None: no answer)."""
     ap_end, sitl_end = flight.autopilot, flight.sitl
@@ -164,8 +168,8 @@ def control_period(flight: Flight) -> np.ndarray | None:
     if answer is None:
         return None
     est = ap_end.ap.estimator.last
-    flight.est_dist.append(est.disturbance if est is not None else np.full(3, np.nan))
-    flight.est_dist_mean.append(est.disturbance_mean if est is not None else np.full(3, np.nan))
+    flight.est_dist.append(est.disturbance if est is not None else _NO_ESTIMATE)
+    flight.est_dist_mean.append(est.disturbance_mean if est is not None else _NO_ESTIMATE)
     u = None
     for msg in flight.sitl_codec.unpack(flight.autopilot_codec.pack(answer)):
         r = sitl_end.absorb(msg)
@@ -176,16 +180,18 @@ def control_period(flight: Flight) -> np.ndarray | None:
 
 def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:
     """Why the flight at state ``x`` (reference ``ref_pos``) must stop, or None."""
-    ax = np.abs(x)
-    largest = ax.max()
-    if not largest < RATE_BOUND and not np.isfinite(x).all():
+    v = x.tolist()
+    err = max(abs(v[0] - ref_pos[0]), abs(v[1] - ref_pos[1]), abs(v[2] - ref_pos[2]))
+    if (math.isfinite(sum(v)) and max(map(abs, v)) < RATE_BOUND and err <= POSITION_BOUND
+            and abs(v[3]) <= TILT_BOUND and abs(v[4]) <= TILT_BOUND):
+        return None                        # the usual case, decided on floats (a NaN anywhere makes the sum NaN)
+    if not all(map(math.isfinite, v)):
         return ExitStatus.NONFINITE, f"non-finite state at t = {t:.2f} s"
-    err = float(np.abs(x[:3] - ref_pos).max())
     if err > POSITION_BOUND:               # NaN before the first reference: no error yet
         return ExitStatus.DIVERGED, f"position error {err:.1f} m at t = {t:.2f} s"
-    if ax[3] > TILT_BOUND or ax[4] > TILT_BOUND:
+    if max(abs(v[3]), abs(v[4])) > TILT_BOUND:
         return ExitStatus.DIVERGED, f"attitude beyond {TILT_BOUND:.1f} rad at t = {t:.2f} s"
-    if not largest < RATE_BOUND and ax[10:].max() > RATE_BOUND:
+    if max(map(abs, v[10:])) > RATE_BOUND:
         return ExitStatus.DIVERGED, f"velocity beyond {RATE_BOUND:.0f} at t = {t:.2f} s"
     return None
 

@@ -19,7 +19,7 @@ from dynamics.config import ParamError
 from dynamics.contact import GROUND_Z, check_contact_substep
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.integrate import Plant
-from dynamics.kinematics import euler_rate_matrix
+from dynamics.kinematics import body_rates_kernel
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
 from dynamics.state import State
@@ -197,7 +197,7 @@ class SitlVehicle:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
         v = x[_SENSED]                                        # eta, (rates), alpha, alpha_dot, gamma, gamma_dot
-        v[3:6] = euler_rate_matrix(x[3], x[4]) @ x[13:16]     # body rates omega_B = W_eta eta_dot (2.39)
+        v[3:6] = body_rates_kernel(x[3], x[4], x[13:16])      # body rates omega_B = W_eta eta_dot (2.39)
         fixes = self.gps.sample(self.t, x[0:3], x[10:13])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)

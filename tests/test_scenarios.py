@@ -110,6 +110,28 @@ def test_divergence_is_reported_not_raised():
     assert res.summary()["stable"] is False and "reason" in res.summary()
 
 
+def test_divergence_names_each_bound_and_every_non_finite_entry():
+    """The runner's stop rule on the true state: position error, tilt, rates, any NaN or infinity (the
+    floats' fast path must not miss a NaN that is not the largest entry); no reference yet: no position error."""
+    from sim.runner import ExitStatus, divergence
+
+    ref, x = np.zeros(3), np.zeros(20)
+    assert divergence(x, ref, 0.0) is None and divergence(x, np.full(3, np.nan), 0.0) is None
+    for i in range(20):
+        for bad in (np.nan, np.inf, -np.inf):
+            y = x.copy()
+            y[i] = bad
+            assert divergence(y, ref, 1.0)[0] is ExitStatus.NONFINITE
+    for i, value, word in ((0, 60.0, "position"), (4, 1.6, "attitude"), (3, -1.6, "attitude"), (12, 2e3, "velocity")):
+        y = x.copy()
+        y[i] = value
+        status, reason = divergence(y, ref, 2.0)
+        assert status is ExitStatus.DIVERGED and word in reason and "t = 2.00 s" in reason
+    y = x.copy()
+    y[0] = 60.0
+    assert divergence(y, np.full(3, np.nan), 0.0) is None
+
+
 def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
     names = scenario_names()
     for n in ("hover", "square", "square-step", "recover", "disturbed", "pendulum"):

@@ -76,9 +76,9 @@ class CascadeState:
     thrust: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class CascadeOutput:
-    """One control step: the actuator command and what the levels asked for."""
+    """One control step: the actuator command and what the levels asked for (a value: never changed once built)."""
 
     u: np.ndarray
     phi_ref: float
@@ -132,19 +132,15 @@ P_L, P_G, P_BETA, P_KB, P_DY, P_DZ, P_MU, P_UMIN, P_UMAX, P_LEN = 0, 1, 2, 3, 4,
 NLPT, NLLS, PENDULUM, NLSD = range(4)
 
 
+_NO_DERIVATIVE = np.zeros(3)
+
+
 def reference_vector(ref) -> np.ndarray:
     """The reference point as the kernels take it (R_* layout); missing ``jerk``/``snap`` count as zero."""
-    r = np.zeros(R_LEN)
-    r[R_POS:R_POS + 3] = ref.pos
-    r[R_VEL:R_VEL + 3] = ref.vel
-    r[R_ACC:R_ACC + 3] = ref.acc
-    r[R_PSI], r[R_PSI_DOT], r[R_PSI_DDOT] = ref.psi, ref.psi_dot, ref.psi_ddot
     jerk, snap = getattr(ref, "jerk", None), getattr(ref, "snap", None)
-    if jerk is not None:
-        r[R_JERK:R_JERK + 3] = jerk
-    if snap is not None:
-        r[R_SNAP:R_SNAP + 3] = snap
-    return r
+    return np.concatenate((ref.pos, ref.vel, ref.acc, (ref.psi, ref.psi_dot, ref.psi_ddot),
+                           _NO_DERIVATIVE if jerk is None else jerk, _NO_DERIVATIVE if snap is None else snap),
+                          dtype=float)
 
 
 def state_vector(cs: CascadeState) -> np.ndarray:
@@ -204,10 +200,14 @@ def model_vector(model: TiltrotorModel) -> np.ndarray:
     return v
 
 
+_MODE_INDEX = {m: i for i, m in enumerate(MODES)}
+
+
 def _mode_index(mode: str) -> int:
-    if mode not in MODES:
-        raise ValueError(f"unknown cascade mode {mode!r} (known: {', '.join(MODES)})")
-    return MODES.index(mode)
+    try:
+        return _MODE_INDEX[mode]
+    except KeyError:
+        raise ValueError(f"unknown cascade mode {mode!r} (known: {', '.join(MODES)})") from None
 
 
 # ---------------------------------------------------------------------------- the levels, compiled
@@ -725,7 +725,8 @@ def _rates_dict(rates: np.ndarray) -> dict:
 
 
 def _packed(mode: str, model: TiltrotorModel, gains: GainSet, ref):
-    gains.outer(mode)                      # ParamError if the set has no gains for it
+    if mode not in gains.modes:
+        gains.outer(mode)                  # ParamError: the set has no gains for it
     table, opts = packed_gains(gains)
     return _mode_index(mode), reference_vector(ref), model_vector(model), table, opts
 
@@ -814,11 +815,13 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     x = np.ascontiguousarray(x, dtype=float)
     o = cascade_kernel(m, _mode_index(cs.mode), x, r, model._kernel_params, P, table, opts, state_vector(cs),
                        float(dt))
-    saturated = bool(o[O_SAT3] or o[O_SAT2] or o[O_SAT_THRUST] or o[O_SAT_SERVO])
-    return CascadeOutput(u=o[O_U:O_U + 4].copy(), phi_ref=float(o[O_PHI_REF]), theta_ref=float(o[O_THETA_REF]),
-                         alpha_ref=(float(o[O_ALPHA_REF]), float(o[O_ALPHA_REF + 1])),
-                         accel_xy=(float(o[O_ACCEL]), float(o[O_ACCEL + 1])), saturated=saturated,
-                         state=state_from_vector(mode, o[O_NEXT:O_NEXT + S_LEN]))
+    v = o.tolist()
+    n = O_NEXT
+    state = CascadeState(mode, v[n], v[n + 1], v[n + 2], v[n + 3], v[n + 4], v[n + 5], v[n + 6], v[n + 7],
+                         o[n + S_THRUST:n + S_LEN].copy())
+    return CascadeOutput(u=o[O_U:O_U + 4].copy(), phi_ref=v[O_PHI_REF], theta_ref=v[O_THETA_REF],
+                         alpha_ref=(v[O_ALPHA_REF], v[O_ALPHA_REF + 1]), accel_xy=(v[O_ACCEL], v[O_ACCEL + 1]),
+                         saturated=bool(v[O_SAT3] or v[O_SAT2] or v[O_SAT_THRUST] or v[O_SAT_SERVO]), state=state)
 
 
 def bumpless_transfer(cs: CascadeState, new_mode: str, gains: GainSet, x: np.ndarray, ref,
