@@ -312,31 +312,3 @@ def body_thrust_kernel(alpha_R, alpha_L, f_R, f_L, beta):
 def wrap_angle_kernel(a):
     """:func:`wrap_angle` to [-pi, pi) for a float, compiled (Python's float modulo)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@_kernel
-def matvec(A, v):
-    """A @ v for small dense blocks, summed left to right (no BLAS call)."""
-    n, m = A.shape
-    out = np.zeros(n)
-    for i in range(n):
-        s = 0.0
-        for j in range(m):
-            s += A[i, j] * v[j]
-        out[i] = s
-    return out
-
-
-@_kernel
-def matmul(A, B):
-    """A @ B for small dense blocks, summed left to right (no BLAS call)."""
-    n, k = A.shape
-    m = B.shape[1]
-    out = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            s = 0.0
-            for r in range(k):
-                s += A[i, r] * B[r, j]
-            out[i, j] = s
-    return out

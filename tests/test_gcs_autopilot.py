@@ -728,9 +728,12 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         assert pv is not None and pv.param_value == NLLS
         t_switch = _sim_now(g)
         assert g.wait("STATUSTEXT", lambda m: "law NLLS" in m.text, 2.0, since=i1) is not None
-        hb = g.wait_heartbeat(None, 3.0, since=i1)
-        assert hb.custom_mode == MISSION and hb.base_mode & mavlink.MAV_MODE_FLAG_AUTO_ENABLED   # still the mission
         assert g.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 5, 60.0, since=i0) is not None
+        # the switch kept the mission: no mode change from it to the mission's end (the pair runs ~18x, so the
+        # rest of the square takes under a wall second, less than the 1 Hz heartbeat's period)
+        texts = [m.text for m in g.since(i1, "STATUSTEXT")]
+        done = texts.index("mission complete: holding")
+        assert any("law NLLS" in t for t in texts[:done]) and not any(t.startswith("mode") for t in texts[:done])
         reached = [m.seq for m in g.since(i0, "MISSION_ITEM_REACHED")]
         t_done = _sim_now(g)
         assert reached == [1, 2, 3, 4, 5]

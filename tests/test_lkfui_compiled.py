@@ -2,7 +2,8 @@
 
 The oracle below is the filter part of ``autopilot/estimation/lkfui.py`` and
 ``StateEstimator.update`` of ``state_estimate.py`` as they were before the
-kernels (commit 962b5d4), unchanged but for the class names. Both are driven
+kernels (commit 962b5d4), unchanged but for the class names (the barometer, unchanged, is the
+real :class:`~autopilot.estimation.baro.BaroHeight`). Both are driven
 with the same long random sequence of known forces and fixes (on time, late,
 partial, repeated, out of order, future, too old, through gaps) and must agree
 to 1e-12 (only the rounding of the small products and solves differs).
@@ -18,6 +19,7 @@ import numpy as np
 import pytest
 
 from autopilot.estimation import filter_kernels as fk
+from autopilot.estimation.baro import BaroHeight
 from autopilot.estimation.lkfui import (ClassicKf, LkfuiParams, Lkfui, constrained_gain, input_matrix,
                                         known_force_enu, load_estimator, process_noise, steady_covariance,
                                         window_weights)
@@ -433,52 +435,6 @@ class RefClassicKf(RefEstimator):
 
 
 
-#: 1-sigma growth of the unknown vertical acceleration, m/s^2 per sqrt(s): the ground's reaction
-#: (about g at touchdown) is followed within about a second.
-ACCEL_WALK = 0.5
-
-
-class RefBaroHeight:
-    """Vertical Kalman filter on barometric heights (module docstring).
-
-    Parameters
-    ----------
-    height, climb : float
-        The estimate when the DGPS was lost (m above home, m/s).
-    accel : float
-        The LKFUI's vertical unknown input then, as an acceleration (m/s^2).
-    first_reading : float
-        The barometer's height then (m); the difference is its offset, removed from every reading.
-    noise_sigma : float
-        1-sigma noise of a reading (m).
-    """
-
-    def __init__(self, height: float, climb: float, accel: float, first_reading: float, noise_sigma: float):
-        self.x = np.array([float(height), float(climb), float(accel)])
-        self.P = np.diag([noise_sigma ** 2, 0.05 ** 2, 1.0])
-        self.offset = float(height) - float(first_reading)
-        self.R = max(float(noise_sigma), 1e-3) ** 2
-
-    def update(self, dt: float, known_accel: float, reading: float) -> tuple[float, float]:
-        """Predict over ``dt`` with the known vertical acceleration (thrust / m - g), correct with ``reading``.
-
-        A NaN reading predicts only. Returns (height, climb).
-        """
-        F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        b = np.array([0.5 * dt * dt, dt, 0.0])
-        self.x = F @ self.x + b * float(known_accel)
-        self.P = F @ self.P @ F.T
-        self.P[2, 2] += ACCEL_WALK ** 2 * dt
-        if math.isfinite(reading):
-            s = self.P[0, 0] + self.R
-            k = self.P[:, 0] / s
-            self.x = self.x + k * (reading + self.offset - self.x[0])
-            self.P = self.P - np.outer(k, self.P[0, :])
-            self.P = 0.5 * (self.P + self.P.T)
-        return float(self.x[0]), float(self.x[1])
-
-
-
 class RefStateEstimator:
     """Builds x_hat each control period.
 
@@ -502,7 +458,7 @@ class RefStateEstimator:
             steady_covariance(self.params)      # computed (~0.1 s, cached) before the loop, not at its first frame
         self.filter = None
         self.last: RefEstimate | None = None
-        self.baro: RefBaroHeight | None = None     # while the DGPS is lost: the height from the barometer
+        self.baro: BaroHeight | None = None     # while the DGPS is lost: the height from the barometer
 
     def initialise(self, t: float, position, velocity, known: bool = True) -> None:
         """Start the filter at a point.
@@ -562,7 +518,7 @@ class RefStateEstimator:
             reading = frame.baro_height_m(baro_home)
             m = self.params.mass_kg
             if self.baro is None and math.isfinite(reading):
-                self.baro = RefBaroHeight(p[2], v[2], float(self.last.disturbance_mean[2]) / m, reading,
+                self.baro = BaroHeight(p[2], v[2], float(self.last.disturbance_mean[2]) / m, reading,
                                        math.sqrt(self.params.baro_r_m2))
                 self._baro_t = t
             if self.baro is not None:

@@ -46,8 +46,9 @@ from dynamics.compiled import G as _K_GRAVITY
 from dynamics.compiled import bias_force, mass_matrix
 from dynamics.jit import kernel
 from dynamics.kinematics import (body_thrust_kernel, drag_torque_ratio, euler_rate_matrix_kernel,
-                                 load_offset_jacobian_kernel, load_offset_kernel, matmul, matvec,
-                                 rotation_body_to_world_kernel, wrap_angle_kernel)
+                                 load_offset_jacobian_kernel, load_offset_kernel, rotation_body_to_world_kernel,
+                                 wrap_angle_kernel)
+from dynamics.linalg import lu_solve, lu_solve_vector, matmul, matvec
 from dynamics.model import TiltrotorModel
 
 from .gains import PID, GainSet, InnerGains, OuterGains
@@ -370,48 +371,6 @@ def bumpless_transfer_kernel(old_mode, new_mode, table, lim, q, qd, ref, s, d, d
 
 _LEVEL3 = np.array([0, 1, 8, 9])     # x, y, gamma_1, gamma_2
 _LEVEL1 = np.array([2, 3, 6, 7])     # z, phi, alpha_R, alpha_L
-
-
-@kernel
-def lu_solve(A, B):
-    """X with A X = B (A n x n, B n x m) by Gaussian elimination with partial pivoting (LAPACK's dgesv).
-
-    Raises ValueError on an exactly singular A, as numpy.linalg.solve does (the core then reports the law
-    as failed).
-    """
-    n, m = A.shape[0], B.shape[1]
-    a, b = A.copy(), B.copy()
-    for k in range(n):
-        p, big = k, abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > big:
-                p, big = i, abs(a[i, k])
-        if big == 0.0:
-            raise ValueError("singular matrix in the cascade")
-        if p != k:
-            for j in range(n):
-                a[k, j], a[p, j] = a[p, j], a[k, j]
-            for j in range(m):
-                b[k, j], b[p, j] = b[p, j], b[k, j]
-        for i in range(k + 1, n):
-            f = a[i, k] / a[k, k]
-            for j in range(k + 1, n):
-                a[i, j] -= f * a[k, j]
-            for j in range(m):
-                b[i, j] -= f * b[k, j]
-    for i in range(n - 1, -1, -1):
-        for j in range(m):
-            acc = b[i, j]
-            for c in range(i + 1, n):
-                acc -= a[i, c] * b[c, j]
-            b[i, j] = acc / a[i, i]
-    return b
-
-
-@kernel
-def lu_solve_vector(A, v):
-    """x with A x = v (:func:`lu_solve` of one right-hand side)."""
-    return lu_solve(A, v.copy().reshape((v.shape[0], 1)))[:, 0]
 
 
 @kernel

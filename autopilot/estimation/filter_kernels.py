@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from dynamics.jit import kernel
+from dynamics.linalg import lu_solve, matmul
 
 TIME_EPS_S = 1e-9   # s, as lkfui.TIME_EPS_S
 
@@ -70,99 +71,19 @@ def history_offset(d_len: int) -> int:
     return Z_D_RECENT + 3 * d_len
 
 
-# --------------------------------------------------------------------------- small dense algebra
-@kernel
-def _matmul(A, B):
-    n, k = A.shape
-    m = B.shape[1]
-    out = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for q in range(k):
-                acc += A[i, q] * B[q, j]
-            out[i, j] = acc
-    return out
-
-
-@kernel
-def _matmul_bt(A, B):
-    """``A @ B.T``."""
-    n, k = A.shape
-    m = B.shape[0]
-    out = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for q in range(k):
-                acc += A[i, q] * B[j, q]
-            out[i, j] = acc
-    return out
-
-
-@kernel
-def _matmul_at(A, B):
-    """``A.T @ B``."""
-    k, n = A.shape
-    m = B.shape[1]
-    out = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for q in range(k):
-                acc += A[q, i] * B[q, j]
-            out[i, j] = acc
-    return out
-
-
-@kernel
-def _solve(A, B):
-    """``A^-1 B`` by LU with partial pivoting (the algorithm of LAPACK's gesv)."""
-    n = A.shape[0]
-    m = B.shape[1]
-    LU = A.copy()
-    X = B.copy()
-    for c in range(n):
-        p = c
-        big = abs(LU[c, c])
-        for r in range(c + 1, n):
-            if abs(LU[r, c]) > big:
-                big, p = abs(LU[r, c]), r
-        if p != c:
-            for j in range(n):
-                LU[c, j], LU[p, j] = LU[p, j], LU[c, j]
-            for j in range(m):
-                X[c, j], X[p, j] = X[p, j], X[c, j]
-        piv = LU[c, c]
-        for r in range(c + 1, n):
-            f = LU[r, c] / piv
-            LU[r, c] = f
-            for j in range(c + 1, n):
-                LU[r, j] -= f * LU[c, j]
-            for j in range(m):
-                X[r, j] -= f * X[c, j]
-    for c in range(n - 1, -1, -1):
-        for j in range(m):
-            acc = X[c, j]
-            for q in range(c + 1, n):
-                acc -= LU[c, q] * X[q, j]
-            X[c, j] = acc / LU[c, c]
-    return X
-
-
 @kernel
 def constrained_gain(P_xy, P_yy, E, F, constrained):
     """Gain (5.33) ``K Omega_perp + F E^L Omega`` subject to ``L E = F`` (5.29)-(5.31), or ``K`` (5.32)."""
     m = P_yy.shape[0]
-    Si = _solve(P_yy, np.eye(m))
-    K = _matmul(P_xy, Si)
+    Si = lu_solve(P_yy, np.eye(m))
+    K = matmul(P_xy, Si)
     if not constrained:
         return K
-    E_L = _solve(_matmul_at(E, E), E.T.copy())                 # (5.29)
-    EtSi = _matmul_at(E, Si)
-    Omega = _matmul(E, _solve(_matmul(EtSi, E), EtSi))        # (5.30)
+    E_L = lu_solve(matmul(E.T, E), E.T.copy())                  # (5.29)
+    EtSi = matmul(E.T, Si)
+    Omega = matmul(E, lu_solve(matmul(EtSi, E), EtSi))        # (5.30)
     Omega_perp = np.eye(m) - Omega                            # (5.31)
-    return _matmul(K, Omega_perp) + _matmul(F, _matmul(E_L, Omega))   # (5.33)
+    return matmul(K, Omega_perp) + matmul(F, matmul(E_L, Omega))   # (5.33)
 
 
 # --------------------------------------------------------------------------- pieces of the filter
@@ -349,7 +270,7 @@ def correct(z, zi, hist0, hist_cap, Q, R, window_w, G_tau, tv, px, py, pz, vx, v
     for i in range(6):
         for j in range(n_rows):
             IKC[i, rows[j]] -= L[i, j]
-    P_post = _matmul_bt(_matmul(IKC, P_prior), IKC) + _matmul_bt(_matmul(L, R_c), L)   # (5.24), Joseph form
+    P_post = matmul(matmul(IKC, P_prior), IKC.T) + matmul(matmul(L, R_c), L.T)   # (5.24), Joseph form
     for i in range(6):
         for j in range(6):
             z[Z_P_POST + 6 * i + j] = 0.5 * (P_post[i, j] + P_post[j, i])
@@ -361,7 +282,7 @@ def correct(z, zi, hist0, hist_cap, Q, R, window_w, G_tau, tv, px, py, pz, vx, v
             for j in range(6):
                 acc += G_c[j, i] * L_nu[j]
             Gt_Lnu[i, 0] = acc
-        d = _solve(_matmul_at(G_c, G_c), Gt_Lnu)
+        d = lu_solve(matmul(G_c.T, G_c), Gt_Lnu)
         for i in range(3):
             z[Z_D_HAT + i] = d[i, 0]
         d_len = window_w.shape[1]
