@@ -165,7 +165,9 @@ def test_mavsdk_takeoff_mission_hold_rtl(tmp_path):
     assert t_rtl < t_landing < _t(rec["landed"], "ON_GROUND", after=t_landing) <= t_ready + 0.2
     rtl = _alts(rec, t_rtl, t_ready)
     assert rtl_alt - 0.3 < max(rtl) < rtl_alt + 0.3, max(rtl)
-    assert rec["samples"]["landing_starts"]["rel_alt"] > rtl_alt - 1.0
+    # LANDING starts at the top: MAVSDK's sample of it lags a few wall ms, at ~18x real time a metre of descent
+    # (measured 8.88 m once, 9.5-10 m at 11-14x)
+    assert rec["samples"]["landing_starts"]["rel_alt"] > rtl_alt - 2.0
     end = rec["samples"]["after_rtl"]
     assert end["in_air"] is False and 0.0 <= end["rel_alt"] < 0.4
     assert _dist_m(end["position"]["latitude_deg"], end["position"]["longitude_deg"], home) < 0.5
