@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dynamics.compiled import G as _K_GRAVITY
-from dynamics.compiled import bias_force, mass_matrix
+from dynamics.compiled import bias_force, generalized_input, mass_matrix
 from dynamics.jit import kernel
 from dynamics.kinematics import (body_thrust_kernel, drag_torque_ratio, euler_rate_matrix_kernel,
                                  load_offset_jacobian_kernel, load_offset_kernel, rotation_body_to_world_kernel,
@@ -502,29 +502,20 @@ def level2_kernel(mode, x, ref, M, G, c_level2, P, table, opts, s, theta_ref):
 
 
 @kernel
-def input_matrix_kernel(q, P):
-    """B(q) (10 x 4) of (2.60): thrust columns [R_IB r; W_eta^T tau] (2.53)-(2.59), the servo torques."""
-    phi, th, psi, ar, al = q[3], q[4], q[5], q[6], q[7]
-    car, sar, cal, sal = math.cos(ar), math.sin(ar), math.cos(al), math.sin(al)
-    sb, cb, kb, dy, dz = math.sin(P[P_BETA]), math.cos(P[P_BETA]), P[P_KB], P[P_DY], P[P_DZ]
-    R = rotation_body_to_world_kernel(phi, th, psi)
-    WT = np.ascontiguousarray(euler_rate_matrix_kernel(phi, th).T)
-    r = np.empty((3, 2))
-    tau = np.empty((3, 2))
-    r[0, 0], r[1, 0], r[2, 0] = sar, car * sb, car * cb
-    r[0, 1], r[1, 1], r[2, 1] = sal, -cal * sb, cal * cb
-    tau[0, 0], tau[1, 0], tau[2, 0] = -car * cb * dy - kb * sar, sar * dz + kb * car * sb, sar * dy + kb * car * cb
-    tau[0, 1], tau[1, 1], tau[2, 1] = cal * cb * dy + kb * sal, sal * dz - kb * cal * sb, -sal * dy - kb * cal * cb
-    B = np.zeros((10, 4))
-    B[:3, :2] = matmul(R, r)
-    B[3:6, :2] = matmul(WT, tau)
-    B[6, 2] = 1.0
-    B[7, 3] = 1.0
+def input_matrix_kernel(K, q):
+    """B(q) (10 x 4) of (2.60), column by column from the compiled B(q) u (:func:`dynamics.compiled.generalized_input`)."""
+    B = np.empty((10, 4))
+    e, tau = np.zeros(4), np.empty(10)
+    for j in range(4):
+        e[j] = 1.0
+        generalized_input(K, q, e, tau)
+        B[:, j] = tau
+        e[j] = 0.0
     return B
 
 
 @kernel
-def level1_kernel(mode, x, ref, M, G, c_all, P, table, s, phi_ref, alpha_ref_r, alpha_ref_l):
+def level1_kernel(mode, x, ref, M, G, c_all, K, P, table, s, phi_ref, alpha_ref_r, alpha_ref_l):
     """Level 1, (4.27)-(4.37): (u, u_raw, thrust saturated, servo saturated, e_z).
 
     The outputs' accelerations are Delta u + b with Delta, b the rows of M^-1 B and
@@ -541,7 +532,7 @@ def level1_kernel(mode, x, ref, M, G, c_all, P, table, s, phi_ref, alpha_ref_r, 
     v[2] = g[G_AL_KD] * qd[6] + g[G_AL_KP] * (q[6] - alpha_ref_r)
     v[3] = g[G_AL_KD] * qd[7] + g[G_AL_KP] * (q[7] - alpha_ref_l)
     rhs = np.empty((10, 5))
-    rhs[:, :4] = input_matrix_kernel(q, P)
+    rhs[:, :4] = input_matrix_kernel(K, q)
     for i in range(10):
         rhs[i, 4] = -c_all[i] - P[P_MU + i] * qd[i] - G[i]
     sol = lu_solve(M, rhs)
@@ -568,7 +559,7 @@ def cascade_kernel(mode, old_mode, x, ref, K, P, table, opts, s, dt):
     phi_ref, theta_ref, v_xy, ups, rates, sat3, s = level3_kernel(mode, old_mode, x, ref, M, G, c_level3, P, table,
                                                                   opts, s)
     ar_ref, al_ref, tq5, tq6, sat2, e_psi = level2_kernel(mode, x, ref, M, G, c_level2, P, table, opts, s, theta_ref)
-    u, u_raw, sat_f, sat_s, e_z = level1_kernel(mode, x, ref, M, G, c_all, P, table, s, phi_ref, ar_ref, al_ref)
+    u, u_raw, sat_f, sat_s, e_z = level1_kernel(mode, x, ref, M, G, c_all, K, P, table, s, phi_ref, ar_ref, al_ref)
     lim, tau = opts[O_INTEGRATOR_LIMIT], opts[O_THRUST_TAU]
     lam = 1.0 if tau <= 0 else (dt / tau if dt / tau < 1.0 else 1.0)
     nxt = s.copy()
@@ -713,8 +704,8 @@ def level1_input(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gai
                  phi_ref: float, alpha_ref: tuple[float, float]) -> Level1Output:
     """Level 1 (:func:`level1_kernel`)."""
     m, r, P, table, _ = _packed(mode, model, gains, ref)
-    u, u_raw, sat_f, sat_s, e_z = level1_kernel(m, terms.x, r, terms.M, terms.G, terms.c, P, table,
-                                                state_vector(cs), float(phi_ref), float(alpha_ref[0]),
+    u, u_raw, sat_f, sat_s, e_z = level1_kernel(m, terms.x, r, terms.M, terms.G, terms.c, model._kernel_params, P,
+                                                table, state_vector(cs), float(phi_ref), float(alpha_ref[0]),
                                                 float(alpha_ref[1]))
     return Level1Output(u=u, u_raw=u_raw, thrust_saturated=bool(sat_f), servo_saturated=bool(sat_s), e_z=e_z)
 

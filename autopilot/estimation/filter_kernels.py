@@ -72,6 +72,20 @@ def history_offset(d_len: int) -> int:
 
 
 @kernel
+def _ring_push(zi, head_at, len_at, cap):
+    """Slot of a new entry in the ring whose head and length are ``zi[head_at]``, ``zi[len_at]`` (the oldest
+    entry dropped when full)."""
+    head, n = zi[head_at], zi[len_at]
+    if n == cap:
+        head = (head + 1) % cap
+        zi[head_at] = head
+    else:
+        n += 1
+        zi[len_at] = n
+    return (head + n - 1) % cap
+
+
+@kernel
 def constrained_gain(P_xy, P_yy, E, F, constrained):
     """Gain (5.33) ``K Omega_perp + F E^L Omega`` subject to ``L E = F`` (5.29)-(5.31), or ``K`` (5.32)."""
     m = P_yy.shape[0]
@@ -165,14 +179,7 @@ def predict(z, zi, hist0, hist_cap, t, force, mass, gravity):
     _advance_prior(z, 1, fy, dt, mass)
     _advance_prior(z, 2, uz, dt, mass)
     z[Z_T] = t
-    head, n = zi[ZI_HIST_HEAD], zi[ZI_HIST_LEN]
-    if n == hist_cap:
-        head = (head + 1) % hist_cap
-        zi[ZI_HIST_HEAD] = head
-    else:
-        n += 1
-        zi[ZI_HIST_LEN] = n
-    k = hist0 + HISTORY_STRIDE * ((head + n - 1) % hist_cap)
+    k = hist0 + HISTORY_STRIDE * _ring_push(zi, ZI_HIST_HEAD, ZI_HIST_LEN, hist_cap)
     z[k] = t
     for i in range(6):
         z[k + 1 + i] = z[Z_X_PRIOR + i]
@@ -286,16 +293,10 @@ def correct(z, zi, hist0, hist_cap, Q, R, window_w, G_tau, tv, px, py, pz, vx, v
         for i in range(3):
             z[Z_D_HAT + i] = d[i, 0]
         d_len = window_w.shape[1]
-        dh, dn = zi[ZI_DREC_HEAD], zi[ZI_DREC_LEN]
-        if dn == d_len:
-            dh = (dh + 1) % d_len
-            zi[ZI_DREC_HEAD] = dh
-        else:
-            dn += 1
-            zi[ZI_DREC_LEN] = dn
-        k = Z_D_RECENT + 3 * ((dh + dn - 1) % d_len)
+        k = Z_D_RECENT + 3 * _ring_push(zi, ZI_DREC_HEAD, ZI_DREC_LEN, d_len)
         for i in range(3):
             z[k + i] = d[i, 0]
+        dh, dn = zi[ZI_DREC_HEAD], zi[ZI_DREC_LEN]
         for i in range(3):
             acc = 0.0
             for q in range(dn):
