@@ -21,14 +21,12 @@ class AutopilotEndpoint:
     Parameters
     ----------
     ap : Autopilot
-    mav : pymavlink MAVLink
-        Encoder of this end (its ids); the answers are
-        :data:`mavlink_contract.wire.MESSAGES` payloads, framed by the link's encoder.
+
+    The answers are :data:`mavlink_contract.wire.MESSAGES` payloads, framed by the link's encoder.
     """
 
-    def __init__(self, ap: Autopilot, mav):
+    def __init__(self, ap: Autopilot):
         self.ap = ap
-        self.mav = mav
         self.decoder = sim_link.SensorFrameDecoder(ap.home)
         self.scale = sim_link.ActuatorScale.of(ap.model.params)
         self.step_wall: list[float] = []       # wall time of each answer: control step and encoding

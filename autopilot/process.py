@@ -61,7 +61,7 @@ class AutopilotProcess:
             self._poll.register(sock, select.POLLIN)
         self._answered_at = -math.inf
         ap.say = self._statustext
-        self.end = AutopilotEndpoint(ap, self.sitl.mav)
+        self.end = AutopilotEndpoint(ap)
         self.last_t = -1.0
         self.last_answer = None
         self.last_frame_wall = None

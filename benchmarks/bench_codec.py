@@ -111,10 +111,10 @@ class _Pair:
         params = load_vehicle()
         self.sitl_codec = sim_link.WireCodec(sim_link.SITL_SYSID, sim_link.SITL_COMPID)
         self.ap_codec = sim_link.WireCodec(1, 1)
-        self.sitl = SitlEndpoint(SimpleNamespace(params=params), self.sitl_codec.mav)
+        self.sitl = SitlEndpoint(SimpleNamespace(params=params))
         self.ap_core = SimpleNamespace(home=HOME, model=SimpleNamespace(params=params), gps_raw=None, ref=None,
                                        x_hat=np.zeros(20), armed=True)
-        self.ap = AutopilotEndpoint(self.ap_core, self.ap_codec.mav)
+        self.ap = AutopilotEndpoint(self.ap_core)
 
     def answer_msgs(self, a) -> list:
         t, u, ref, x_hat = a

@@ -330,7 +330,7 @@ def build_flight(plan: FlightPlan) -> Flight:
     noise = ForceNoise(conf.gps.force_sigma3_n, seed=plan.seed).sample if plan.force_noise else None
     ap = Autopilot(conf.autopilot, TiltrotorModel(conf.vehicle), conf.gps.home, force_noise=noise,
                    estimator_params=conf.estimator, controllers=conf.controllers, law=plan.law)
-    return Flight(SitlEndpoint(vehicle, sitl_codec.mav, recorder), AutopilotEndpoint(ap, ap_codec.mav), recorder,
+    return Flight(SitlEndpoint(vehicle, recorder), AutopilotEndpoint(ap), recorder,
                   sitl_codec, ap_codec)
 
 

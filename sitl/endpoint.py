@@ -18,21 +18,19 @@ from .vehicle import SitlVehicle
 class SitlEndpoint:
     """Vehicle + what the autopilot last published (reference, estimate) + the flight log.
 
+    The frames are :data:`mavlink_contract.wire.MESSAGES` payloads; the link's encoder frames them with
+    this end's ids.
+
     Parameters
     ----------
     vehicle : SitlVehicle
-    mav : pymavlink MAVLink
-        Encoder of this end (its system and component ids), for the link's own
-        messages; the frames are :data:`mavlink_contract.wire.MESSAGES` payloads,
-        which the link's encoder frames with these ids.
     log : flightlog.log.CsvLogWriter, optional
         Receives one row per control period: the state at t_k, the input
         (saturated) held over [t_k, t_k+1), reference, disturbance, estimate.
     """
 
-    def __init__(self, vehicle: SitlVehicle, mav, log=None):
+    def __init__(self, vehicle: SitlVehicle, log=None):
         self.v = vehicle
-        self.mav = mav
         self.log = log
         self.scale = sim_link.ActuatorScale.of(vehicle.params)
         self.ref_pos = np.full(3, np.nan)

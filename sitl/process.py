@@ -84,7 +84,7 @@ class SitlProcess:
         self.log = CsvLogWriter(log_path, meta=log_meta or {}, est_pos=True, tether=True) if log_path else None
         if view is not None:           # view(vehicle, meta, tee) -> a writer that streams rows on (--view)
             self.log = view(vehicle, log_meta or {}, self.log)
-        self.end = SitlEndpoint(vehicle, self.link.mav, self.log)
+        self.end = SitlEndpoint(vehicle, self.log)
         self.resent = 0
         self._pending_row = None        # lockstep: row k, written while the autopilot computes answer k+1
         self._last_hb = -1.0
