@@ -2,7 +2,7 @@
 
 :class:`AutopilotEndpoint` is what both the autopilot process (around a UDP
 socket, beside the ground-station services) and the offline runner (around an
-in-process :class:`mavlink_contract.sim_link.WireCodec`) call.
+in-process :class:`mavlink_contract.wire.PayloadLink`) call.
 """
 
 from __future__ import annotations

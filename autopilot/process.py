@@ -8,9 +8,10 @@ the wall clock (in lockstep at most every ``SERVICES_PERIOD_S``, and at once whe
 a ground station's datagram arrives), also before the SITL's first frame, so a
 mission can be uploaded and started before the simulation begins.
 
-Between frames the lockstep loop sleeps in ``poll`` on the SITL's and the ground
-stations' sockets, never longer than the services allow (``IDLE_WAIT_S`` while no
-frames flow): nothing spins while the SITL computes or while nothing flows.
+Between frames the lockstep loop polls the SITL's socket for up to ``LOCKSTEP_SPIN_S``
+after an answer (the next frame is due; the processor is yielded between polls), then
+sleeps in ``poll`` on the SITL's and the ground stations' sockets, never longer than
+the services allow (``IDLE_WAIT_S`` while no frames flow): nothing spins when nothing flows.
 Each period's wall time is kept per stage (:class:`runtime.profiling.StageClock`,
 ``report["stages"]``).
 """
@@ -38,7 +39,7 @@ from .core import Autopilot
 from .endpoint import AutopilotEndpoint
 
 
-LOCKSTEP_SPIN_S = 0.0         # s of polling for the next frame after an answer, before sleeping (0: sleep at once)
+LOCKSTEP_SPIN_S = 0.002         # s of polling for the next frame after an answer, then sleep (0: sleep at once)
 IDLE_WAIT_S = 0.01            # s the lockstep loop sleeps at most while no frames flow (a datagram wakes it)
 SERVICES_PERIOD_S = 0.002     # the ground-station services run at most this often (lockstep runs fast)
 STAGES = ("wait", "io", "codec", "control", "services", "loop")   # a period's wall time, StageClock

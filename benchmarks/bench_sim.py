@@ -38,11 +38,11 @@ def _stages():
     import sim.runner as runner
     import sitl.endpoint as sitl_end
     import sitl.vehicle as vehicle
-    from mavlink_contract import sim_link
+    from mavlink_contract import wire
 
     return [(vehicle.SitlVehicle, "update", "plant"), (vehicle.SitlVehicle, "sensors", "sensors"),
             (sitl_end.SitlEndpoint, "frame_messages", "codec"), (sitl_end.SitlEndpoint, "absorb", "codec"),
-            (sim_link.WireCodec, "pack", "codec"), (sim_link.WireCodec, "unpack", "codec"),
+            (wire.PayloadLink, "deliver", "codec"),
             (ap_end.AutopilotEndpoint, "feed", "codec"), (ap_end.AutopilotEndpoint, "answer", "codec"),
             (est.StateEstimator, "update", "estimator"), (core.Autopilot, "control_step", "core (modes, phases)"),
             (sitl_end.SitlEndpoint, "log_row", "logging"), (runner.LogRecorder, "write", "logging")]

@@ -349,9 +349,10 @@ def decode_local_position(msg) -> np.ndarray | None:
 class WireCodec:
     """MAVLink 2 bytes of one end of the link: ``pack`` what it sends, ``unpack`` what it receives.
 
-    The offline runner passes every frame and command through a pair of these,
-    so it computes with exactly the values the UDP pair exchanges; the codec is
-    the one :class:`runtime.udp.MavUdp` uses (:mod:`mavlink_contract.wire`):
+    Tests and tools pass messages through a pair of these to get exactly the values
+    the UDP pair exchanges (the offline runner skips the framing with
+    :class:`wire.PayloadLink`, tested equal); the codec is the one
+    :class:`runtime.udp.MavUdp` uses (:mod:`mavlink_contract.wire`):
     ``pack`` takes pymavlink messages, :class:`wire.Encoded` payloads and
     :class:`wire.LightMessage` s; ``unpack`` returns light messages.
     """

@@ -41,7 +41,8 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["FastEncoder", "FastDecoder", "LightDecoder", "LightMessage", "Encoded", "MESSAGES", "crc16"]
+__all__ = ["FastEncoder", "FastDecoder", "LightDecoder", "LightMessage", "Encoded", "MESSAGES", "PayloadLink",
+           "crc16"]
 
 _MAGIC_V2, _MAGIC_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
 _IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
@@ -514,3 +515,36 @@ class LightDecoder(FastDecoder):
     rejected, the same field values, a fraction of the cost (what the SITL link uses)."""
 
     _light = True
+
+
+# ---------------------------------------------------------------------------- in process
+
+class PayloadLink:
+    """One sender's messages as its receiver decodes them, without the packet around each payload.
+
+    ``deliver(msgs)`` packs each message's payload in wire order (:class:`Encoded`, a light or a
+    pymavlink message) and unpacks it into a :class:`LightMessage` with this sender's ids and
+    sequence number: the messages :class:`LightDecoder` parses from :class:`FastEncoder`'s packets of
+    the same messages, field for field and bit for bit. The header, the zero truncation and the
+    CRC are lossless framing that only a byte stream needs; the offline runner skips them.
+    """
+
+    def __init__(self, sysid: int, compid: int, *, seq: int = 0):
+        if not (0 <= sysid <= 255 and 0 <= compid <= 255 and 0 <= seq <= 255):
+            raise ValueError(f"PayloadLink: sysid {sysid}, compid {compid}, seq {seq} must be 0..255")
+        self.sysid, self.compid, self.seq = int(sysid), int(compid), int(seq)
+
+    def deliver(self, msgs) -> list:
+        """The light messages a receiver decodes from ``msgs`` (what :meth:`FastEncoder.pack_many` sends)."""
+        out = []
+        sysid, compid, seq = self.sysid, self.compid, self.seq
+        for m in msgs:
+            if type(m) is Encoded:
+                spec, payload = m.spec, m.payload
+            else:
+                spec = _SPECS.get(type(m)) or _spec_of(type(m))
+                payload = spec.pack_msg(m)
+            out.append(spec.build_light(spec.unpack(payload), sysid, compid, seq))
+            seq = (seq + 1) & 0xFF
+        self.seq = seq
+        return out

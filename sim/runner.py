@@ -1,10 +1,12 @@
 """The offline runner: the SITL's vehicle and the autopilot's core in one process, frames through the codec.
 
 One control period is exactly what the lockstep pair does, without sockets or
-threads (:func:`fly`): the SITL endpoint encodes its sensor frame, the bytes
+threads (:func:`fly`): the SITL endpoint encodes its sensor frame, whose payloads
 are parsed by the autopilot endpoint, whose answer (reference, estimate,
 HIL_ACTUATOR_CONTROLS) is encoded and parsed back by the SITL endpoint, which
-logs the row and advances the plant. So ``tiltrotor sim`` of a mission and
+logs the row and advances the plant. The payloads go through
+:class:`mavlink_contract.wire.PayloadLink`: the messages the pair's decoder
+parses from the packets, without the header and CRC only a socket needs. So ``tiltrotor sim`` of a mission and
 ``tiltrotor launch --lockstep`` of the same mission, seed and duration write
 the same flight log.
 
@@ -39,6 +41,7 @@ from dynamics.params import VehicleParams
 from flightlog.log import FlightLog
 from mavlink_contract.mission import MissionItem
 from mavlink_contract.sim_link import SITL_COMPID, SITL_SYSID, WireCodec
+from mavlink_contract.wire import PayloadLink
 from sitl.endpoint import SitlEndpoint
 from sitl.vehicle import SitlVehicle
 
@@ -148,8 +151,8 @@ class Flight:
     sitl: SitlEndpoint
     autopilot: AutopilotEndpoint
     recorder: LogRecorder
-    sitl_codec: WireCodec
-    autopilot_codec: WireCodec
+    sitl_link: PayloadLink
+    autopilot_link: PayloadLink
     est_dist: list = field(default_factory=list)
     est_dist_mean: list = field(default_factory=list)
 
@@ -161,7 +164,7 @@ def control_period(flight: Flight) -> np.ndarray | None:
     """Frame k out, answer in, as the lockstep pair: returns the command for [t_k, t_k+1) (None: no answer)."""
     ap_end, sitl_end = flight.autopilot, flight.sitl
     answer = None
-    for msg in flight.autopilot_codec.unpack(flight.sitl_codec.pack(sitl_end.frame_messages())):
+    for msg in flight.sitl_link.deliver(sitl_end.frame_messages()):
         frame = ap_end.feed(msg)
         if frame is not None:
             answer = ap_end.answer(frame)
@@ -171,7 +174,7 @@ def control_period(flight: Flight) -> np.ndarray | None:
     flight.est_dist.append(est.disturbance if est is not None else _NO_ESTIMATE)
     flight.est_dist_mean.append(est.disturbance_mean if est is not None else _NO_ESTIMATE)
     u = None
-    for msg in flight.sitl_codec.unpack(flight.autopilot_codec.pack(answer)):
+    for msg in flight.autopilot_link.deliver(answer):
         r = sitl_end.absorb(msg)
         if r is not None and abs(r[0] - sitl_end.v.t) < 0.5e-6:
             u = r[1]
@@ -181,9 +184,10 @@ def control_period(flight: Flight) -> np.ndarray | None:
 def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:
     """Why the flight at state ``x`` (reference ``ref_pos``) must stop, or None."""
     v = x.tolist()
-    err = max(abs(v[0] - ref_pos[0]), abs(v[1] - ref_pos[1]), abs(v[2] - ref_pos[2]))
-    if (math.isfinite(sum(v)) and max(map(abs, v)) < RATE_BOUND and err <= POSITION_BOUND
-            and abs(v[3]) <= TILT_BOUND and abs(v[4]) <= TILT_BOUND):
+    r = ref_pos.tolist() if type(ref_pos) is np.ndarray else ref_pos
+    err = max(abs(v[0] - r[0]), abs(v[1] - r[1]), abs(v[2] - r[2]))
+    if (math.isfinite(sum(v)) and -RATE_BOUND < min(v) and max(v) < RATE_BOUND and err <= POSITION_BOUND
+            and -TILT_BOUND <= v[3] <= TILT_BOUND and -TILT_BOUND <= v[4] <= TILT_BOUND):
         return None                        # the usual case, decided on floats (a NaN anywhere makes the sum NaN)
     if not all(map(math.isfinite, v)):
         return ExitStatus.NONFINITE, f"non-finite state at t = {t:.2f} s"
@@ -325,13 +329,13 @@ def build_flight(plan: FlightPlan) -> Flight:
     vehicle = SitlVehicle(plan.true_params, conf.sitl, conf.gps, seed=plan.seed, disturbance=plan.disturbance,
                           initial=plan.initial, inverted=plan.inverted)
     recorder = LogRecorder()
-    sitl_codec = WireCodec(SITL_SYSID, SITL_COMPID)
-    ap_codec = WireCodec(conf.autopilot.sysid, conf.autopilot.compid)
+    sitl_link = PayloadLink(SITL_SYSID, SITL_COMPID)
+    ap_link = PayloadLink(conf.autopilot.sysid, conf.autopilot.compid)
     noise = ForceNoise(conf.gps.force_sigma3_n, seed=plan.seed).sample if plan.force_noise else None
     ap = Autopilot(conf.autopilot, TiltrotorModel(conf.vehicle), conf.gps.home, force_noise=noise,
                    estimator_params=conf.estimator, controllers=conf.controllers, law=plan.law)
     return Flight(SitlEndpoint(vehicle, recorder), AutopilotEndpoint(ap), recorder,
-                  sitl_codec, ap_codec)
+                  sitl_link, ap_link)
 
 
 def flight_log(flight: Flight, meta: dict) -> FlightLog:

@@ -1,7 +1,7 @@
 """The SITL's half of the link, without sockets: sensor frames out, commands in, one log row per period.
 
 :class:`SitlEndpoint` is what both the SITL process (around a UDP socket) and
-the offline runner (around an in-process :class:`mavlink_contract.sim_link.WireCodec`)
+the offline runner (around an in-process :class:`mavlink_contract.wire.PayloadLink`)
 call, so the two compute the same flight from the same messages.
 """
 

@@ -204,20 +204,23 @@ class DgpsEmulator:
         if t < self._last_t:
             raise ValueError(f"DgpsEmulator.sample: time went backwards ({t} < {self._last_t})")
         self._last_t = t
-        p = np.asarray(p_enu, dtype=float).reshape(3)
-        v = np.asarray(v_enu, dtype=float).reshape(3)
         if self._next_k is None:
             self._next_k = self._first_k(t)
         k0 = self._next_k
-        k1 = k0
-        while self.fix_time(k1) <= t + TIME_EPS_S:
-            k1 += 1
-        if k1 > k0:
+        if self.fix_time(k0) <= t + TIME_EPS_S:           # fixes became valid since the last call
+            k1 = k0 + 1
+            while self.fix_time(k1) <= t + TIME_EPS_S:
+                k1 += 1
+            p = np.asarray(p_enu, dtype=float).reshape(3)
+            v = np.asarray(v_enu, dtype=float).reshape(3)
             self._take(np.arange(k0, k1), t, p, v)
             self._next_k = k1
+        pending = self._pending
+        if not pending or pending[0].t_available > t + TIME_EPS_S:
+            return []
         out = []
-        while self._pending and self._pending[0].t_available <= t + TIME_EPS_S:
-            out.append(self._pending.popleft())
+        while pending and pending[0].t_available <= t + TIME_EPS_S:
+            out.append(pending.popleft())
         return out
 
     def _take(self, ks: np.ndarray, t: float, p: np.ndarray, v: np.ndarray) -> None:

@@ -12,9 +12,11 @@ autopilot's kernels to load), as does a
 crash (a touchdown faster than ``crash_touchdown_speed_m_s``, tipping over on
 the ground, or the body below it: ``SitlVehicle.crash_reason``).
 
-While it waits for an answer the lockstep loop sleeps in ``poll`` (a spin of
-``LOCKSTEP_SPIN_S`` right after a frame is allowed, 0 by default: on the shared
-two-core machine a spinning process takes the core its peer needs). Row k of
+While it waits for an answer the lockstep loop polls the socket for up to
+``LOCKSTEP_SPIN_S`` after sending a frame (yielding the processor between polls),
+then sleeps in ``poll``: while frames flow the answer is caught without a wake-up
+from sleep (the pair runs about twice as fast), and when nothing flows nothing
+spins. Row k of
 the log is taken before the update and written after frame k+1 is out, while
 the autopilot computes. Each period's wall time is kept per stage
 (:class:`runtime.profiling.StageClock`, ``SitlReport.stages``).
@@ -40,7 +42,7 @@ from .endpoint import SitlEndpoint
 from .vehicle import SitlVehicle
 
 
-LOCKSTEP_SPIN_S = 0.0     # s of polling for the autopilot's answer after a frame, before sleeping (0: sleep at once)
+LOCKSTEP_SPIN_S = 0.002     # s of polling for the autopilot's answer after a frame, then sleep (0: sleep at once)
 FIRST_ANSWER_TIMEOUT_S = 30.0   # lockstep: s the first answer may take (the autopilot loads, or compiles, its kernels)
 STAGES = ("wait", "io", "codec", "plant", "sensors", "log_row", "log_write", "loop")   # a period, StageClock
 

@@ -79,10 +79,12 @@ def test_sim_and_pair_fly_the_same_cycle_from_the_ground(tmp_path):
         assert ph["disarmed"] - ph["touchdown_detected"] == pytest.approx(2.0, abs=0.02)
         assert c["touchdown_speed_m_s"] < 0.4 and c["landing_error_m"] < 0.15     # measured 0.06-0.25, 0.05
         assert c["liftoff_swing_deg"] < 3.0                                         # measured 1.0-1.1 deg
-    # the pair's commands lag the offline pilot's by the MAVLink round trips: measured 0.6 s at 10x real time,
-    # 2.1 s on a loaded machine (each wall second of latency is 2-14 simulated ones)
+    # the pair's arm and mission start arrive over MAVLink after the offline pilot's, by the round trips (each wall
+    # second of latency is 2-40 simulated ones: measured 2.2 s at 35x real time); from the take-off on, the cycle
+    # is the same within the mission's own MAVLink steps (measured 0.0-0.9 s)
     for key in ("takeoff_done", "rtl", "vehicle_touchdown", "disarmed"):
-        assert abs(p["phases_s"][key] - s["phases_s"][key]) < 4.0, key
+        lag = (p["phases_s"][key] - p["phases_s"]["takeoff"]) - (s["phases_s"][key] - s["phases_s"]["takeoff"])
+        assert abs(lag) < 2.0, (key, lag)
     log = read_log(a)
     taut, on_ground = log.column("taut"), log.column("on_ground")
     assert taut[0] == 0 and on_ground[0] == 1 and on_ground[-1] == 1 and taut[-1] == 0
@@ -110,7 +112,7 @@ def _pair(tmp_path, duration="60", gcs=None):
 
 
 def test_killing_the_sitl_is_reported_by_the_autopilot(tmp_path):
-    ap, sitl, ap_err, sitl_err, _ = _pair(tmp_path)
+    ap, sitl, ap_err, sitl_err, _ = _pair(tmp_path, duration="3600")
     try:
         time.sleep(2.0)
         sitl.send_signal(signal.SIGKILL)
@@ -125,7 +127,7 @@ def test_killing_the_sitl_is_reported_by_the_autopilot(tmp_path):
 
 
 def test_killing_the_autopilot_is_reported_by_the_sitl(tmp_path):
-    ap, sitl, ap_err, sitl_err, _ = _pair(tmp_path)
+    ap, sitl, ap_err, sitl_err, _ = _pair(tmp_path, duration="3600")    # still flying at 2 s (lockstep: 30-40x)
     try:
         time.sleep(2.0)
         ap.send_signal(signal.SIGKILL)

@@ -13,7 +13,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from mavlink_contract import sim_link
 from mavlink_contract.geodesy import Home
 from mavlink_contract.gps import GpsFix
-from mavlink_contract.wire import MESSAGES, Encoded, FastDecoder, FastEncoder, LightDecoder, LightMessage
+from mavlink_contract.wire import (MESSAGES, Encoded, FastDecoder, FastEncoder, LightDecoder, LightMessage,
+                                   PayloadLink)
 
 SITL_LINK = ("ATTITUDE", "DEBUG_FLOAT_ARRAY", "GPS_RAW_INT", "HIL_GPS", "HIL_ACTUATOR_CONTROLS",
              "POSITION_TARGET_LOCAL_NED", "LOCAL_POSITION_NED", "HEARTBEAT", "STATUSTEXT")
@@ -429,6 +430,33 @@ def test_light_decoder_reads_pymavlinks_values_bit_for_bit(name):
         if not _has_nan(ref):
             assert got.to_dict() == ref.to_dict()
     assert light.rejected == 0 and light.accepted == 200
+
+
+@pytest.mark.parametrize("name", SITL_LINK)
+def test_payload_link_delivers_what_the_light_decoder_parses(name):
+    """PayloadLink (the offline runner's link): the messages LightDecoder parses from FastEncoder's packets of the
+    same messages -- field values bit for bit (NaN, infinities, trailing zeros included), ids, sequence numbers --
+    from payloads (``Encoded``), light messages and pymavlink objects alike."""
+    cls, rng = _cls(name), random.Random(name + "payload")
+    enc, light, link = FastEncoder(1, 25), LightDecoder(), PayloadLink(1, 25)
+    encode = getattr(MESSAGES, f"{name.lower()}_encode")
+    for k in range(100):
+        args = _args(cls, rng, zeros=(k % 20 == 0))
+        sent = [encode(*args), cls(*args), encode(*args).to_light()]
+        want = light.parse(enc.pack_many(sent))
+        got = link.deliver(sent)
+        assert len(got) == len(want) == 3
+        for a, b in zip(got, want):
+            assert type(a) is type(b)
+            assert (a.get_srcSystem(), a.get_srcComponent(), a.get_seq()) == (b.get_srcSystem(),
+                                                                               b.get_srcComponent(), b.get_seq())
+            for field, ftype in zip(cls.fieldnames, cls.fieldtypes):
+                assert _same(getattr(a, field), getattr(b, field)), field
+                if ftype == "char":
+                    assert getattr(a, f"_{field}_raw") == getattr(b, f"_{field}_raw")
+    assert link.seq == enc.seq == 300 % 256
+    with pytest.raises(ValueError, match="sysid"):
+        PayloadLink(256, 1)
 
 
 def test_light_messages_serve_the_link():
