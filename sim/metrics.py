@@ -38,6 +38,19 @@ def saturation_time(u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, dt: flo
     return float(at_limit.any(axis=1).sum() * dt)
 
 
+def thrust_inside_fraction(u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> float:
+    """Fraction of the control periods whose two rotor thrusts both lie strictly inside their limits.
+
+    The applied thrust sits on a limit exactly when the law's command reached or crossed it.
+
+    >>> thrust_inside_fraction(np.array([[5.0, 5.0, 0, 0], [17.0, 5.0, 0, 0]]), np.zeros(4), np.full(4, 17.0))
+    0.5
+    """
+    f = u[:, :2]
+    inside = (f > u_min[:2] + 1e-9) & (f < u_max[:2] - 1e-9)
+    return float(inside.all(axis=1).mean()) if len(f) else float("nan")
+
+
 def estimation_quantiles(t, p_true, p_est, after: float) -> dict:
     """95 % and 99.8 % quantiles of |x - x_hat|, |y - y_hat|, |z - z_hat| (m) after ``after`` s."""
     sel = (t >= after) & np.all(np.isfinite(p_est), axis=1)

@@ -464,6 +464,7 @@ def score(log: FlightLog, flight: Flight, gamma_eq: np.ndarray, swing_after: flo
         "max_swing": metrics.max_swing(t, x[:, :10], gamma_eq, swing_after,
                                        log.load_hanging if flight.sitl.v.config.spawn == "ground" else None),
         "saturation_s": metrics.saturation_time(u_run, true_params.u_min, true_params.u_max, dt),
+        "thrust_inside_limits": metrics.thrust_inside_fraction(u_run, true_params.u_min, true_params.u_max),
     }
     if log.est_pos is not None:
         d_mean = np.full((len(t), 3), np.nan)

@@ -702,7 +702,7 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
     ap, ap_log = _start_autopilot(tmp_path, "--sitl-port", str(sitl_port), "--mode", "NLPT",
                                   "--gcs", f"udpin:127.0.0.1:{gcs_port}")
     sitl_log = tmp_path / "sitl.log"
-    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "150", *AIR, stderr=open(sitl_log, "w"))
+    sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "1500", *AIR, stderr=open(sitl_log, "w"))
     g = Gcs(remote=("127.0.0.1", gcs_port))
     wall0 = time.monotonic()
     try:

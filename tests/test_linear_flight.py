@@ -297,3 +297,55 @@ def test_sampled_loop_gain_flown_at_another_rate_warns(model):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         c.step(eq.x.copy(), RefPoint(pos=eq.q[:3].copy(), psi=0.0), 1 / 100)
+
+
+# ------------------------------------------------------------------ the law at any reference yaw
+def test_the_linear_law_at_a_yawed_reference_is_the_design_rotated(model):
+    """The model does not change under a rotation about the vertical, so the law about a reference at yaw psi_ref
+    is the psi = 0 law of the rotated scene: rotating the state, the reference, the world integrals and the
+    reference's velocity and acceleration by the same angle gives the same command (to rounding)."""
+    from autopilot.control.cascade import RefPoint
+
+    rng = np.random.default_rng(3)
+
+    def rot(v, a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+    for gains in (DSTABLE_MILD, HINF_100):
+        kind = "dstable" if "dstable" in gains else "hinf"
+        x = hover_equilibrium(model).x.copy()
+        x[:3] += rng.normal(0, 0.2, 3)
+        x[3:5] += rng.normal(0, 0.02, 2)
+        x[5] = 0.1
+        x[10:13] = rng.normal(0, 0.3, 3)
+        integ = rng.normal(0, 0.05, 4)
+        ref = RefPoint(pos=np.array([0.3, -0.2, 1.0]), vel=np.array([0.4, 0.1, 0.0]), acc=np.array([0.2, -0.3, 0.0]),
+                       psi=0.0, psi_dot=0.05, psi_ddot=0.0)
+        base = LinearController(model, kind, gains)
+        base.integ = integ.copy()
+        u0 = base.step(x, ref, 0.01)
+        for a in (0.7, np.pi / 2, -2.5):
+            xr = x.copy()
+            xr[0:3], xr[10:13], xr[5] = rot(x[0:3], a), rot(x[10:13], a), x[5] + a
+            refr = RefPoint(pos=rot(ref.pos, a), vel=rot(ref.vel, a), acc=rot(ref.acc, a), psi=a, psi_dot=0.05,
+                            psi_ddot=0.0)
+            c = LinearController(model, kind, gains)
+            c.integ = np.concatenate([rot(integ[:3], a), integ[3:]])
+            np.testing.assert_allclose(c.step(xr, refr, 0.01), u0, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(c.integ[:3], rot(base.integ[:3], a), atol=1e-12)   # world-frame integrals
+
+
+@pytest.mark.parametrize("mode", ["DSTABLE", "HINF"])
+def test_the_linear_modes_fly_the_square_mission_on_the_lkfui(mode):
+    """The square mission turns the yaw by 90 deg at each corner. With the law taken about the reference's yaw the
+    linear modes the autopilot flies (params/autopilot.yaml) follow it on the LKFUI; about psi = 0 both diverged
+    within 9 s (the x error commanded a pitch that moved the vehicle along y). Measured over 30 s, airborne start:
+    DSTABLE MSE x, y 0.057, 0.051 m^2; HINF 0.017, 0.010 m^2; bounds 1.5x."""
+    res = runner.run_mission("missions/square.plan", mode.lower(), duration=30.0, overrides=["sitl.spawn=air"])
+    assert res.stable, res.reason
+    s = res.summary()
+    bound = {"DSTABLE": (0.086, 0.077), "HINF": (0.025, 0.016)}[mode]
+    assert s["mse"]["x"] < bound[0] and s["mse"]["y"] < bound[1], s["mse"]
+    yaw = res.log.ref_psi
+    assert np.ptp(yaw) > np.pi / 2                      # the reference did turn

@@ -200,3 +200,15 @@ def test_gps_scenario_on_the_lkfui_estimate():
         assert s["track_within_30cm"][axis] >= 0.95
     # the 1 s mean of the disturbance estimate is within a few tenths of a newton of the steps
     assert max(s["dist_rms_1s_mean"].values()) < 0.5
+
+
+def test_thrust_inside_fraction_counts_periods_with_both_thrusts_off_their_limits():
+    from sim.metrics import thrust_inside_fraction
+
+    lo, hi = np.array([0.0, 0.0, -1.0, -1.0]), np.array([17.0, 17.0, 1.0, 1.0])
+    u = np.array([[5.0, 5.0, 1.0, -1.0],        # servo torques at their limits do not count
+                  [17.0, 5.0, 0.0, 0.0],        # a rotor at full thrust
+                  [5.0, 0.0, 0.0, 0.0],         # a rotor off
+                  [16.9, 0.1, 0.0, 0.0]])
+    assert thrust_inside_fraction(u, lo, hi) == 0.5
+    assert np.isnan(thrust_inside_fraction(np.zeros((0, 4)), lo, hi))

@@ -22,6 +22,7 @@ and the first such step warns once (RuntimeWarning naming the file and both rate
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -30,10 +31,15 @@ from dynamics.equilibrium import hover_equilibrium
 from dynamics.kinematics import wrap_angle
 from dynamics.model import TiltrotorModel
 
-from .lmi import linear_control, linear_feedforward
+from .lmi import linear_feedforward
 from .linear_gains import load_gains
 
 LINEAR_MODES = ("dstable", "hinf")
+
+
+def _heading_frame(v, c: float, s: float) -> np.ndarray:
+    """A world ENU 3-vector in the frame turned by psi about the vertical (c = cos psi, s = sin psi)."""
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
 
 
 class LinearController:
@@ -68,27 +74,49 @@ class LinearController:
         return self.kind
 
     def _parts(self, x: np.ndarray, ref):
+        """(u_R, dx, err): the feed-forward (3.41), the 24-state error in the reference's heading frame and
+        the world-frame tracking error the integrators accumulate.
+
+        The gain was designed at the hover with psi = 0. The model is the same under any rotation about
+        the vertical, so the linearisation at the reference's hover point, yaw psi_ref, is the design
+        rotated by psi_ref: the world x, y components of the position, velocity and integrated errors,
+        and of the reference's velocity and acceleration in u_R, are taken in the frame turned by
+        psi_ref (at psi_ref = 0, the identity: the thesis's law). The yaw error is wrapped to [-pi, pi).
+        """
+        c, s = math.cos(ref.psi), math.sin(ref.psi)
         q_ref = self.q_R.copy()
         q_ref[0:3] = ref.pos
         q_ref[5] = ref.psi
         qd_ref = np.zeros(10)
-        qd_ref[0:3] = ref.vel
+        qd_ref[0:3] = _heading_frame(ref.vel, c, s)
         qd_ref[5] = ref.psi_dot
         qdd_ref = np.zeros(10)
-        qdd_ref[0:3] = ref.acc
+        qdd_ref[0:3] = _heading_frame(ref.acc, c, s)
         qdd_ref[5] = ref.psi_ddot
         u_R = linear_feedforward(self.model, q_ref, qd_ref, qdd_ref, q_R=self.q_R)
-        x_ref24 = np.concatenate([q_ref, qd_ref, np.zeros(4)])
         err = np.array([x[0] - ref.pos[0], x[1] - ref.pos[1], x[2] - ref.pos[2],
                         wrap_angle(x[5] - ref.psi)])
-        return u_R, x_ref24, err
+        dx = np.empty(24)
+        dx[0:10] = x[0:10] - q_ref
+        dx[0:3] = _heading_frame(err[:3], c, s)
+        dx[5] = err[3]
+        dx[10:20] = x[10:20]
+        dx[10:13] = _heading_frame(x[10:13] - ref.vel, c, s)
+        dx[15] = x[15] - ref.psi_dot
+        dx[20:24] = self.integ
+        dx[20:23] = _heading_frame(self.integ[:3], c, s)
+        return u_R, dx, err
 
     def bumpless_from(self, u_prev: np.ndarray, x: np.ndarray, ref) -> None:
         """Set the integral states so that the next command equals ``u_prev``."""
-        u_R, x_ref24, _ = self._parts(x, ref)
-        u0 = linear_control(self.K, np.concatenate([x, np.zeros(4)]), x_ref24, u_R)
+        self.integ = np.zeros(4)
+        u_R, dx, _ = self._parts(x, ref)
+        u0 = self.K @ dx + u_R
         KI = self.K[:, 20:24]
-        self.integ = np.linalg.lstsq(KI, np.asarray(u_prev, float) - u0, rcond=None)[0]
+        i_heading = np.linalg.lstsq(KI, np.asarray(u_prev, float) - u0, rcond=None)[0]
+        c, s = math.cos(ref.psi), math.sin(ref.psi)
+        self.integ = np.array([c * i_heading[0] - s * i_heading[1], s * i_heading[0] + c * i_heading[1],
+                               i_heading[2], i_heading[3]])
 
     def _check_rate(self, dt: float) -> None:
         self._rate_checked = True
@@ -101,8 +129,8 @@ class LinearController:
     def step(self, x: np.ndarray, ref, dt: float, mode: str | None = None) -> np.ndarray:
         if not self._rate_checked:
             self._check_rate(dt)
-        u_R, x_ref24, err = self._parts(x, ref)
-        raw = linear_control(self.K, np.concatenate([x, self.integ]), x_ref24, u_R)
+        u_R, dx, err = self._parts(x, ref)
+        raw = self.K @ dx + u_R
         u = self.model.params.saturate(raw)
         if np.all(u == raw):
             self.integ = self.integ + err * dt
