@@ -254,6 +254,9 @@ SITL = FileSpec("sitl", "sitl.yaml", "SITL", (
     Key("seed", "int", "", ("in", 0, 2**63 - 1), default=0, doc="seeds the draw, the DGPS and the sensor noise"),
     Key("silent_hold_s", "float", "s", "positive", doc="real time: hold the last command when the autopilot is silent"),
     Key("peer_timeout_s", "float", "s", "positive", doc="silence of the autopilot before the SITL stops"),
+    Key("lockstep_speedup", "float", "1", "nonnegative", default=0.0,
+        ref="ArduPilot's SIM_SPEEDUP, PX4's PX4_SIM_SPEED_FACTOR",
+        doc="lockstep: at most this many simulated seconds per wall second (0: as fast as the autopilot answers)"),
     Key("send_truth", "bool", doc="send the true state for the truth estimator"),
     *(Key(n, "float", u, "nonnegative", doc=f"1-sigma noise on the {d}") for n, u, d in _SITL_NOISE),
 ), moved={})

@@ -13,6 +13,8 @@ uncertainty: 0.0             # 1, true masses and inertias drawn within +-this f
 seed: 0                      # seed of the parameter draw, the DGPS and the sensor noise (--seed)
 silent_hold_s: 0.5           # s, real time: hold the last command this long when the autopilot is silent, then zero thrust
 peer_timeout_s: 2.0          # s without any message from the autopilot: report it and stop
+lockstep_speedup: 0          # 1, lockstep: at most this many simulated s per wall s (0: as fast as the autopilot
+                             # answers); e.g. 10 for a ground station watching (ArduPilot SIM_SPEEDUP)
 send_truth: true             # also send the true state (DEBUG_FLOAT_ARRAY "truth") for the truth-passthrough estimator
 attitude_sigma_rad: 0.0      # rad, 1-sigma white noise on roll, pitch, yaw
 gyro_sigma_rad_s: 0.0        # rad/s, 1-sigma white noise on the body rates

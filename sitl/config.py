@@ -39,6 +39,7 @@ class SitlConfig:
     servo_rate_sigma_rad_s: float
     load_sigma_rad: float
     load_rate_sigma_rad_s: float
+    lockstep_speedup: float = 0.0
 
     def with_overrides(self, overrides: Iterable[str] | Mapping[str, Any] | None) -> "SitlConfig":
         """A copy with some keys replaced, validated like the file."""

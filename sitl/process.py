@@ -16,7 +16,9 @@ While it waits for an answer the lockstep loop polls the socket for up to
 ``LOCKSTEP_SPIN_S`` after sending a frame (yielding the processor between polls),
 then sleeps in ``poll``: while frames flow the answer is caught without a wake-up
 from sleep (the pair runs about twice as fast), and when nothing flows nothing
-spins. Row k of
+spins. With ``lockstep_speedup`` > 0 the next frame waits until the simulated time
+since the first answer is at most that many times the wall time (ArduPilot's
+``SIM_SPEEDUP``: a ground station watching a lockstep flight). Row k of
 the log is taken before the update and written after frame k+1 is out, while
 the autopilot computes. Each period's wall time is kept per stage
 (:class:`runtime.profiling.StageClock`, ``SitlReport.stages``).
@@ -165,6 +167,7 @@ class SitlProcess:
         frame = self._send_frame()
         sent_at = last_rx = time.monotonic()
         silence_limit = max(self.cfg.peer_timeout_s, FIRST_ANSWER_TIMEOUT_S)    # until the first answer
+        speedup, paced_from = self.cfg.lockstep_speedup, None    # (wall, sim) time of the first answer
         while not self._done():
             now = time.monotonic()
             self._heartbeat(now)
@@ -188,6 +191,10 @@ class SitlProcess:
                 if self._crash_check():
                     return SitlExit.CRASHED
                 clock.lap("loop")
+                if speedup > 0.0:
+                    if paced_from is None:
+                        paced_from = (time.monotonic(), v.t)
+                    self._pace(paced_from, speedup)
                 frame = self._send_frame()
                 sent_at = time.monotonic()
                 self._write_pending_row()
@@ -204,6 +211,13 @@ class SitlProcess:
                 sent_at = now
         self.end.log_row()
         return SitlExit.COMPLETED
+
+    def _pace(self, paced_from: tuple[float, float], speedup: float) -> None:
+        """Sleep until the next frame is due: sim time since the first answer at most ``speedup`` x the wall time."""
+        wall0, t0 = paced_from
+        wait = wall0 + (self.v.t - t0) / speedup - time.monotonic()
+        if wait > 0.0:
+            time.sleep(wait)
 
     def _run_realtime(self) -> SitlExit:
         clock = self.clock

@@ -39,9 +39,11 @@ def _fly(tmp_path, scenario: str, *args: str) -> tuple[dict, dict, float]:
     sitl = drv = None
     try:
         assert wait_for_text(ap_err, "ground stations", 30) is not None and ap.poll() is None, ap_err.read_text()
-        # --duration: a bound, not the flight (the test stops the SITL); ground spawn (default).
+        # --duration: a bound, not the flight (the test stops the SITL); ground spawn (default). At most 15x real
+        # time, as a ground station watching: MAVSDK's telemetry follows the wall clock, and the checks below
+        # read positions from it (uncapped, the pair runs 30-40x and a 2 m leg falls between two samples).
         sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "3000", "--report-json", str(report),
-                         stderr=open(sitl_err, "w"))
+                         "--set", "sitl.lockstep_speedup=15", stderr=open(sitl_err, "w"))
         assert wait_for_text(sitl_err, "listening", 30) is not None and sitl.poll() is None, sitl_err.read_text()
         t0 = time.monotonic()
         drv = subprocess.Popen([sys.executable, str(ROOT / "tests" / "mavsdk_flight.py"),

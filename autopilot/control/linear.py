@@ -7,7 +7,10 @@ acceleration. Gains come from the stored, fingerprinted design files of
 ``tiltrotor design`` (:mod:`autopilot.control.linear_gains`). Integrators are
 frozen while an actuator saturates (conditional integration: the anti-windup);
 switching into a linear mode sets them so the first command equals the last one
-(bumpless, least squares over the four integral gains).
+(bumpless, least squares over the four integral gains). About a reference at yaw
+psi_ref the law is the design turned by psi_ref: the x, y components of the errors
+and of the feed-forward's rates are taken in that heading frame
+(:meth:`LinearController._parts`), so the linear modes follow a path that turns.
 
 The unsaturated command of each step is kept (``last_raw``) with its running
 extremes (``raw_min``, ``raw_max``): the input peaks the linear law asks for,
