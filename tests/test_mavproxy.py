@@ -257,10 +257,11 @@ def test_mavproxy_flies_the_pair(tmp_path, monkeypatch):
         ap = tiltrotor("autopilot", "--sitl-port", str(sitl_port), "--gcs", f"udpout:127.0.0.1:{mpx_port}",
                        "--gcs", f"udpout:127.0.0.1:{sniff_port}", stderr=open(ap_err, "w"))
         assert wait_for_text(ap_err, "autopilot:", 30) is not None, ap_err.read_text()
-        # lockstep, landed spawn; the test stops it long before these simulated seconds are up. At most 15x real
-        # time: the sniffer's positions follow the wall clock (uncapped, 30-40x, the square's far corner falls
-        # between two samples)
-        sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "3000", "--set", "sitl.lockstep_speedup=15",
+        # lockstep, landed spawn; the test stops it long before these simulated seconds are up. At most 8x real
+        # time: the sniffer's positions and MAVProxy's "Mode ..." lines follow the wall clock (its 1 Hz heartbeats);
+        # uncapped, at 30-40x, the square's far corner fell between two samples, and at 15x the RTL, 1.9 s of wall
+        # time, once passed without a heartbeat showing it
+        sitl = tiltrotor("sitl", "--port", str(sitl_port), "--duration", "3000", "--set", "sitl.lockstep_speedup=8",
                          stderr=open(sitl_err, "w"))
         assert wait_for_text(sitl_err, "listening", 30) is not None, sitl_err.read_text()
 
