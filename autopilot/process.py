@@ -8,7 +8,7 @@ the wall clock (in lockstep at most every ``SERVICES_PERIOD_S``, and at once whe
 a ground station's datagram arrives), also before the SITL's first frame, so a
 mission can be uploaded and started before the simulation begins.
 
-Between frames the lockstep loop polls the SITL's socket for up to ``LOCKSTEP_SPIN_S``
+Between frames the lockstep loop polls the SITL's socket for up to ``sim_link.LOCKSTEP_POLL_S``
 after an answer (the next frame is due; the processor is yielded between polls), then
 sleeps in ``poll`` on the SITL's and the ground stations' sockets, never longer than
 the services allow (``IDLE_WAIT_S`` while no frames flow): nothing spins when nothing flows.
@@ -30,6 +30,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.gcs.link import GcsLink
 from autopilot.gcs.params import ParamRegistry
 from autopilot.gcs.services import GcsServices
+from mavlink_contract import sim_link
 from mavlink_contract.modes import MAV_AUTOPILOT, MAV_TYPE
 from runtime.profiling import StageClock, profiled, write_stages
 from runtime.timing import PeriodicSchedule
@@ -39,7 +40,6 @@ from .core import Autopilot
 from .endpoint import AutopilotEndpoint
 
 
-LOCKSTEP_SPIN_S = 0.002         # s of polling for the next frame after an answer, then sleep (0: sleep at once)
 IDLE_WAIT_S = 0.01            # s the lockstep loop sleeps at most while no frames flow (a datagram wakes it)
 SERVICES_PERIOD_S = 0.002     # the ground-station services run at most this often (lockstep runs fast)
 STAGES = ("wait", "io", "codec", "control", "services", "loop")   # a period's wall time, StageClock
@@ -131,11 +131,12 @@ class AutopilotProcess:
 
         While frames flow the services run every ``SERVICES_PERIOD_S``; without
         frames the loop sleeps up to ``IDLE_WAIT_S`` (nothing spins when nothing
-        flows). Right after an answer it may poll ``LOCKSTEP_SPIN_S`` for the next
+        flows). Right after an answer it polls ``sim_link.LOCKSTEP_POLL_S`` for the next
         frame first. Returns True when a ground station's datagram is waiting.
         """
         flowing = self.last_frame_wall is not None and now - self.last_frame_wall < 0.5
-        spin = LOCKSTEP_SPIN_S if now - self._answered_at < LOCKSTEP_SPIN_S else 0.0
+        poll_s = sim_link.LOCKSTEP_POLL_S
+        spin = poll_s if now - self._answered_at < poll_s else 0.0
         if spin > 0.0 and self.sitl.wait(spin, spin):
             return False
         timeout = max(0.0, self._svc_t + SERVICES_PERIOD_S - now) if flowing else IDLE_WAIT_S

@@ -52,6 +52,7 @@ SITL_PORT = 14560                 # default UDP port the SITL listens on (127.0.
 SITL_SYSID = 1
 SITL_COMPID = mavlink.MAV_COMP_ID_USER1
 LOCKSTEP_RESEND_S = 0.2           # s without an answer before the SITL re-sends a frame
+LOCKSTEP_POLL_S = 0.002           # s either end polls its socket while the peer's packet is due, then sleeps
 SERVO_LOAD_ID, TRUTH_ID = 1, 2
 SERVO_LOAD_NAME, TRUTH_NAME = b"servo_load", b"truth"
 _FLOAT_ARRAY_LEN = 58             # DEBUG_FLOAT_ARRAY.data

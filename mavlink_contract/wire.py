@@ -291,6 +291,14 @@ def _class_named(name: str, dialect=mavlink):
     return cls
 
 
+def _spec_and_payload(msg) -> tuple[_Spec, bytes]:
+    """(spec, payload in wire order) of an :class:`Encoded`, a :class:`LightMessage` or a pymavlink message."""
+    if type(msg) is Encoded:
+        return msg.spec, msg.payload
+    spec = _SPECS.get(type(msg)) or _spec_of(type(msg))
+    return spec, spec.pack_msg(msg)
+
+
 # ---------------------------------------------------------------------------- encoder
 
 class FastEncoder:
@@ -337,10 +345,7 @@ class FastEncoder:
 
     def pack(self, msg) -> bytes:
         """The packet of one message: an :class:`Encoded`, a :class:`LightMessage` or a pymavlink object."""
-        if type(msg) is Encoded:
-            return self._frame(msg.spec, msg.payload)
-        spec = _SPECS.get(type(msg)) or _spec_of(type(msg))
-        return self._frame(spec, spec.pack_msg(msg))
+        return self._frame(*_spec_and_payload(msg))
 
     def pack_many(self, msgs) -> bytes:
         """The packets of several message objects back to back (one datagram)."""
@@ -539,11 +544,7 @@ class PayloadLink:
         out = []
         sysid, compid, seq = self.sysid, self.compid, self.seq
         for m in msgs:
-            if type(m) is Encoded:
-                spec, payload = m.spec, m.payload
-            else:
-                spec = _SPECS.get(type(m)) or _spec_of(type(m))
-                payload = spec.pack_msg(m)
+            spec, payload = _spec_and_payload(m)
             out.append(spec.build_light(spec.unpack(payload), sysid, compid, seq))
             seq = (seq + 1) & 0xFF
         self.seq = seq

@@ -216,8 +216,6 @@ class DgpsEmulator:
             self._take(np.arange(k0, k1), t, p, v)
             self._next_k = k1
         pending = self._pending
-        if not pending or pending[0].t_available > t + TIME_EPS_S:
-            return []
         out = []
         while pending and pending[0].t_available <= t + TIME_EPS_S:
             out.append(pending.popleft())

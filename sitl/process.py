@@ -13,7 +13,7 @@ crash (a touchdown faster than ``crash_touchdown_speed_m_s``, tipping over on
 the ground, or the body below it: ``SitlVehicle.crash_reason``).
 
 While it waits for an answer the lockstep loop polls the socket for up to
-``LOCKSTEP_SPIN_S`` after sending a frame (yielding the processor between polls),
+``sim_link.LOCKSTEP_POLL_S`` after sending a frame (yielding the processor between polls),
 then sleeps in ``poll``: while frames flow the answer is caught without a wake-up
 from sleep (the pair runs about twice as fast), and when nothing flows nothing
 spins. With ``lockstep_speedup`` > 0 the next frame waits until the simulated time
@@ -44,7 +44,6 @@ from .endpoint import SitlEndpoint
 from .vehicle import SitlVehicle
 
 
-LOCKSTEP_SPIN_S = 0.002     # s of polling for the autopilot's answer after a frame, then sleep (0: sleep at once)
 FIRST_ANSWER_TIMEOUT_S = 30.0   # lockstep: s the first answer may take (the autopilot loads, or compiles, its kernels)
 STAGES = ("wait", "io", "codec", "plant", "sensors", "log_row", "log_write", "loop")   # a period, StageClock
 
@@ -173,7 +172,8 @@ class SitlProcess:
             self._heartbeat(now)
             answered = None
             clock.lap("loop")
-            spin = LOCKSTEP_SPIN_S if now - sent_at < LOCKSTEP_SPIN_S else 0.0     # only while the answer is due
+            poll_s = sim_link.LOCKSTEP_POLL_S
+            spin = poll_s if now - sent_at < poll_s else 0.0     # only while the answer is due
             msgs = self.link.recv(timeout=0.05, spin_s=spin)   # laps "wait", "io", "codec"
             for msg in msgs:
                 last_rx = now

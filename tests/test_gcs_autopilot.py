@@ -729,7 +729,7 @@ def test_fly_the_square_switch_law_in_flight_and_return_to_launch(tmp_path):
         t_switch = _sim_now(g)
         assert g.wait("STATUSTEXT", lambda m: "law NLLS" in m.text, 2.0, since=i1) is not None
         assert g.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 5, 60.0, since=i0) is not None
-        # the switch kept the mission: no mode change from it to the mission's end (the pair runs ~18x, so the
+        # the switch kept the mission: no mode change from it to the mission's end (the pair runs 30-40x, so the
         # rest of the square takes under a wall second, less than the 1 Hz heartbeat's period)
         texts = [m.text for m in g.since(i1, "STATUSTEXT")]
         done = texts.index("mission complete: holding")

@@ -53,9 +53,7 @@ def print_table(summary: dict) -> None:
     s = summary["max_swing"]
     table.add_row("max swing γ1, γ2 (deg)", f"{s['g1']:.3f}", f"{s['g2']:.3f}", "", "")
     table.add_row("saturation (s)", f"{summary['saturation_s']:.2f}", "", "", "")
-    if "thrust_inside_limits" in summary:
-        table.add_row("thrust inside limits (%)", f"{100 * summary['thrust_inside_limits']:.2f}",
-                      "", "", "")
+    table.add_row("thrust inside limits (%)", f"{100 * summary['thrust_inside_limits']:.2f}", "", "", "")
     if "est_err" in summary:
         e = summary["est_err"]
         table.add_row("estimation error 95 % (m)", *(f"{e['p95'][k]:.3f}" for k in "xyz"), "")

@@ -117,9 +117,8 @@ class LinearController:
         u0 = self.K @ dx + u_R
         KI = self.K[:, 20:24]
         i_heading = np.linalg.lstsq(KI, np.asarray(u_prev, float) - u0, rcond=None)[0]
-        c, s = math.cos(ref.psi), math.sin(ref.psi)
-        self.integ = np.array([c * i_heading[0] - s * i_heading[1], s * i_heading[0] + c * i_heading[1],
-                               i_heading[2], i_heading[3]])
+        self.integ = np.concatenate([_heading_frame(i_heading[:3], math.cos(ref.psi), -math.sin(ref.psi)),
+                                     i_heading[3:]])     # back to world axes
 
     def _check_rate(self, dt: float) -> None:
         self._rate_checked = True
