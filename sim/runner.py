@@ -515,9 +515,17 @@ def mission_items_on_wire(items, target: tuple[int, int]) -> tuple[MissionItem, 
 MISSION_DURATION_AIR_S, MISSION_DURATION_GROUND_S = 30.0, 300.0
 
 
+def mission_gain_key(law: str) -> str:
+    """The autopilot key of ``law``'s gain set: a gain file per linear mode, the cascade set otherwise."""
+    if not is_builtin(law):
+        raise ParamError("--gains", law, "a plug-in law takes its gains from its own module, not --gains")
+    return f"autopilot.{law.lower()}_gains" if law.lower() in LINEAR_MODES else "autopilot.gains"
+
+
 def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float | None = None, seed: int = 0,
                 estimator: str = "lkfui", overrides=None, log_path: str | None = None,
-                progress: Callable[[float], None] | None = None, view: Callable | None = None) -> RunResult:
+                progress: Callable[[float], None] | None = None, view: Callable | None = None,
+                gains: str | None = None, rate_hz: float | None = None) -> RunResult:
     """Fly a mission file as ``tiltrotor launch --lockstep`` does.
 
     Airborne (``sitl.spawn: air``): uploaded and started before t = 0, so the log is the lockstep pair's,
@@ -526,14 +534,19 @@ def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float 
     or at ``duration`` (default :data:`MISSION_DURATION_GROUND_S`; airborne :data:`MISSION_DURATION_AIR_S`).
 
     Both ends take their files (``params/*.yaml``) as the pair does, with the law,
-    estimator and ``--set`` overrides on top; ``view`` as in :func:`run_scenario`.
+    estimator and ``--set`` overrides on top; ``view`` as in :func:`run_scenario`. ``gains`` is the
+    law's gain set (:func:`mission_gain_key`), ``rate_hz`` the control rate; a ``--set`` of the same
+    key wins.
     """
     from ground.missionfile import load_mission
 
     mission = load_mission(str(data_path(mission_path)))
     builtin = is_builtin(law)
-    conf = plan_config(overrides, **{"autopilot.law": law.upper() if builtin else None,
-                                     "autopilot.estimator": estimator})
+    settings = {"autopilot.law": law.upper() if builtin else None, "autopilot.estimator": estimator,
+                "autopilot.rate_hz": rate_hz}
+    if gains is not None:
+        settings[mission_gain_key(law)] = gains
+    conf = plan_config(overrides, **settings)
     plan = FlightPlan(config=conf, true_params=draw_plant(conf, seed), seed=seed, law=None if builtin else law)
     flight = build_flight(plan)
     ap = flight.autopilot.ap

@@ -349,3 +349,21 @@ def test_the_linear_modes_fly_the_square_mission_on_the_lkfui(mode):
     assert s["mse"]["x"] < bound[0] and s["mse"]["y"] < bound[1], s["mse"]
     yaw = res.log.ref_psi
     assert np.ptp(yaw) > np.pi / 2                      # the reference did turn
+
+
+def test_a_mission_flies_the_gain_file_and_rate_it_is_given():
+    """``sim MISSION --gains FILE --rate HZ`` flies that gain file at that rate (both were silently ignored): the
+    flight equals the one with the keys set through ``--set``, and differs from the default variant's at 100 Hz.
+    (The thesis D-stable gain diverges at 50 Hz, so the rate given is 200 Hz.)"""
+    thesis = str(params_path("gains_dstable_thesis.yaml"))
+    kw = dict(duration=3.0, overrides=["sitl.spawn=air"], estimator="truth")
+    given = runner.run_mission("missions/square.plan", "dstable", gains=thesis, rate_hz=200.0, **kw)
+    kw["overrides"] = kw["overrides"] + [f"autopilot.dstable_gains={thesis}", "autopilot.rate_hz=200"]
+    by_set = runner.run_mission("missions/square.plan", "dstable", **kw)
+    default = runner.run_mission("missions/square.plan", "dstable", duration=3.0, overrides=["sitl.spawn=air"],
+                                 estimator="truth")
+    assert given.stable and given.rate_hz == 200.0 and len(given.log.t) == len(by_set.log.t) == 601
+    np.testing.assert_array_equal(given.log.u, by_set.log.u)
+    assert np.abs(given.log.u[:600:2] - default.log.u[:300]).max() > 1e-3
+    assert runner.mission_gain_key("hinf") == "autopilot.hinf_gains"
+    assert runner.mission_gain_key("NLLS") == "autopilot.gains"

@@ -313,6 +313,26 @@ def test_design_cmd_discrete_json(tmp_path, capsys, params):
     assert g.discrete and g.rate_hz == 100.0 and np.allclose(g.K, d["K"])
 
 
+def test_the_noise_aware_default_is_the_lkfuis_steady_covariance():
+    """Without --noise-sigma the bound takes the LKFUI's steady P (0.041 m, 0.033 m/s and their cross terms), the
+    filter's own figure, not a copy of it; --noise-sigma gives a diagonal one; a bad value is a clear error."""
+    import argparse
+
+    from autopilot.estimation.lkfui import load_estimator, steady_covariance
+    from tiltrotor import design_cmd
+
+    args = argparse.Namespace(noise_sigma=None, noise_du="6,0.6")
+    nb = design_cmd._noise_bound(args, lmi)
+    np.testing.assert_array_equal(nb.cov, steady_covariance(load_estimator()))
+    assert np.sqrt(nb.cov[0, 0]) == pytest.approx(0.0408, abs=2e-4) and nb.cov[0, 3] > 0
+    assert nb.states == (0, 1, 2, 10, 11, 12) and nb.du.tolist() == [6.0, 6.0, 0.6, 0.6]
+    args.noise_sigma = "0.1,0.02"
+    np.testing.assert_allclose(np.diag(design_cmd._noise_bound(args, lmi).cov), [0.01] * 3 + [4e-4] * 3)
+    args.noise_sigma = "0.1"
+    with pytest.raises(ParamError, match="two numbers"):
+        design_cmd._noise_bound(args, lmi)
+
+
 def test_noise_bound_peaks_and_lmis():
     """NoiseBound.peaks is c sqrt(K_i E cov E^T K_i^T); its LMIs hold exactly when the bound does."""
     cov = np.diag([0.124 ** 2] * 3 + [0.0333 ** 2] * 3)

@@ -55,8 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default), 'matched' takes the thesis angle")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
-    parser.add_argument("--noise-sigma", default="0.124,0.0333", metavar="POS,VEL",
-                        help="LKFUI steady error sigma per axis, m and m/s (default 0.124,0.0333)")
+    parser.add_argument("--noise-sigma", metavar="POS,VEL",
+                        help="estimation error sigma per axis, m and m/s (default: the LKFUI's steady "
+                             "covariance from params/estimator.yaml, 0.041 m and 0.033 m/s today)")
     parser.add_argument("--noise-du", default="6,0.6", metavar="THRUST,TORQUE",
                         help="allowed 3-sigma command response, N per rotor and N m per servo (default 6,0.6)")
     add_vehicle_arguments(parser)
@@ -85,15 +86,20 @@ def _noise_bound(args, lmi):
     from dynamics.config import ParamError
 
     try:
-        sp, sv = (float(v) for v in args.noise_sigma.split(","))
+        sp, sv = (float(v) for v in args.noise_sigma.split(",")) if args.noise_sigma else (1.0, 1.0)
         dt, dq = (float(v) for v in args.noise_du.split(","))
     except ValueError:
-        raise ParamError("--noise-sigma/--noise-du", None, "must be two numbers each, e.g. 0.124,0.0333 and 6,0.6") \
+        raise ParamError("--noise-sigma/--noise-du", None, "must be two numbers each, e.g. 0.041,0.033 and 6,0.6") \
             from None
     if min(sp, sv, dt, dq) <= 0:
         raise ParamError("--noise-sigma/--noise-du", None, "must be positive")
-    return lmi.NoiseBound(states=(0, 1, 2, 10, 11, 12), cov=np.diag([sp ** 2] * 3 + [sv ** 2] * 3),
-                          du=np.array([dt, dt, dq, dq]))
+    if args.noise_sigma:
+        cov = np.diag([sp ** 2] * 3 + [sv ** 2] * 3)
+    else:           # x, y, z, then their velocities: the filter's steady P (with its position-velocity terms)
+        from autopilot.estimation.lkfui import load_estimator, steady_covariance
+
+        cov = steady_covariance(load_estimator())
+    return lmi.NoiseBound(states=(0, 1, 2, 10, 11, 12), cov=cov, du=np.array([dt, dt, dq, dq]))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
         if args.discrete:
             argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else [])
         if args.noise_aware:
-            argv += ["--noise-aware", f"--noise-sigma={args.noise_sigma}", f"--noise-du={args.noise_du}"]
+            argv += ["--noise-aware"] + ([f"--noise-sigma={args.noise_sigma}"] if args.noise_sigma else []) + \
+                [f"--noise-du={args.noise_du}"]
         save_gains(out, design, params, eq, command=shlex.join(argv))
 
     if args.json:

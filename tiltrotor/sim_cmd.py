@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         with progress_bar(f"sim {args.scenario}", duration, enabled=not args.json) as advance:
             res = run_mission(args.scenario, args.controller or "nlls", duration=duration, seed=args.seed,
                               estimator=args.estimator or "lkfui", overrides=args.overrides, log_path=args.log,
-                              progress=advance, view=view)
+                              progress=advance, view=view, gains=args.gains, rate_hz=args.rate_hz)
     else:
         sc = load_scenario(args.scenario)
         if args.duration:
