@@ -7,9 +7,11 @@ compid: 1                      # MAVLink component id (MAV_COMP_ID_AUTOPILOT1)
 law: NLLS                      # control law at start: NLPT, NLLS, PENDULUM, NLSD, DSTABLE or HINF (CTL_LAW)
 gains: default                 # cascade gain set of params/controllers.yaml
 estimator: lkfui               # lkfui, kf, or truth (true state from the SITL, for research)
-dstable_gains: params/gains_dstable_a1_c40_r80.yaml  # DSTABLE mode: alpha 1, cone 40 deg, disk 80 (the thesis-region
-                                                  # gains, 435 N/m, turn the LKFUI noise into thrust beyond the
-                                                  # limits and crash within 1 s; they fly with --estimator truth)
+dstable_gains: params/gains_dstable_a1_c40_r80_lkfui.yaml  # DSTABLE mode: the noise-aware sampled-loop design
+                                                  # (alpha 1, cone 40 deg, disk 80; its 3-sigma thrust response to the
+                                                  # LKFUI's error 4.7 N <= 6 N). The thesis-region gains (435 N/m)
+                                                  # turn the LKFUI noise into thrust beyond the limits and crash
+                                                  # within 1 s; they fly with --estimator truth
 hinf_gains: params/gains_hinf_a1_c40_r20.yaml     # HINF mode: the thesis-region H-inf gain is unstable under a
                                                   # 100 Hz hold (|z| = 1.66) and the r = 40 variant (447 N/m)
                                                   # crashes on the LKFUI noise; this one (alpha 1, cone 40 deg,

@@ -292,6 +292,54 @@ def test_dstable_discrete_design_end_to_end(lin24, dm):
     assert s["discrete"] is True and s["rate_hz"] == RATE and s["s_in_region"] is True
 
 
+def test_noise_gain_lmis_hold_exactly_when_the_peaks_are_within_the_bound():
+    """NoiseBound.gain_lmis is affine in K and exact: s K passes iff s * peaks(K) <= du (checked at 0.99 and 1.01 of
+    the first input's limit, and with a cross-correlated covariance like the LKFUI's)."""
+    cov = np.diag([0.041 ** 2] * 3 + [0.0333 ** 2] * 3)
+    cov[0, 3] = cov[3, 0] = 6e-5
+    nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), cov, np.array([6.0, 6.0, 0.6, 0.6]), c=3.0)
+    K = np.zeros((4, 24))
+    K[0, 0], K[0, 10], K[1, 1], K[2, 0] = 30.0, 12.0, -25.0, 0.01
+    p = nb.peaks(K)
+    for scale, holds in ((0.99 * 6.0 / p[0], True), (1.01 * 6.0 / p[0], False)):
+        worst = max(np.linalg.eigvalsh(M).max() for M in nb.gain_lmis(scale * K))
+        assert bool(worst <= 1e-12) == holds
+    L = nb.gain_lmis(K)
+    assert len(L) == 4 and all(M.shape == (7, 7) for M in L)
+
+
+def test_the_shipped_noise_aware_dstable_gain(params, dm):
+    """``gains_dstable_a1_c40_r80_lkfui.yaml`` (the DSTABLE mode's, ``tiltrotor design dstable --discrete
+    --noise-aware --region 1,40,80``): sampled loop in the z-region of (1, 40 deg, 80) at 100 Hz, and its 3-sigma
+    response to the LKFUI's steady error within the 6 N / 0.6 N m bound (measured 4.66, 4.67 N and 0.004,
+    0.006 N m), recomputed here from the filter's covariance, not read from the file."""
+    from autopilot.estimation.lkfui import load_estimator, steady_covariance
+
+    g = load_gains(params_path("gains_dstable_a1_c40_r80_lkfui.yaml"), params)
+    assert g.discrete and g.rate_hz == RATE and g.status == "optimal"
+    region = lmi.Region.from_dict(g.region)
+    assert (region.alpha, round(math.degrees(region.cone)), region.radius) == (1.0, 40, 80.0)
+    zr = lmi.ZRegion.from_s_region(region, RATE, g.z_region["cone_rule"])
+    _, z = _sampled(g, dm)
+    assert zr.contains(z) and lmi.in_region(lmi.z_to_s(z, RATE), region)
+    nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array([6.0, 6.0, 0.6, 0.6]))
+    peaks = nb.peaks(g.K)
+    assert np.all(peaks <= nb.du * (1 + 1e-6)) and peaks[:2].max() > 4.0     # the bound is spent, not idle
+    assert np.abs(g.K[:2, :3]).max() > 20.0          # position gains of N per m (measured 27.2), not ~0
+
+
+@pytest.mark.slow
+def test_noise_aware_dstable_design_end_to_end(lin24, dm):
+    """The synthesis reproduces the shipped gain's figures: optimal, in the region, peaks within the bound."""
+    from autopilot.estimation.lkfui import load_estimator, steady_covariance
+
+    nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array([6.0, 6.0, 0.6, 0.6]))
+    d = lmi.design_dstable_discrete(lin24, lmi.Region.parse("1,40,80"), RATE, noise=nb)
+    assert d.status == "optimal" and d.in_region
+    assert np.all(nb.peaks(d.K) <= nb.du * (1 + 1e-6))
+    assert [s["stage"] for s in d.stages][-2:] == ["noise bound 1: certificate", "noise bound 1: gain"]
+
+
 def test_design_cmd_discrete_bad_arguments(capsys):
     from tiltrotor import design_cmd
     assert design_cmd.main(["dstable", "--rate", "200", "--no-write"]) == 2

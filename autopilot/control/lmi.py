@@ -46,7 +46,9 @@ autopilot flies: the ZOH model with the integral states as accumulators (:func:`
 the region carried to the z-plane (:class:`ZRegion`), the discrete bounded-real lemma
 (:func:`dhinf_lmi`), all written on F = (A - I)/T (:func:`synthesize_discrete`). They are
 verified on the sampled loop: the z eigenvalues in the z-region and ||H||_inf by symplectic
-bisection (:func:`dhinf_norm`) and a sweep up to Nyquist (:func:`dhinf_sweep`).
+bisection (:func:`dhinf_norm`) and a sweep up to Nyquist (:func:`dhinf_sweep`). With a
+:class:`NoiseBound` the D-stable gain is then moved, under a fixed certificate, to the one
+whose response to the estimation error stays within the bound (:func:`_noise_gain_stage`).
 """
 
 from __future__ import annotations
@@ -1187,6 +1189,18 @@ class NoiseBound:
         KE = np.asarray(K)[:, list(self.states)]
         return self.c * np.sqrt(np.einsum("ij,jk,ik->i", KE, self.cov, KE))
 
+    def gain_lmis(self, K: np.ndarray) -> list:
+        """LMIs (<= 0) affine in the gain K that hold iff every :meth:`peaks` is within ``du``.
+
+        max |K_i E e| over e^T cov^-1 e <= c^2 is |K_i E L| with L L^T = c^2 cov (Cauchy-Schwarz, attained),
+        so each is [[du_i^2, K_i E L], [(K_i E L)^T, I]] >= 0 (a Schur complement): exact, with no
+        Lyapunov matrix in it.
+        """
+        KEL = np.asarray(K)[:, list(self.states)] @ (self.c * np.linalg.cholesky(self.cov))
+        k = KEL.shape[1]
+        return [-np.block([[np.array([[float(d) ** 2]]), KEL[i:i + 1]], [KEL[i:i + 1].T, np.eye(k)]])
+                for i, d in enumerate(np.asarray(self.du, float))]
+
 
 def _noise_lmis(nb: NoiseBound, Ti: np.ndarray, Rm: np.ndarray, Q, Y, n: int) -> list:
     E = np.zeros((n, len(nb.states)))
@@ -1221,6 +1235,60 @@ def _balanced_coordinates(Acl, Bw, Ccl) -> np.ndarray:
     return Lc @ Vt.T @ np.diag(s ** -0.5)
 
 
+def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: NoiseBound, K: np.ndarray,
+                      Tm: np.ndarray, Rm: np.ndarray, rounds: int, solver: str, record) -> tuple[np.ndarray, str]:
+    """The in-region gain nearest the region's centre whose response to the estimation error is within ``noise``.
+
+    Alternates, at most ``rounds`` times: (a) the max-margin certificate Q of the current gain
+    (its z-region LMIs with Y = K Q, trace Q <= n), recentred to Q = I; (b) with that certificate
+    fixed, the gain itself: the region LMIs <= -t I, now affine in K, and
+    :meth:`NoiseBound.gain_lmis`, exact in K, max t. A certificate fixed instead of a Lyapunov
+    matrix shared with the error ellipsoid (``c^2 E cov E^T <= Q``): that coupling shrank the
+    gains far below the bound. Stops at the first gain in the z-region within the bound
+    (t > 0). Returns the gain and the last status; :class:`LMIError` when none is found.
+    """
+    n, m = dm.B_u.shape
+    F, Gu = dm.F, dm.G_u
+    status = "not_solved"
+    for k in range(rounds):
+        Ti = np.linalg.inv(Tm)
+        Fc, Gc = Ti @ F @ Tm, Ti @ Gu @ Rm
+        Kc = np.linalg.solve(Rm, K @ Tm)
+        cert = _DualSDP()
+        cert.sym("Q", n)
+        cert.scalar("t")
+        res = cert.solve(lambda v: [M + v["t"] * np.eye(2 * n) for M in zregion_lmis(Fc, Gc, v["Q"], Kc @ v["Q"], zr)]
+                         + [np.array([[np.trace(v["Q"]) - n]])], lambda v: -v["t"], solver)
+        record(f"noise bound {k + 1}: certificate", res, t=None if res["values"] is None else res["values"]["t"])
+        if res["values"] is None:
+            break
+        Tm = Tm @ recentre(res["values"]["Q"])
+        Ti = np.linalg.inv(Tm)
+        Fc, Gc, eye = Ti @ F @ Tm, Ti @ Gu @ Rm, np.eye(n)
+        prog = _DualSDP()
+        prog.full("K", m, n)
+        prog.scalar("t")
+
+        def lmis(v, Fc=Fc, Gc=Gc, Ti=Ti):
+            return ([M + v["t"] * np.eye(2 * n) for M in zregion_lmis(Fc, Gc, eye, v["K"], zr)]
+                    + noise.gain_lmis(Rm @ v["K"] @ Ti))
+
+        res = prog.solve(lmis, lambda v: -v["t"], solver)
+        status = res["status"]
+        if res["values"] is None:
+            record(f"noise bound {k + 1}: gain", res)
+            break
+        Kn = Rm @ res["values"]["K"] @ Ti
+        within = bool(np.all(noise.peaks(Kn) <= np.asarray(noise.du, float) * (1 + 1e-6)))
+        inside = zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn))
+        record(f"noise bound {k + 1}: gain", res, t=res["values"]["t"])
+        if inside:
+            K = Kn
+        if inside and within and res["values"]["t"] > 0:
+            return K, status
+    raise LMIError(f"no gain in the z-region within the noise bound (last status {status})")
+
+
 def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None = None,
                         noise: NoiseBound | None = None, *, tighten: float = 2e-3, rounds: int = 4,
                         min_rounds: int = 2, hinf_margin: float = 1e-2, hinf_rounds: int = 1,
@@ -1245,8 +1313,9 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
        (the dual fails numerically here); repeated from each new gain's balanced realisation
        while the status is not ``optimal`` or the gain does not verify.
 
-    ``noise`` adds :class:`NoiseBound` to every stage. Returns ``K`` (u = K x on the original
-    24 states), ``gamma`` (the certified bound, None for D-stable), ``status``, ``solve_s``, ``stages``.
+    ``noise`` adds :func:`_noise_gain_stage` after stage 2 and :class:`NoiseBound` (through the
+    certificate, ``_noise_lmis``) to stage 3. Returns ``K`` (u = K x on the original 24 states),
+    ``gamma`` (the certified bound, None for D-stable), ``status``, ``solve_s``, ``stages``.
     """
     n, m = dm.B_u.shape
     zr = zregion.tightened(tighten)
@@ -1279,14 +1348,9 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
         prog.full("Y", m, n)
         prog.scalar("t")
 
-        with_noise = noise is not None and k >= min_rounds
-
-        def lmis(v, Fc=Fc, Gc=Gc, Ti=Ti, cap=cap, with_noise=with_noise):
+        def lmis(v, Fc=Fc, Gc=Gc, cap=cap):
             L = [M + v["t"] * np.eye(M.shape[0]) for M in zregion_lmis(Fc, Gc, v["Q"], v["Y"], zr)]
-            if not with_noise:
-                L.append(np.array([[np.trace(v["Q"]) - cap]]))
-            else:           # the error ellipsoid fixes the scale of Q; a trace cap would fight it
-                L += _noise_lmis(noise, Ti, Rm, v["Q"], v["Y"], n)
+            L.append(np.array([[np.trace(v["Q"]) - cap]]))
             return L
 
         res = prog.solve(lmis, lambda v: -v["t"], solver)
@@ -1296,15 +1360,17 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
             break
         K = gain(vals, Tm)
         ok = inside(K)
-        record(f"max-margin {k + 1}" + (" (noise bound)" if with_noise else ""), res, t=vals["t"])
+        record(f"max-margin {k + 1}", res, t=vals["t"])
         status = res["status"]
-        if ok and (with_noise or noise is None):
+        if ok:
             best_K = K
         Tm = Tm @ recentre(vals["Q"])
-        if ok and status == "optimal" and vals["t"] > 0 and k >= min_rounds - 1 and (with_noise or noise is None):
+        if ok and status == "optimal" and vals["t"] > 0 and k >= min_rounds - 1:
             break
     if best_K is None:
         raise LMIError(f"no gain in the z-region (last status {status})")
+    if noise is not None:
+        best_K, status = _noise_gain_stage(dm, zr, zregion, noise, best_K, Tm, Rm, rounds, solver, record)
     out = {"K": best_K, "gamma": None, "status": status, "stages": stages}
     if hinf is not None:
         Bw, Cz, Duz, Dwz = hinf
