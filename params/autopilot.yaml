@@ -12,10 +12,10 @@ dstable_gains: params/gains_dstable_a1_c40_r80_lkfui.yaml  # DSTABLE mode: the n
                                                   # LKFUI's error 4.7 N <= 6 N). The thesis-region gains (435 N/m)
                                                   # turn the LKFUI noise into thrust beyond the limits and crash
                                                   # within 1 s; they fly with --estimator truth
-hinf_gains: params/gains_hinf_a1_c40_r20.yaml     # HINF mode: the thesis-region H-inf gain is unstable under a
-                                                  # 100 Hz hold (|z| = 1.66) and the r = 40 variant (447 N/m)
-                                                  # crashes on the LKFUI noise; this one (alpha 1, cone 40 deg,
-                                                  # disk 20, 56 N/m) flies the pair (docs/linear_results.md)
+hinf_gains: params/gains_hinf_a1_c40_r20_lkfui.yaml  # HINF mode: the noise-aware sampled-loop H-inf design
+                                                  # (alpha 1, cone 40 deg, disk 20; ||H||inf 574; its 3-sigma thrust
+                                                  # response to the LKFUI's error 4.0 N <= 6 N). The thesis-region
+                                                  # H-inf gain is unstable under a 100 Hz hold (|z| = 1.66)
 gps_hold_s: 1.0                # s without a DGPS fix: hold on the estimate and warn
 gps_land_s: 5.0                # s without a DGPS fix: land where the estimate says the vehicle is
 gcs_loss_s: 0.0                # s without a ground-station HEARTBEAT in the air: RTL (0: this failsafe is off)

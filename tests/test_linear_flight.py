@@ -340,16 +340,16 @@ def test_the_linear_law_at_a_yawed_reference_is_the_design_rotated(model):
 def test_the_linear_modes_fly_the_square_mission_on_the_lkfui(mode):
     """The square mission turns the yaw by 90 deg at each corner. With the law taken about the reference's yaw the
     linear modes the autopilot flies (params/autopilot.yaml) follow it on the LKFUI; about psi = 0 both diverged
-    within 9 s (the x error commanded a pitch that moved the vehicle along y). Measured over 30 s, airborne start:
-    DSTABLE (the noise-aware design) MSE x, y 0.051, 0.045 m^2, its thrust off the limits in every period (the
-    previous variant: 0.057, 0.051); HINF 0.017, 0.010 m^2; bounds 1.5x."""
+    within 9 s (the x error commanded a pitch that moved the vehicle along y). Measured over 30 s, airborne start (the
+    noise-aware designs) MSE x, y: DSTABLE 0.051, 0.045 m^2 (the previous variant: 0.057, 0.051), HINF 0.0137,
+    0.0076 m^2 (the previous variant: 0.017, 0.010, its thrust on a limit half the time), both with the thrust off
+    its limits in every period; bounds 1.5x."""
     res = runner.run_mission("missions/square.plan", mode.lower(), duration=30.0, overrides=["sitl.spawn=air"])
     assert res.stable, res.reason
     s = res.summary()
-    bound = {"DSTABLE": (0.077, 0.067), "HINF": (0.025, 0.016)}[mode]
+    bound = {"DSTABLE": (0.077, 0.067), "HINF": (0.021, 0.0115)}[mode]
     assert s["mse"]["x"] < bound[0] and s["mse"]["y"] < bound[1], s["mse"]
-    if mode == "DSTABLE":
-        assert s["thrust_inside_limits"] >= 0.999
+    assert s["thrust_inside_limits"] >= 0.999
     yaw = res.log.ref_psi
     assert np.ptp(yaw) > np.pi / 2                      # the reference did turn
 
@@ -372,20 +372,22 @@ def test_a_mission_flies_the_gain_file_and_rate_it_is_given():
     assert runner.mission_gain_key("NLLS") == "autopilot.gains"
 
 
-def test_the_noise_aware_dstable_gain_holds_a_minute_on_the_lkfui_inside_the_thrust_limits():
-    """Issue 15's goal for the DSTABLE mode's gain (params/autopilot.yaml), 60 s hover on the LKFUI: thrust off its
-    limits in >= 99.9 % of the periods (measured 99.98 %), MSE x, y, z 4.90e-3, 8.5e-4, 9.5e-4 m^2 (bounds 1.5x;
-    the previous variant's 5.33e-3, 8.63e-4, 9.15e-4)."""
+@pytest.mark.parametrize("mode", ["dstable", "hinf"])
+def test_the_noise_aware_gains_hold_a_minute_on_the_lkfui_inside_the_thrust_limits(mode):
+    """Issue 15's goal for the gains the linear modes fly (params/autopilot.yaml), 60 s hover on the LKFUI: thrust
+    off its limits in >= 99.9 % of the periods (measured 99.98 % DSTABLE, 100 % HINF), MSE x, y, z (bounds 1.5x):
+    DSTABLE 4.90e-3, 8.5e-4, 9.5e-4 m^2, HINF 4.96e-3, 9.6e-4, 9.9e-4 (the previous variants' 5.33e-3, 8.63e-4,
+    9.15e-4 with 99.98 %, and 4.59e-3, 1.44e-3, 3.35e-3 with 54 %)."""
     from dataclasses import replace
 
     from configuration import data_path, load_config
     from sim.scenario import load_scenario
 
-    flown = str(data_path(load_config({}, command="sim").autopilot.dstable_gains))
-    assert flown.endswith("gains_dstable_a1_c40_r80_lkfui.yaml")
-    res = runner.run_scenario(replace(load_scenario("hover"), duration=60.0), "dstable", gains=flown,
-                              estimator="lkfui")
+    flown = str(data_path(getattr(load_config({}, command="sim").autopilot, f"{mode}_gains")))
+    assert flown.endswith({"dstable": "gains_dstable_a1_c40_r80_lkfui.yaml",
+                           "hinf": "gains_hinf_a1_c40_r20_lkfui.yaml"}[mode])
+    res = runner.run_scenario(replace(load_scenario("hover"), duration=60.0), mode, gains=flown, estimator="lkfui")
     assert res.stable, res.reason
     s = res.summary()
     assert s["thrust_inside_limits"] >= 0.999, s["thrust_inside_limits"]
-    assert s["mse"]["x"] < 7.4e-3 and s["mse"]["y"] < 1.3e-3 and s["mse"]["z"] < 1.4e-3, s["mse"]
+    assert s["mse"]["x"] < 7.5e-3 and s["mse"]["y"] < 1.45e-3 and s["mse"]["z"] < 1.5e-3, s["mse"]

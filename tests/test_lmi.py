@@ -308,24 +308,34 @@ def test_noise_gain_lmis_hold_exactly_when_the_peaks_are_within_the_bound():
     assert len(L) == 4 and all(M.shape == (7, 7) for M in L)
 
 
-def test_the_shipped_noise_aware_dstable_gain(params, dm):
-    """``gains_dstable_a1_c40_r80_lkfui.yaml`` (the DSTABLE mode's, ``tiltrotor design dstable --discrete
-    --noise-aware --region 1,40,80``): sampled loop in the z-region of (1, 40 deg, 80) at 100 Hz, and its 3-sigma
-    response to the LKFUI's steady error within the 6 N / 0.6 N m bound (measured 4.66, 4.67 N and 0.004,
-    0.006 N m), recomputed here from the filter's covariance, not read from the file."""
+@pytest.mark.parametrize("kind", ["dstable", "hinf"])
+def test_the_shipped_noise_aware_gains(kind, params, dm):
+    """The linear modes' gain files (``tiltrotor design dstable --discrete --noise-aware --region 1,40,80``,
+    ``... hinf ... --region 1,40,20``): sampled loop in their z-region at 100 Hz, and the 3-sigma response to the
+    LKFUI's steady error within 6 N / 0.6 N m, recomputed from the filter's covariance, not read from the file
+    (measured 4.66, 4.67 N for D-stable, 3.95, 3.90 N for H-inf). H-inf: sampled ||H||_inf 573.96 by bisection and
+    sweep, below its certified 644.0, and below the 910.3 of the same design without the bound."""
     from autopilot.estimation.lkfui import load_estimator, steady_covariance
 
-    g = load_gains(params_path("gains_dstable_a1_c40_r80_lkfui.yaml"), params)
+    name, radius = {"dstable": ("gains_dstable_a1_c40_r80_lkfui.yaml", 80.0),
+                    "hinf": ("gains_hinf_a1_c40_r20_lkfui.yaml", 20.0)}[kind]
+    g = load_gains(params_path(name), params, kind=kind)
     assert g.discrete and g.rate_hz == RATE and g.status == "optimal"
     region = lmi.Region.from_dict(g.region)
-    assert (region.alpha, round(math.degrees(region.cone)), region.radius) == (1.0, 40, 80.0)
+    assert (region.alpha, round(math.degrees(region.cone)), region.radius) == (1.0, 40, radius)
     zr = lmi.ZRegion.from_s_region(region, RATE, g.z_region["cone_rule"])
-    _, z = _sampled(g, dm)
+    Acl, z = _sampled(g, dm)
     assert zr.contains(z) and lmi.in_region(lmi.z_to_s(z, RATE), region)
     nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array([6.0, 6.0, 0.6, 0.6]))
     peaks = nb.peaks(g.K)
-    assert np.all(peaks <= nb.du * (1 + 1e-6)) and peaks[:2].max() > 4.0     # the bound is spent, not idle
-    assert np.abs(g.K[:2, :3]).max() > 20.0          # position gains of N per m (measured 27.2), not ~0
+    assert np.all(peaks <= nb.du * (1 + 1e-6)) and peaks[:2].max() > 3.5      # the bound is used, not idle
+    assert np.abs(g.K[:2, :3]).max() > 20.0          # position gains of N per m (measured 27.2 and 22.8), not ~0
+    if kind == "hinf":
+        w = lmi.HinfWeights.from_dict(g.weights)
+        C, D = w.Cz + w.Duz @ g.K, w.Dwz
+        h = lmi.dhinf_norm(Acl, dm.B_d, C, D)
+        assert h == pytest.approx(lmi.dhinf_sweep(Acl, dm.B_d, C, D)[0], rel=1e-6)
+        assert h == pytest.approx(573.96, rel=1e-4) and h <= g.gamma_tilde * (1 + 1e-6)
 
 
 @pytest.mark.slow
@@ -381,8 +391,8 @@ def test_the_noise_aware_default_is_the_lkfuis_steady_covariance():
         design_cmd._noise_bound(args, lmi)
 
 
-def test_noise_bound_peaks_and_lmis():
-    """NoiseBound.peaks is c sqrt(K_i E cov E^T K_i^T); its LMIs hold exactly when the bound does."""
+def test_noise_bound_peaks():
+    """NoiseBound.peaks is c sqrt(K_i E cov E^T K_i^T): the largest |K_i E e| over the c-sigma ellipsoid."""
     cov = np.diag([0.124 ** 2] * 3 + [0.0333 ** 2] * 3)
     nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), cov, np.array([6.0, 6.0, 0.6, 0.6]), c=3.0)
     K = np.zeros((4, 24))
@@ -390,12 +400,3 @@ def test_noise_bound_peaks_and_lmis():
     p = nb.peaks(K)
     assert p[0] == pytest.approx(3 * math.hypot(10 * 0.124, 4 * 0.0333)) and p[1] == pytest.approx(3 * 20 * 0.124)
     assert p[2] == p[3] == 0.0
-    n = 24
-    E = np.zeros((n, 6))
-    E[[0, 1, 2, 10, 11, 12], range(6)] = 1.0
-    W = nb.c ** 2 * E @ cov @ E.T
-    Q = W + 1e-9 * np.eye(n)                                # the smallest Q holding the error ellipsoid
-    lam = np.linalg.norm(W, 2)                              # _noise_lmis works on (Q, Y) / lam
-    for scale, holds in ((0.99 * 6.0 / p[1], True), (1.01 * 6.0 / p[1], False)):
-        L = lmi._noise_lmis(nb, np.eye(n), np.eye(4), Q / lam, scale * K @ Q / lam, n)
-        assert bool(max(np.linalg.eigvalsh(M).max() for M in L) <= 1e-9) == holds

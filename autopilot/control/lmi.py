@@ -1202,20 +1202,6 @@ class NoiseBound:
                 for i, d in enumerate(np.asarray(self.du, float))]
 
 
-def _noise_lmis(nb: NoiseBound, Ti: np.ndarray, Rm: np.ndarray, Q, Y, n: int) -> list:
-    E = np.zeros((n, len(nb.states)))
-    for j, s in enumerate(nb.states):
-        E[s, j] = 1.0
-    Et = Ti @ E
-    W = nb.c ** 2 * Et @ nb.cov @ Et.T
-    lam = max(float(np.linalg.norm(W, 2)), 1e-300)     # (Q, Y) -> lam (Q, Y): the same bound, Q ~ I
-    out = [W / lam - Q]
-    for i, du in enumerate(np.asarray(nb.du, float)):
-        yi = (Rm @ Y)[i:i + 1]
-        out.append(-np.block([[np.array([[du ** 2 / lam]]), yi], [yi.T, Q]]))
-    return out
-
-
 def _dlqr_coordinates(dm: DiscreteModel, r_decay: float, S: np.ndarray, R: np.ndarray) -> np.ndarray:
     """x = T_0 x~ with T_0 = diag(S) chol(P^-1), P the DARE solution of the r-scaled balanced pair."""
     Sb = np.diag(S)
@@ -1233,6 +1219,104 @@ def _balanced_coordinates(Acl, Bw, Ccl) -> np.ndarray:
     Lc, Lo = recentre(Wc), recentre(Wo)
     _, s, Vt = np.linalg.svd(Lo.T @ Lc)
     return Lc @ Vt.T @ np.diag(s ** -0.5)
+
+
+class _BalancedHinf:
+    """The sampled-loop bounded-real lemma posed in the balanced realisation of the closed loop under ``K``.
+
+    Equal Gramians of d -> z (:func:`_balanced_coordinates`; the disturbance columns of B_d span seven
+    decades, through the servo inertias, and no other coordinates gave Clarabel a solvable problem), the
+    disturbance and output scaled by scalars so that their blocks are of the size of F's, and mu
+    normalised so that mu = 1 is the gamma ``g0``. ``lmi(Q, Y, mu)`` is :func:`dhinf_lmi` there and
+    :meth:`gamma` turns mu back into the certified bound.
+    """
+
+    def __init__(self, dm: DiscreteModel, hinf: tuple, K: np.ndarray, Rm: np.ndarray, g0: float):
+        Bw, Cz, Duz, self.Dwz = hinf
+        self.T_s = dm.T
+        self.Tm = _balanced_coordinates(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K)
+        self.Ti = np.linalg.inv(self.Tm)
+        self.Fc, self.Gc = self.Ti @ dm.F @ self.Tm, self.Ti @ dm.G_u @ Rm
+        self.Gwc, self.Czc, self.Duc = self.Ti @ (Bw * dm.rate_hz), Cz @ self.Tm, Duz @ Rm
+        nf = np.linalg.norm(self.Fc, 2)
+        self.sw = np.linalg.norm(self.Gwc, 2) / math.sqrt(nf)
+        self.sz = math.sqrt(nf) / max(np.linalg.norm(self.Czc, 2), 1e-300)
+        self.mus = (g0 * self.sz / self.sw) ** 2
+
+    def lmi(self, Q, Y, mu):
+        sw, sz = self.sw, self.sz
+        return dhinf_lmi(self.Fc, self.Gc, self.Gwc / sw, sz * self.Czc, sz * self.Duc, self.Dwz * (sz / sw), Q, Y,
+                         self.mus * mu, self.T_s)
+
+    def gamma(self, mu: float) -> float:
+        return math.sqrt(max(self.mus * mu, 0.0)) * self.sw / self.sz
+
+
+def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: NoiseBound, hinf: tuple,
+                      K: np.ndarray, Rm: np.ndarray, rounds: int, margin: float, solver: str,
+                      record) -> tuple[np.ndarray, float, str]:
+    """The H-infinity gain within ``noise``: certificates and gain alternated from the H-infinity gain ``K``.
+
+    Each round, in the balanced realisation of the current closed loop (:class:`_BalancedHinf`):
+    (a) separate certificates for the current gain, the z-region's (max margin, trace Q <= n) and
+    the bounded-real lemma's at 1.1 times the current squared norm (max margin); (b) with both
+    fixed, the gain and mu: min mu subject to the region LMIs and the lemma <= -``margin`` I,
+    both affine in K, and :meth:`NoiseBound.gain_lmis`. Separate certificates remove the
+    conservatism of a common one; the bound is exact in K. A gain is kept when it is in the
+    z-region, within the bound and its verified sampled-loop norm is below the certified one and
+    the best so far. Returns the gain, its certified gamma and the last status.
+    """
+    n, m = dm.B_u.shape
+    Bw, Cz, Duz, Dwz = hinf
+    best, status = None, "not_solved"
+    for k in range(rounds):
+        g0 = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
+        bal = _BalancedHinf(dm, hinf, K, Rm, g0)
+        Kc = np.linalg.solve(Rm, K @ bal.Tm)
+        region_cert = _DualSDP()
+        region_cert.sym("Q", n)
+        region_cert.scalar("t")
+        res = region_cert.solve(lambda v: [M + v["t"] * np.eye(2 * n)
+                                           for M in zregion_lmis(bal.Fc, bal.Gc, v["Q"], Kc @ v["Q"], zr)]
+                                + [np.array([[np.trace(v["Q"]) - n]])], lambda v: -v["t"], solver)
+        record(f"noise bound {k + 1}: region certificate", res)
+        brl_cert = _DualSDP()
+        brl_cert.sym("Q", n)
+        brl_cert.scalar("t")
+        res_h = brl_cert.solve(lambda v: [(lambda M: M + v["t"] * np.eye(M.shape[0]))(bal.lmi(v["Q"], Kc @ v["Q"], 1.1))],
+                               lambda v: -v["t"], solver, form="primal")
+        record(f"noise bound {k + 1}: H-infinity certificate", res_h)
+        if res["values"] is None or res_h["values"] is None:
+            break
+        QR, QH = res["values"]["Q"], res_h["values"]["Q"]
+        prog = _DualSDP()
+        prog.full("K", m, n)
+        prog.scalar("mu")
+
+        def lmis(v, bal=bal, QR=QR, QH=QH):
+            L = [M + margin * np.eye(2 * n) for M in zregion_lmis(bal.Fc, bal.Gc, QR, v["K"] @ QR, zr)]
+            H = bal.lmi(QH, v["K"] @ QH, v["mu"])
+            return L + [H + margin * np.eye(H.shape[0])] + noise.gain_lmis(Rm @ v["K"] @ bal.Ti)
+
+        res = prog.solve(lmis, lambda v: v["mu"], solver, form="primal")
+        status = res["status"]
+        if res["values"] is None:
+            record(f"noise bound {k + 1}: gain", res)
+            break
+        Kn = Rm @ res["values"]["K"] @ bal.Ti
+        bound = bal.gamma(res["values"]["mu"])
+        h = dhinf_norm(dm.A + dm.B_u @ Kn, Bw, Cz + Duz @ Kn, Dwz)
+        ok = (zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn)) and h <= bound * (1 + 1e-6)
+              and bool(np.all(noise.peaks(Kn) <= np.asarray(noise.du, float) * (1 + 1e-6))))
+        record(f"noise bound {k + 1}: gain", res, gamma=bound, hinf=h)
+        if not ok:
+            break
+        if best is None or h < best[1]:
+            best = (Kn, h, bound)
+        K = Kn
+    if best is None:
+        raise LMIError(f"no verified H-infinity gain within the noise bound (last status {status})")
+    return best[0], best[2], status
 
 
 def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: NoiseBound, K: np.ndarray,
@@ -1291,7 +1375,7 @@ def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
 
 def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None = None,
                         noise: NoiseBound | None = None, *, tighten: float = 2e-3, rounds: int = 4,
-                        min_rounds: int = 2, hinf_margin: float = 1e-2, hinf_rounds: int = 1,
+                        min_rounds: int = 2, hinf_margin: float = 1e-2, hinf_rounds: int = 1, noise_rounds: int = 3,
                         solver: str = "CLARABEL", verbose: bool = False) -> dict[str, Any]:
     """Sampled-loop D-stable / H-infinity synthesis on the rescaled model (section notes below).
 
@@ -1313,8 +1397,8 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
        (the dual fails numerically here); repeated from each new gain's balanced realisation
        while the status is not ``optimal`` or the gain does not verify.
 
-    ``noise`` adds :func:`_noise_gain_stage` after stage 2 and :class:`NoiseBound` (through the
-    certificate, ``_noise_lmis``) to stage 3. Returns ``K`` (u = K x on the original 24 states),
+    ``noise`` adds, after stage 2 for D-stable, :func:`_noise_gain_stage`, and after stage 3 for
+    H-infinity, ``noise_rounds`` of :func:`_noise_hinf_stage`. Returns ``K`` (u = K x on the original 24 states),
     ``gamma`` (the certified bound, None for D-stable), ``status``, ``solve_s``, ``stages``.
     """
     n, m = dm.B_u.shape
@@ -1369,45 +1453,34 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
             break
     if best_K is None:
         raise LMIError(f"no gain in the z-region (last status {status})")
-    if noise is not None:
+    if noise is not None and hinf is None:
         best_K, status = _noise_gain_stage(dm, zr, zregion, noise, best_K, Tm, Rm, rounds, solver, record)
     out = {"K": best_K, "gamma": None, "status": status, "stages": stages}
     if hinf is not None:
         Bw, Cz, Duz, Dwz = hinf
-        Gw = Bw * dm.rate_hz
         K0 = best_K
         g0 = dhinf_norm(dm.A + dm.B_u @ K0, Bw, Cz + Duz @ K0, Dwz)
         status = "not_solved"
         best = None
         K = K0
         for k in range(hinf_rounds):
-            Tm = _balanced_coordinates(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K)
-            Ti = np.linalg.inv(Tm)
-            Fc, Gc, Gwc, Czc, Duc = Ti @ F @ Tm, Ti @ Gu @ Rm, Ti @ Gw, Cz @ Tm, Duz @ Rm
-            nf = np.linalg.norm(Fc, 2)
-            sw = np.linalg.norm(Gwc, 2) / math.sqrt(nf)
-            sz = math.sqrt(nf) / max(np.linalg.norm(Czc, 2), 1e-300)
-            mus = (g0 * sz / sw) ** 2
+            bal = _BalancedHinf(dm, hinf, K, Rm, g0)
             prog = _DualSDP()
             prog.sym("Q", n)
             prog.full("Y", m, n)
             prog.scalar("mu")
 
-            def lmis(v, Fc=Fc, Gc=Gc, Gwc=Gwc, Czc=Czc, Duc=Duc, Ti=Ti, sw=sw, sz=sz, mus=mus):
-                L = [M + hinf_margin * np.eye(M.shape[0]) for M in zregion_lmis(Fc, Gc, v["Q"], v["Y"], zr)]
-                L.append(dhinf_lmi(Fc, Gc, Gwc / sw, sz * Czc, sz * Duc, Dwz * (sz / sw), v["Q"], v["Y"],
-                                   mus * v["mu"], dm.T))
-                if noise is not None:
-                    L += _noise_lmis(noise, Ti, Rm, v["Q"], v["Y"], n)
-                return L
+            def lmis(v, bal=bal):
+                L = [M + hinf_margin * np.eye(M.shape[0]) for M in zregion_lmis(bal.Fc, bal.Gc, v["Q"], v["Y"], zr)]
+                return L + [bal.lmi(v["Q"], v["Y"], v["mu"])]
 
             res = prog.solve(lmis, lambda v: v["mu"], solver, form="primal")
             vals = res["values"]
             if vals is None:
                 record(f"min gamma {k + 1}", res)
                 break
-            K = gain(vals, Tm)
-            bound = math.sqrt(max(mus * vals["mu"], 0.0)) * sw / sz
+            K = gain(vals, bal.Tm)
+            bound = bal.gamma(vals["mu"])
             h = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
             ok = inside(K) and h <= bound * (1 + 1e-6)
             record(f"min gamma {k + 1}", res, gamma=bound, hinf=h)
@@ -1422,6 +1495,10 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
         if best is None:
             raise LMIError(f"no verified H-infinity gain in the z-region (last status {status})")
         out.update(K=best[0], gamma=best[2], status=status)
+        if noise is not None:
+            K, gamma, status = _noise_hinf_stage(dm, zr, zregion, noise, hinf, best[0], Rm, noise_rounds,
+                                                 hinf_margin / 100, solver, record)
+            out.update(K=K, gamma=gamma, status=status)
     out["solve_s"] = sum(s["solve_s"] for s in stages)
     return out
 
