@@ -47,8 +47,9 @@ the region carried to the z-plane (:class:`ZRegion`), the discrete bounded-real 
 (:func:`dhinf_lmi`), all written on F = (A - I)/T (:func:`synthesize_discrete`). They are
 verified on the sampled loop: the z eigenvalues in the z-region and ||H||_inf by symplectic
 bisection (:func:`dhinf_norm`) and a sweep up to Nyquist (:func:`dhinf_sweep`). With a
-:class:`NoiseBound` the D-stable gain is then moved, under a fixed certificate, to the one
-whose response to the estimation error stays within the bound (:func:`_noise_gain_stage`).
+:class:`NoiseBound` the gain is then moved, under fixed certificates, to one whose response to
+the estimation error stays within the bound (:func:`_noise_gain_stage` for D-stable,
+:func:`_noise_hinf_stage` for H-infinity).
 """
 
 from __future__ import annotations
@@ -1221,6 +1222,22 @@ def _balanced_coordinates(Acl, Bw, Ccl) -> np.ndarray:
     return Lc @ Vt.T @ np.diag(s ** -0.5)
 
 
+def _certificate(lmis_of_q, n: int, solver: str, trace_cap: float | None = None, form: str = "dual") -> dict:
+    """Max-margin certificate of a fixed gain: Q with every ``lmis_of_q(Q)`` <= -t I, max t (``_DualSDP.solve``).
+
+    ``trace_cap`` adds trace Q <= cap, the normalisation of LMIs homogeneous in Q.
+    """
+    prog = _DualSDP()
+    prog.sym("Q", n)
+    prog.scalar("t")
+
+    def lmis(v):
+        L = [M + v["t"] * np.eye(M.shape[0]) for M in lmis_of_q(v["Q"])]
+        return L + ([np.array([[np.trace(v["Q"]) - trace_cap]])] if trace_cap is not None else [])
+
+    return prog.solve(lmis, lambda v: -v["t"], solver, form=form)
+
+
 class _BalancedHinf:
     """The sampled-loop bounded-real lemma posed in the balanced realisation of the closed loop under ``K``.
 
@@ -1273,18 +1290,9 @@ def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
         g0 = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
         bal = _BalancedHinf(dm, hinf, K, Rm, g0)
         Kc = np.linalg.solve(Rm, K @ bal.Tm)
-        region_cert = _DualSDP()
-        region_cert.sym("Q", n)
-        region_cert.scalar("t")
-        res = region_cert.solve(lambda v: [M + v["t"] * np.eye(2 * n)
-                                           for M in zregion_lmis(bal.Fc, bal.Gc, v["Q"], Kc @ v["Q"], zr)]
-                                + [np.array([[np.trace(v["Q"]) - n]])], lambda v: -v["t"], solver)
+        res = _certificate(lambda Q: zregion_lmis(bal.Fc, bal.Gc, Q, Kc @ Q, zr), n, solver, trace_cap=n)
         record(f"noise bound {k + 1}: region certificate", res)
-        brl_cert = _DualSDP()
-        brl_cert.sym("Q", n)
-        brl_cert.scalar("t")
-        res_h = brl_cert.solve(lambda v: [(lambda M: M + v["t"] * np.eye(M.shape[0]))(bal.lmi(v["Q"], Kc @ v["Q"], 1.1))],
-                               lambda v: -v["t"], solver, form="primal")
+        res_h = _certificate(lambda Q: [bal.lmi(Q, Kc @ Q, 1.1)], n, solver, form="primal")
         record(f"noise bound {k + 1}: H-infinity certificate", res_h)
         if res["values"] is None or res_h["values"] is None:
             break
@@ -1338,11 +1346,7 @@ def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
         Ti = np.linalg.inv(Tm)
         Fc, Gc = Ti @ F @ Tm, Ti @ Gu @ Rm
         Kc = np.linalg.solve(Rm, K @ Tm)
-        cert = _DualSDP()
-        cert.sym("Q", n)
-        cert.scalar("t")
-        res = cert.solve(lambda v: [M + v["t"] * np.eye(2 * n) for M in zregion_lmis(Fc, Gc, v["Q"], Kc @ v["Q"], zr)]
-                         + [np.array([[np.trace(v["Q"]) - n]])], lambda v: -v["t"], solver)
+        res = _certificate(lambda Q: zregion_lmis(Fc, Gc, Q, Kc @ Q, zr), n, solver, trace_cap=n)
         record(f"noise bound {k + 1}: certificate", res, t=None if res["values"] is None else res["values"]["t"])
         if res["values"] is None:
             break
