@@ -360,6 +360,11 @@ def _initial_state(sc: Scenario) -> dict[int, float]:
     return out
 
 
+def gain_key(law: str) -> str:
+    """The autopilot key of ``law``'s gain set: a gain file per linear mode, the cascade set otherwise."""
+    return f"autopilot.{law.lower()}_gains" if law.lower() in LINEAR_MODES else "autopilot.gains"
+
+
 def scenario_plan(sc: Scenario, law: str, *, seed: int, rate_hz: float | None, gains: str | None, overrides,
                   uncertainty: float | None, substep: float | None, estimator: str | None) -> FlightPlan:
     """Both ends set up for scenario ``sc``: plant draw, disturbances, initial state; law, gains, estimator."""
@@ -369,9 +374,9 @@ def scenario_plan(sc: Scenario, law: str, *, seed: int, rate_hz: float | None, g
                 "autopilot.law": law.upper() if builtin else None, "sitl.uncertainty": uncertainty,
                 "sitl.substep": substep, "sitl.send_truth": estimator == "truth"}
     if law.lower() in LINEAR_MODES:
-        settings[f"autopilot.{law.lower()}_gains"] = gains or default_gain_file(law.lower())
+        settings[gain_key(law)] = gains or default_gain_file(law.lower())
     elif gains or sc.gains:
-        settings["autopilot.gains"] = gains or sc.gains
+        settings[gain_key(law)] = gains or sc.gains
     conf = plan_config(overrides, scenario=sc, **settings)
     scale = sc.extra.get("disturbance_scale")
     disturbance = (lambda t: sc.disturbance(t, scale)) if sc.disturbances else None
@@ -516,10 +521,10 @@ MISSION_DURATION_AIR_S, MISSION_DURATION_GROUND_S = 30.0, 300.0
 
 
 def mission_gain_key(law: str) -> str:
-    """The autopilot key of ``law``'s gain set: a gain file per linear mode, the cascade set otherwise."""
+    """:func:`gain_key` of a built-in ``law``; a plug-in law takes its gains from its own module."""
     if not is_builtin(law):
         raise ParamError("--gains", law, "a plug-in law takes its gains from its own module, not --gains")
-    return f"autopilot.{law.lower()}_gains" if law.lower() in LINEAR_MODES else "autopilot.gains"
+    return gain_key(law)
 
 
 def run_mission(mission_path: str | Path, law: str = "nlls", *, duration: float | None = None, seed: int = 0,

@@ -85,15 +85,18 @@ def _noise_bound(args, lmi):
     import numpy as np
     from dynamics.config import ParamError
 
-    try:
-        sp, sv = (float(v) for v in args.noise_sigma.split(",")) if args.noise_sigma else (1.0, 1.0)
-        dt, dq = (float(v) for v in args.noise_du.split(","))
-    except ValueError:
-        raise ParamError("--noise-sigma/--noise-du", None, "must be two numbers each, e.g. 0.041,0.033 and 6,0.6") \
-            from None
-    if min(sp, sv, dt, dq) <= 0:
-        raise ParamError("--noise-sigma/--noise-du", None, "must be positive")
+    def pair(option: str, text: str, example: str) -> tuple[float, float]:
+        try:
+            a, b = (float(v) for v in text.split(","))
+        except ValueError:
+            raise ParamError(option, text, f"must be two numbers, e.g. {example}") from None
+        if min(a, b) <= 0:
+            raise ParamError(option, text, "must be positive")
+        return a, b
+
+    dt, dq = pair("--noise-du", args.noise_du, "6,0.6")
     if args.noise_sigma:
+        sp, sv = pair("--noise-sigma", args.noise_sigma, "0.041,0.033")
         cov = np.diag([sp ** 2] * 3 + [sv ** 2] * 3)
     else:           # x, y, z, then their velocities: the filter's steady P (with its position-velocity terms)
         from autopilot.estimation.lkfui import load_estimator, steady_covariance

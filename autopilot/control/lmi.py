@@ -1190,6 +1190,10 @@ class NoiseBound:
         KE = np.asarray(K)[:, list(self.states)]
         return self.c * np.sqrt(np.einsum("ij,jk,ik->i", KE, self.cov, KE))
 
+    def holds(self, K: np.ndarray, rtol: float = 1e-6) -> bool:
+        """Whether every :meth:`peaks` of ``K`` is within ``du`` (up to ``rtol``, the solver's slack)."""
+        return bool(np.all(self.peaks(K) <= np.asarray(self.du, float) * (1 + rtol)))
+
     def gain_lmis(self, K: np.ndarray) -> list:
         """LMIs (<= 0) affine in the gain K that hold iff every :meth:`peaks` is within ``du``.
 
@@ -1286,9 +1290,9 @@ def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
     n, m = dm.B_u.shape
     Bw, Cz, Duz, Dwz = hinf
     best, status = None, "not_solved"
+    h = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)      # of the current gain
     for k in range(rounds):
-        g0 = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
-        bal = _BalancedHinf(dm, hinf, K, Rm, g0)
+        bal = _BalancedHinf(dm, hinf, K, Rm, h)
         Kc = np.linalg.solve(Rm, K @ bal.Tm)
         res = _certificate(lambda Q: zregion_lmis(bal.Fc, bal.Gc, Q, Kc @ Q, zr), n, solver, trace_cap=n)
         record(f"noise bound {k + 1}: region certificate", res)
@@ -1313,15 +1317,14 @@ def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
             break
         Kn = Rm @ res["values"]["K"] @ bal.Ti
         bound = bal.gamma(res["values"]["mu"])
-        h = dhinf_norm(dm.A + dm.B_u @ Kn, Bw, Cz + Duz @ Kn, Dwz)
-        ok = (zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn)) and h <= bound * (1 + 1e-6)
-              and bool(np.all(noise.peaks(Kn) <= np.asarray(noise.du, float) * (1 + 1e-6))))
-        record(f"noise bound {k + 1}: gain", res, gamma=bound, hinf=h)
+        hn = dhinf_norm(dm.A + dm.B_u @ Kn, Bw, Cz + Duz @ Kn, Dwz)
+        ok = zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn)) and hn <= bound * (1 + 1e-6) and noise.holds(Kn)
+        record(f"noise bound {k + 1}: gain", res, gamma=bound, hinf=hn)
         if not ok:
             break
-        if best is None or h < best[1]:
-            best = (Kn, h, bound)
-        K = Kn
+        if best is None or hn < best[1]:
+            best = (Kn, hn, bound)
+        K, h = Kn, hn
     if best is None:
         raise LMIError(f"no verified H-infinity gain within the noise bound (last status {status})")
     return best[0], best[2], status
@@ -1367,12 +1370,11 @@ def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
             record(f"noise bound {k + 1}: gain", res)
             break
         Kn = Rm @ res["values"]["K"] @ Ti
-        within = bool(np.all(noise.peaks(Kn) <= np.asarray(noise.du, float) * (1 + 1e-6)))
         inside = zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn))
         record(f"noise bound {k + 1}: gain", res, t=res["values"]["t"])
         if inside:
             K = Kn
-        if inside and within and res["values"]["t"] > 0:
+        if inside and noise.holds(Kn) and res["values"]["t"] > 0:
             return K, status
     raise LMIError(f"no gain in the z-region within the noise bound (last status {status})")
 
