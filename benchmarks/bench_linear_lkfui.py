@@ -1,12 +1,12 @@
 """The linear modes on the LKFUI estimate (issue 15, noise-aware designs): tracking and thrust inside its limits.
 
-For each gain file (default: the variants the autopilot flies, ``params/autopilot.yaml``), flies offline,
+For each gain file (default: the ones the autopilot flies, ``params/autopilot.yaml``), flies offline,
 as the lockstep pair would:
 
 * a 60 s hover on the LKFUI (the ``hover`` scenario flown 60 s: ``tiltrotor sim hover --controller LAW --gains FILE
   --estimator lkfui --duration 60``);
-* the square mission from an airborne start for 60 s (``run_mission("missions/square.plan", law,
-  overrides=["sitl.spawn=air", "autopilot.<law>_gains=FILE"], duration=60)``), whose yaw turns 90 deg
+* the square mission from an airborne start for 60 s (``tiltrotor sim missions/square.plan --mode LAW --gains
+  FILE --set sitl.spawn=air --duration 60``), whose yaw turns 90 deg
   at each corner;
 
 and reports per flight: stable (and why not), MSE x / y / z (m^2) and ``thrust_inside_limits`` (the fraction of
@@ -56,8 +56,7 @@ def main(argv: list[str]) -> dict:
         warnings.simplefilter("ignore")
         for law, gains in (("dstable", args.dstable), ("hinf", args.hinf)):
             hover = run_scenario(replace(load_scenario("hover"), duration=60.0), law, gains=gains, estimator="lkfui")
-            mission = run_mission("missions/square.plan", law, duration=60.0,
-                                  overrides=["sitl.spawn=air", f"autopilot.{law}_gains={gains}"])
+            mission = run_mission("missions/square.plan", law, duration=60.0, gains=gains, overrides=["sitl.spawn=air"])
             rec = {"gains": gains, "hover": _flight(hover), "mission": _flight(mission)}
             rec["goal_met"] = all(f["stable"] and f["thrust_inside_limits"] >= GOAL_INSIDE
                                   for f in (rec["hover"], rec["mission"]))
