@@ -67,7 +67,10 @@ def test_sim_and_pair_fly_the_same_cycle_from_the_ground(tmp_path):
     same cycle a fraction of a second apart, not row for row (that is shown for the airborne start above)."""
     a, b = tmp_path / "sim.csv", tmp_path / "pair.csv"
     sim = run_tiltrotor("sim", "missions/square.plan", "--duration", "150", "--log", str(a), "--json")
-    pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "150", "--json", "--log", str(b))
+    # capped at 10x: the launch's pilot acts on wall-clock telemetry, so uncapped (30-40x) each of its wall
+    # milliseconds of latency became tens of simulated ones (a disarm 3.53 s late was seen in a fresh-clone run)
+    pair = run_tiltrotor("launch", "--mission", "missions/square.plan", "--duration", "150", "--json", "--log", str(b),
+                         "--set", "sitl.lockstep_speedup=10")
     assert sim.returncode == 0 and pair.returncode == 0, sim.stderr + pair.stderr
     s, p = json.loads(sim.stdout)["cycle"], json.loads(pair.stdout)["cycle"]
     for c in (s, p):
@@ -80,8 +83,8 @@ def test_sim_and_pair_fly_the_same_cycle_from_the_ground(tmp_path):
         assert c["touchdown_speed_m_s"] < 0.4 and c["landing_error_m"] < 0.15     # measured 0.06-0.25, 0.05
         assert c["liftoff_swing_deg"] < 3.0                                         # measured 1.0-1.1 deg
     # the pair's arm and mission start arrive over MAVLink after the offline pilot's, by the round trips (each wall
-    # second of latency is 2-40 simulated ones: measured 2.2 s at 35x real time); from the take-off on, the cycle
-    # is the same within the mission's own MAVLink steps (measured 0.0-2.2 s)
+    # second of latency is up to 10 simulated ones here); from the take-off on, the cycle is the same within the
+    # mission's own MAVLink steps (measured 0.0-0.76 s at 10x; uncapped 0.0-3.53 s)
     for key in ("takeoff_done", "rtl", "vehicle_touchdown", "disarmed"):
         lag = (p["phases_s"][key] - p["phases_s"]["takeoff"]) - (s["phases_s"][key] - s["phases_s"]["takeoff"])
         assert abs(lag) < 3.5, (key, lag)
