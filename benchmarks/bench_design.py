@@ -1,6 +1,7 @@
 """Sampled-loop LMI synthesis times (issue 15): D-stable and H-infinity at 100 Hz, thesis region.
 
-Runs :func:`autopilot.control.lmi.design_dstable_discrete` and (unless ``--dstable-only``)
+Runs :func:`autopilot.control.lmi.design_dstable_discrete` (the default selection of
+``tiltrotor design dstable --discrete``: the in-region gain of least H2 cost, :func:`thesis_h2_cost`) and (unless ``--dstable-only``)
 :func:`design_hinf_discrete` on the nominal vehicle, and reports per design the solver status,
 the wall time of each stage, the sampled-loop verification (largest |z|, smallest region margin,
 ||H||_inf by symplectic bisection and by sweep) and the machine load (1-min average) at start
@@ -31,6 +32,7 @@ def record(design, wall: float, load0: float) -> dict:
             "stages": design.stages, "in_region": bool(design.in_region),
             "max_abs_z": float(np.abs(z).max()), "min_margin": float(design.z_region.margins(z).min()),
             "hinf": design.hinf, "hinf_sweep": design.hinf_sweep, "gamma_bound": design.gamma_tilde,
+            "h2": design.h2, "h2_bound": design.h2_bound,
             "max_position_gain": float(np.abs(design.K[:, :3]).max()),
             "load_start": load0, "load_end": os.getloadavg()[0]}
 
@@ -44,7 +46,7 @@ def main(argv: list[str]) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         load0, t0 = os.getloadavg()[0], time.perf_counter()
-        d = lmi.design_dstable_discrete(lin, lmi.THESIS_REGION, rate)
+        d = lmi.design_dstable_discrete(lin, lmi.THESIS_REGION, rate, h2=lmi.thesis_h2_cost())
         out["dstable"] = record(d, time.perf_counter() - t0, load0)
         print(f"dstable: {d.status}, {out['dstable']['wall_s']} s", file=sys.stderr)
         if "--dstable-only" not in argv:

@@ -278,7 +278,7 @@ def fly(flight: Flight, duration: float, progress: Callable[[float], None] | Non
 # ---------------------------------------------------------------------------- setting up both ends
 
 def default_gain_file(law: str) -> str:
-    """The gain file a linear law flies offline by default: its thesis-region design."""
+    """The gain file a linear law flies offline by default: its thesis-region design for the 100 Hz sampled loop."""
     return str(params_path(f"gains_{law}.yaml"))
 
 

@@ -1,11 +1,11 @@
 """The chapter-3 linear laws flown by the offline runner (thesis 3.4 and 4.4.2).
 
-The default H-infinity gain file ``params/gains_hinf.yaml`` is the sampled-loop design at
-100 Hz (``tiltrotor design hinf --discrete``, issue 15); the continuous thesis design is the named
-set ``params/gains_hinf_thesis.yaml``. The default D-stable file ``params/gains_dstable.yaml``
-stays the continuous thesis design (also ``gains_dstable_thesis.yaml``): its sampled loop is
-stable at 100 Hz and it flies ``harsh``, which the discrete D-stable design
-``params/gains_dstable_discrete.yaml`` does not (it diverges at the first 2 N step).
+The default gain files ``params/gains_hinf.yaml`` and ``params/gains_dstable.yaml`` are the
+sampled-loop designs at 100 Hz (``tiltrotor design hinf|dstable --discrete``, issue 15); the
+continuous thesis designs are the named sets ``params/gains_hinf_thesis.yaml`` and
+``params/gains_dstable_thesis.yaml``. The D-stable default is the in-region gain of least H2
+cost; it flies ``harsh``, which the max-margin one (``params/gains_dstable_margin.yaml``) does not
+(it diverges at the first 2 N step).
 
 Which H-infinity gain flies where (docs/linear_results.md):
 
@@ -40,7 +40,7 @@ from sim.scenario import load_scenario
 HINF_100 = str(params_path("gains_hinf_a1_c40_r40.yaml"))      # the H-infinity variant that flies at 100 Hz
 DSTABLE_MILD = str(params_path("gains_dstable_a1_c40_r80.yaml"))
 DSTABLE_THESIS = str(params_path("gains_dstable_thesis.yaml"))  # continuous thesis-region designs
-DSTABLE_DISCRETE = str(params_path("gains_dstable_discrete.yaml"))   # the 100 Hz sampled-loop D-stable design
+DSTABLE_MARGIN = str(params_path("gains_dstable_margin.yaml"))   # the max-margin 100 Hz sampled-loop D-stable design
 HINF_THESIS = str(params_path("gains_hinf_thesis.yaml"))
 
 HOLD_PEAK = 0.05        # m, peak error within 5 s of a step edge
@@ -250,23 +250,22 @@ def test_the_100hz_sampled_loop_designs_are_in_the_z_region(model):
     from autopilot.control.lmi import discretize
     eq = hover_equilibrium(model)
     dm = discretize(extend_with_integrals(linearize(model, eq.x, eq.u)), 100.0)   # accumulators, as flown
-    assert not load_gains(None, model.params, kind="dstable").discrete             # the default: the thesis's
-    for kind, path in (("dstable", DSTABLE_DISCRETE), ("hinf", None)):
+    for kind, path in (("dstable", None), ("dstable", DSTABLE_MARGIN), ("hinf", None)):
         g = load_gains(path, model.params, kind=kind)
         assert g.discrete and g.rate_hz == 100.0
         z = np.abs(np.linalg.eigvals(dm.A + dm.B_u @ g.K)).max()
-        assert z < 0.9763              # inside |z| < e^(-2.4 T); measured 0.9746 (dstable), 0.9755 (hinf)
+        assert z < 0.9763    # inside |z| < e^(-2.4 T); measured 0.9747 (dstable), 0.9746 (margin), 0.9755 (hinf)
 
 
 def test_sampled_loop_designs_fly_disturbed_and_fast_at_100hz():
-    """Measured (100 Hz, truth): D-stable disturbed MSE x 2.96e-5, y 3.13e-6, psi 1.41e-2; fast
-    x 5.89e-5; H-inf disturbed x 1.70e-6, y 1.27e-6, psi 2.30e-5; fast x 6.15e-6. Bounds ~30 % above."""
-    bounds = {("dstable", "disturbed"): {"x": 3.9e-5, "y": 4.1e-6, "psi": 1.9e-2},
-              ("dstable", "fast"): {"x": 7.7e-5},
+    """Measured (100 Hz, truth), the default files: D-stable disturbed MSE x 6.33e-6, y 2.98e-6, psi 3.76e-5;
+    fast x 1.84e-5; H-inf disturbed x 1.70e-6, y 1.27e-6, psi 2.30e-5; fast x 6.15e-6. Bounds ~30 % above."""
+    bounds = {("dstable", "disturbed"): {"x": 8.2e-6, "y": 3.9e-6, "psi": 4.9e-5},
+              ("dstable", "fast"): {"x": 2.4e-5},
               ("hinf", "disturbed"): {"x": 2.2e-6, "y": 1.7e-6, "psi": 3.0e-5},
               ("hinf", "fast"): {"x": 8.0e-6}}
     for (ctl, name), b in bounds.items():
-        res = fly(name, ctl, DSTABLE_DISCRETE if ctl == "dstable" else None)
+        res = fly(name, ctl)
         assert res.stable and res.t_end == pytest.approx(85.0 if name == "disturbed" else 65.0), (ctl, name)
         assert res.scores["saturation_s"] == 0.0
         for k, v in b.items():
@@ -275,15 +274,19 @@ def test_sampled_loop_designs_fly_disturbed_and_fast_at_100hz():
 
 
 def test_sampled_loop_designs_on_harsh_at_100hz():
-    """H-inf flies the 2 N steps of `harsh` (measured MSE x 1.03e-5); the D-stable design, whose
-    only objective is the region, diverges at the first step (t = 10.53 s), as the milder
-    continuous variant does."""
+    """Both default files fly the 2 N steps of `harsh` (measured MSE x: H-inf 1.03e-5; D-stable 5.59e-5, psi
+    4.79e-4; bounds ~30 % above). The max-margin D-stable gain, whose only objective is the region, diverges at the
+    first step (t = 10.53 s): in the linear ZOH response to that step its yaw peaks at 2.09 rad, the H2 selection's
+    at 0.11 rad."""
     h = fly("harsh", "hinf")
     assert h.stable and h.t_end == pytest.approx(85.0)
     assert h.scores["mse"]["x"] < 1.4e-5
-    d = fly("harsh", "dstable", DSTABLE_DISCRETE)
-    assert_diverged_cleanly(d, 85.0)
-    assert 10.0 < d.t_end < 12.0
+    d = fly("harsh", "dstable")
+    assert d.stable and d.t_end == pytest.approx(85.0)
+    assert d.scores["mse"]["x"] < 7.3e-5 and d.scores["mse"]["psi"] < 6.3e-4
+    m = fly("harsh", "dstable", DSTABLE_MARGIN)
+    assert_diverged_cleanly(m, 85.0)
+    assert 10.0 < m.t_end < 12.0
 
 
 def test_sampled_loop_gain_flown_at_another_rate_warns(model):

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 from autopilot.control import lmi
 from autopilot.control.linear_gains import gains_path, load_gains, save_gains
@@ -254,11 +255,12 @@ def _sampled(g, dm):
     return Acl, np.linalg.eigvals(Acl)
 
 
-@pytest.mark.parametrize("kind", ["dstable", "hinf"])
+@pytest.mark.parametrize("kind", ["dstable", "dstable_margin", "hinf"])
 def test_shipped_discrete_gains(kind, params, dm):
-    """The shipped sampled-loop designs at 100 Hz (H-inf's is the default file; D-stable's is
-    ``gains_dstable_discrete.yaml``, the default staying the thesis design), verified without the solver."""
-    g = load_gains(params_path("gains_dstable_discrete.yaml") if kind == "dstable" else gains_path(kind), params)
+    """The shipped sampled-loop designs at 100 Hz (the default files of both laws, D-stable's the H2 selection, and
+    the max-margin D-stable ``gains_dstable_margin.yaml``), verified without the solver."""
+    g = load_gains(params_path("gains_dstable_margin.yaml") if kind == "dstable_margin" else gains_path(kind), params)
+    kind = kind.split("_")[0]
     assert g.discrete and g.rate_hz == RATE
     region = lmi.Region.from_dict(g.region)
     assert region == lmi.THESIS_REGION
@@ -267,7 +269,7 @@ def test_shipped_discrete_gains(kind, params, dm):
         assert zr.as_dict()[key] == pytest.approx(g.z_region[key], rel=1e-9)
     Acl, z = _sampled(g, dm)
     assert zr.contains(z)
-    assert zr.margins(z).min() > 3e-4              # measured 1.68e-3 (dstable), 7.5e-4 (hinf)
+    assert zr.margins(z).min() > 3e-4              # measured 1.57e-3 (dstable), 1.68e-3 (margin), 7.5e-4 (hinf)
     assert lmi.in_region(lmi.z_to_s(z, RATE), region)          # the inner cone keeps ln(z)/T in the region
     if kind == "hinf":
         assert g.status in ("optimal", "optimal_inaccurate")   # recorded, never hidden
@@ -280,16 +282,54 @@ def test_shipped_discrete_gains(kind, params, dm):
         assert h <= g.gamma_tilde * (1 + 1e-6)                 # the LMI certificate bounds the norm
     else:
         assert g.status == "optimal"
+    if g.h2 is not None:                                       # the default D-stable file: least H2 cost in the region
+        cost = lmi.thesis_h2_cost()
+        assert g.h2["name"] == cost.name and g.h2["disturbance_columns"] == list(cost.columns)
+        h2 = lmi.dh2_norm(Acl, dm.B_d[:, list(cost.columns)], cost.Cz + cost.Duz @ g.K)
+        assert h2 == pytest.approx(g.h2["h2"], rel=1e-9) and h2 <= g.h2["h2_bound"]       # measured 0.687, 49.4
+        margin = load_gains(params_path("gains_dstable_margin.yaml"), params).K
+        assert h2 < 0.5 * lmi.dh2_norm(dm.A + dm.B_u @ margin, dm.B_d[:, list(cost.columns)], cost.Cz + cost.Duz @ margin)
 
 
-def test_dstable_discrete_design_end_to_end(lin24, dm):
-    d = lmi.design_dstable_discrete(lin24, lmi.THESIS_REGION, RATE)
+def test_dstable_discrete_design_end_to_end(lin24, dm, params):
+    """``tiltrotor design dstable --discrete``: max-margin, then the in-region gain of least H2 cost; reproduces the
+    shipped default file (measured: every stage ``optimal``, 25 s of solver time; H2 0.687, certified 49.4)."""
+    cost = lmi.thesis_h2_cost()
+    d = lmi.design_dstable_discrete(lin24, lmi.THESIS_REGION, RATE, h2=cost)
     assert d.status == "optimal" and d.discrete and d.rate_hz == RATE
-    z = np.linalg.eigvals(dm.A + dm.B_u @ d.K)
+    assert all(st["status"] == "optimal" for st in d.stages) and d.stages[-1]["stage"].startswith("min H2")
+    Acl = dm.A + dm.B_u @ d.K
+    z = np.linalg.eigvals(Acl)
     assert d.z_region.contains(z) and d.in_region
     assert lmi.in_region(lmi.z_to_s(z, RATE), lmi.THESIS_REGION)
+    h2 = lmi.dh2_norm(Acl, dm.B_d[:, list(cost.columns)], cost.Cz + cost.Duz @ d.K)
+    assert h2 == pytest.approx(d.h2, rel=1e-9) and h2 <= d.h2_bound
     s = d.summary()
     assert s["discrete"] is True and s["rate_hz"] == RATE and s["s_in_region"] is True
+    assert s["h2"]["h2"] == pytest.approx(h2) and s["h2"]["disturbance_columns"] == [0, 1, 2]
+    np.testing.assert_allclose(d.K, load_gains(gains_path("dstable"), params).K, rtol=1e-6, atol=1e-6)
+
+
+def test_dh2_lmis_are_exact_at_the_gramian(dm, params):
+    """For the shipped D-stable gain, Q = the controllability Gramian (x (1 + 1e-6)) and W = C Q C^T satisfy both
+    H2 LMIs (largest eigenvalue 6e-14 against entries of 700) with trace W = ||H||_2^2; 0.999 x the Gramian
+    violates the first."""
+    cost = lmi.thesis_h2_cost()
+    K = load_gains(gains_path("dstable"), params).K
+    cols = list(cost.columns)
+    Acl, Bw, C = dm.A + dm.B_u @ K, dm.B_d[:, cols], cost.Cz + cost.Duz @ K
+    Wc = sla.solve_discrete_lyapunov(Acl, Bw @ Bw.T)
+
+    def worst(Q):
+        W = C @ Q @ C.T + 1e-9 * np.eye(C.shape[0])
+        gram, cost_lmi = lmi.dh2_lmis(dm.F, dm.G_u, dm.G_d[:, cols], cost.Cz, cost.Duz, Q, K @ Q, W, dm.T)
+        return [float(np.linalg.eigvalsh((M + M.T) / 2).max()) / float(np.abs(M).max()) for M in (gram, cost_lmi)], W
+
+    (g_ok, c_ok), W = worst(Wc * (1 + 1e-6))
+    assert g_ok < 1e-12 and c_ok < 1e-12
+    assert math.sqrt(np.trace(C @ Wc @ C.T)) == pytest.approx(lmi.dh2_norm(Acl, Bw, C), rel=1e-12)
+    assert worst(Wc * (1 - 1e-3))[0][0] > 1e-9
+    assert lmi.dh2_norm(np.array([[0.5]]), np.array([[1.0]]), np.array([[2.0]])) == pytest.approx(2 / math.sqrt(0.75))
 
 
 def test_noise_gain_lmis_hold_exactly_when_the_peaks_are_within_the_bound():
@@ -357,6 +397,19 @@ def test_design_cmd_discrete_bad_arguments(capsys):
     assert design_cmd.main(["dstable", "--noise-aware", "--no-write"]) == 2
     assert "--noise-aware" in capsys.readouterr().err
     assert design_cmd.main(["dstable", "--discrete", "--rate", "-5", "--no-write"]) == 2
+    for argv in (["dstable", "--select", "margin"], ["hinf", "--discrete", "--select", "h2"],
+                 ["dstable", "--discrete", "--noise-aware", "--select", "h2"]):
+        assert design_cmd.main(argv + ["--no-write"]) == 2
+        assert "--select: only with dstable --discrete, without --noise-aware" in capsys.readouterr().err
+
+
+def test_design_cmd_default_files_name_the_selection():
+    from dynamics.config import params_path
+    from tiltrotor import design_cmd
+    out = design_cmd._default_out
+    assert out("dstable", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_dstable.yaml")
+    assert out("dstable", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_dstable_margin.yaml")
+    assert out("dstable", lmi.THESIS_REGION, False, False) == params_path("gains_dstable_thesis.yaml")
 
 
 @pytest.mark.slow
@@ -366,7 +419,8 @@ def test_design_cmd_discrete_json(tmp_path, capsys, params):
     assert design_cmd.main(["dstable", "--discrete", "--rate", "100", "--json", "--out", str(out)]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["discrete"] is True and d["rate_hz"] == 100.0 and d["in_region"] is True and d["status"] == "optimal"
-    assert set(d) >= {"K", "poles", "in_region", "hinf", "solve_s", "z_region", "s_poles"}
+    assert set(d) >= {"K", "poles", "in_region", "hinf", "solve_s", "z_region", "s_poles", "h2"}
+    assert d["h2"]["h2"] <= d["h2"]["h2_bound"]
     g = load_gains(out, params)
     assert g.discrete and g.rate_hz == 100.0 and np.allclose(g.K, d["K"])
 

@@ -16,9 +16,12 @@ accumulators, the region carried to the z-plane (``autopilot.control.lmi.ZRegion
 ``hinf``, the discrete bounded-real lemma; the gain is verified on the sampled loop (z
 eigenvalues in the z-region, ||H||_inf by symplectic bisection and by a frequency sweep up
 to Nyquist). ``--noise-aware`` adds the bound on the control response to the LKFUI's
-estimation error (``NoiseBound``). Default files: ``params/gains_<kind>.yaml`` for the
-discrete design (the set the linear modes fly), ``params/gains_<kind>_lkfui.yaml`` for the
-noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
+estimation error (``NoiseBound``). The discrete D-stable gain is, among the gains with a common
+certificate for the z-region, the one of least sampled-loop H2 cost (``--select h2``, the
+default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``). Default files:
+``params/gains_<kind>.yaml`` for the discrete design (the set ``tiltrotor sim`` flies),
+``params/gains_dstable_margin.yaml`` for the max-margin one, ``params/gains_<kind>_lkfui.yaml`` for
+the noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
 """
 
 from __future__ import annotations
@@ -53,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cone", choices=("inner", "matched"), default="inner",
                         help="z-plane cone at z = 1: 'inner' stays inside the exact image of the s-region "
                              "(default), 'matched' takes the thesis angle")
+    parser.add_argument("--select", choices=("h2", "margin"),
+                        help="discrete dstable: the in-region gain of least H2 cost, force disturbances to the "
+                             "thesis outputs (default), or the max-margin one")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
     parser.add_argument("--noise-sigma", metavar="POS,VEL",
@@ -64,7 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise: bool = False,
-                 rate: float | None = None, default_rate: float | None = None) -> Path:
+                 rate: float | None = None, default_rate: float | None = None, select: str | None = None) -> Path:
     from dynamics.config import params_path
 
     tags = []
@@ -76,6 +82,8 @@ def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise:
     else:
         if noise:
             tags.append("lkfui")
+        if select == "margin":
+            tags.append("margin")
         if rate is not None and rate != default_rate:
             tags.append(f"{rate:g}hz".replace(".", "p"))
     return params_path("_".join([f"gains_{kind}"] + tags) + ".yaml")
@@ -137,10 +145,14 @@ def run(args: argparse.Namespace) -> int:
         raise ParamError("--noise-aware", None, "only with --discrete")
     if not rate > 0:
         raise ParamError("--rate", None, f"must be positive, got {rate:g}")
+    if args.select is not None and not (args.discrete and args.kind == "dstable" and not args.noise_aware):
+        raise ParamError("--select", None, "only with dstable --discrete, without --noise-aware")
     noise = _noise_bound(args, lmi) if args.noise_aware else None
+    select = None if noise is not None or args.kind != "dstable" or not args.discrete else args.select or "h2"
     try:
         if args.discrete and args.kind == "dstable":
-            design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise)
+            h2 = lmi.thesis_h2_cost() if select == "h2" else None
+            design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise, h2)
         elif args.discrete:
             design = lmi.design_hinf_discrete(lin, region, lmi.thesis_weights(), rate, args.cone, noise)
         elif args.kind == "dstable":
@@ -154,11 +166,12 @@ def run(args: argparse.Namespace) -> int:
     out = None
     if design.in_region and not args.no_write:
         out = Path(args.out) if args.out else _default_out(args.kind, region, bool(args.region), args.discrete,
-                                                           args.noise_aware, rate, default_rate)
+                                                           args.noise_aware, rate, default_rate, select)
         argv = ["tiltrotor", "design", args.kind] + (["--region", args.region] if args.region else []) + \
             [f"--set={o}" for o in args.overrides] + ([f"--psi={args.psi:g}"] if args.psi else [])
         if args.discrete:
-            argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else [])
+            argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else []) \
+                + (["--select=margin"] if select == "margin" else [])
         if args.noise_aware:
             argv += ["--noise-aware"] + ([f"--noise-sigma={args.noise_sigma}"] if args.noise_sigma else []) + \
                 [f"--noise-du={args.noise_du}"]
@@ -185,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
         if design.hinf is not None:
             extra = f", sweep {design.hinf_sweep:.4g}" if design.discrete else ""
             print(f"  ||H||_inf verified {design.hinf:.4g}{extra} (LMI bound gamma~ {design.gamma_tilde:.4g})")
+        if design.h2 is not None:
+            print(f"  H2 cost ({design.h2_cost.name}): verified {design.h2:.4g} (LMI bound {design.h2_bound:.4g})")
         if design.noise is not None:
             print("  3-sigma command response to the estimation error: " +
                   ", ".join(f"{v:.3g}" for v in design.noise.peaks(design.K)))

@@ -76,6 +76,7 @@ class LinearGains:
     z_region: dict | None = None
     hinf_sweep: float | None = None
     noise: dict | None = None
+    h2: dict | None = None          # the H2 selection of a sampled-loop D-stable design: cost name, columns, norms
 
     def check_vehicle(self, params) -> None:
         """Raise ParamError unless ``params`` has the fingerprint the gains were designed for."""
@@ -141,6 +142,7 @@ def save_gains(path: str | Path, design, params, equilibrium=None, *, command: s
                  "hinf_sweep": _f(design.hinf_sweep),
                  "noise": None if design.noise is None else {
                      **design.noise.as_dict(), "peaks": [float(v) for v in design.noise.peaks(design.K)]},
+                 "h2": design.h2_summary(),
                  "poles_s": [[float(p.real), float(p.imag)] for p in z_to_s(design.poles, design.rate_hz)]}
         keys = list(data)
         at = keys.index("discrete") + 1
@@ -193,7 +195,8 @@ def load_gains(path: str | Path | None = None, params=None, *, kind: str = "dsta
         fingerprint=str(raw["vehicle_fingerprint"]), date=str(raw.get("date", "")),
         q_R=np.asarray(eq.get("q", np.zeros(10)), float), u_R=np.asarray(eq.get("u", np.zeros(4)), float),
         source=src, discrete=bool(raw.get("discrete", False)), rate_hz=_f(raw.get("rate_hz")),
-        z_region=raw.get("z_region"), hinf_sweep=_f(raw.get("hinf_sweep")), noise=raw.get("noise"))
+        z_region=raw.get("z_region"), hinf_sweep=_f(raw.get("hinf_sweep")), noise=raw.get("noise"),
+        h2=raw.get("h2"))
     if gains.discrete and not (gains.rate_hz and gains.rate_hz > 0):
         raise ParamError(src, "rate_hz", "a discrete design needs its positive design rate in Hz")
     if params is not None:

@@ -46,7 +46,10 @@ autopilot flies: the ZOH model with the integral states as accumulators (:func:`
 the region carried to the z-plane (:class:`ZRegion`), the discrete bounded-real lemma
 (:func:`dhinf_lmi`), all written on F = (A - I)/T (:func:`synthesize_discrete`). They are
 verified on the sampled loop: the z eigenvalues in the z-region and ||H||_inf by symplectic
-bisection (:func:`dhinf_norm`) and a sweep up to Nyquist (:func:`dhinf_sweep`). With a
+bisection (:func:`dhinf_norm`) and a sweep up to Nyquist (:func:`dhinf_sweep`). The region
+alone leaves the D-stable gain free; with an :class:`H2Cost` (:func:`thesis_h2_cost`, the
+default of ``tiltrotor design dstable --discrete``) it is the in-region gain of least sampled-loop
+H2 cost (:func:`_h2_stage`, verified by :func:`dh2_norm`), not the max-margin one. With a
 :class:`NoiseBound` the gain is then moved, under fixed certificates, to one whose response to
 the estimation error stays within the bound (:func:`_noise_gain_stage` for D-stable,
 :func:`_noise_hinf_stage` for H-infinity).
@@ -72,7 +75,7 @@ __all__ = [
     "sigma_max_sweep", "closed_loop", "linear_feedforward", "linear_control",
     "DiscreteModel", "discretize", "ZRegion", "inner_cone", "z_to_s", "zregion_lmis", "dhinf_lmi", "NoiseBound",
     "synthesize_discrete", "design_dstable_discrete", "design_hinf_discrete", "dhinf_norm", "dhinf_sweep",
-    "dsigma_max_sweep",
+    "dsigma_max_sweep", "H2Cost", "thesis_h2_cost", "dh2_norm", "dh2_lmis",
 ]
 
 
@@ -444,6 +447,9 @@ class Design:
     z_region: "ZRegion | None" = None
     hinf_sweep: float | None = None
     noise: "NoiseBound | None" = None
+    h2_cost: "H2Cost | None" = None
+    h2: float | None = None
+    h2_bound: float | None = None
 
     def summary(self) -> dict[str, Any]:
         """The ``--json`` view: K, poles ([re, im] pairs), in_region, hinf, solve_s and extras.
@@ -465,8 +471,15 @@ class Design:
                      s_in_region=bool(in_region(s, self.region)),
                      hinf_sweep=None if self.hinf_sweep is None else float(self.hinf_sweep),
                      noise=None if self.noise is None else {**self.noise.as_dict(),
-                                                            "peaks": self.noise.peaks(self.K).tolist()})
+                                                            "peaks": self.noise.peaks(self.K).tolist()},
+                     h2=self.h2_summary())
         return d
+
+    def h2_summary(self) -> dict[str, Any] | None:
+        """The H2 selection of a sampled-loop D-stable design: the cost, its verified and certified norms."""
+        if self.h2_cost is None:
+            return None
+        return {**self.h2_cost.as_dict(), "h2": float(self.h2), "h2_bound": float(self.h2_bound)}
 
 
 def closed_loop(A, Bu, Bw, Cz, Duz, Dwz, K):
@@ -1167,6 +1180,66 @@ def dhinf_lmi(F, Gu, Gw, Cz, Duz, Dwz, Q, Y, mu, T):
 
 
 @dataclass(frozen=True)
+class H2Cost:
+    """The sampled-loop H2 cost that selects a D-stable gain: disturbance columns of B_d to z = C_z x + D_uz u.
+
+    ``columns`` index the generalized disturbance d (0, 1, 2: the forces on x, y, z).
+    """
+
+    columns: tuple
+    Cz: np.ndarray
+    Duz: np.ndarray
+    name: str = "custom"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "disturbance_columns": list(self.columns)}
+
+
+def thesis_h2_cost(input_weight: float = 0.1) -> H2Cost:
+    """The force disturbances on x, y, z to the thesis's performance output (3.39)-(3.40), every input weighted too.
+
+    The printed D_uz weighs the rotors only through their sum (rows of the translational
+    velocities), so ``input_weight`` I on the four inputs is appended: without it the
+    differential thrust is free and the cost does not bound it.
+    """
+    w = thesis_weights()
+    m = w.Duz.shape[1]
+    Cz = np.vstack([w.Cz, np.zeros((m, w.Cz.shape[1]))])
+    Duz = np.vstack([w.Duz, input_weight * np.eye(m)])
+    return H2Cost((0, 1, 2), Cz, Duz, f"thesis (3.39)-(3.40) outputs + {input_weight:g} I on u, forces on x, y, z")
+
+
+def dh2_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> float:
+    """Sampled-loop H2 norm of x_{k+1} = A x_k + B w_k, z_k = C x_k: sqrt(trace C W C^T), W = A W A^T + B B^T.
+
+    Returns ``inf`` when |eig(A)| >= 1.
+
+    >>> round(dh2_norm(np.array([[0.5]]), np.array([[1.0]]), np.array([[2.0]])), 6)   # 2 / sqrt(1 - 0.25)
+    2.309401
+    """
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1:
+        return math.inf
+    W = sla.solve_discrete_lyapunov(A, B @ B.T)
+    return math.sqrt(max(float(np.trace(C @ W @ C.T)), 0.0))
+
+
+def dh2_lmis(F, Gu, Gw, Cz, Duz, Q, Y, W, T) -> list:
+    """Sampled-loop H2 bound on the rescaled model: both LMIs <= 0 imply ||H||_2^2 <= trace W.
+
+    With A = I + T F_cl, B_w = T G_w and X = F Q + G_u Y: A Q A^T - Q + B_w B_w^T <= 0 divided by
+    T is He(X) + T X Q^-1 X^T + T G_w G_w^T <= 0, by a Schur complement
+    [[He(X) + T G_w G_w^T, sqrt(T) X], [sqrt(T) X^T, -Q]] <= 0; then Q bounds the controllability
+    Gramian and [[W, C Q], [(C Q)^T, Q]] >= 0 (C Q = C_z Q + D_uz Y) gives
+    ||H||_2^2 = trace C W_c C^T <= trace W.
+    """
+    h = math.sqrt(T)
+    X = F @ Q + Gu @ Y
+    CQ = Cz @ Q + Duz @ Y
+    gram = np.block([[X + X.T + T * (Gw @ Gw.T), h * X], [h * X.T, -Q]])
+    return [gram, -np.block([[W, CQ], [CQ.T, Q]])]
+
+
+@dataclass(frozen=True)
 class NoiseBound:
     """Bound on the control response to the estimation error (noise-aware designs).
 
@@ -1379,8 +1452,61 @@ def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
     raise LMIError(f"no gain in the z-region within the noise bound (last status {status})")
 
 
+def _h2_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, cost: H2Cost, Tm: np.ndarray, Rm: np.ndarray,
+              rounds: int, solver: str, record, margin: float = 1e-6) -> tuple[np.ndarray, float, float, str]:
+    """The D-stable gain of least sampled-loop H2 cost bound: one certificate Q for the z-region and the cost.
+
+    min trace W subject to :func:`zregion_lmis` and :func:`dh2_lmis` (the Gramian one) <= -``margin`` I,
+    in the certificate coordinates of the max-margin stage (``Tm``), the disturbance and the output
+    scaled by scalars (the gain does not change) so that T G_w G_w^T has norm 0.1 and [C_z D_uz] unit
+    Frobenius norm. Recentred on Q and repeated while the status is not ``optimal`` or the gain
+    is not in the z-region. Returns the gain, its certified and verified (:func:`dh2_norm`) H2
+    norms and the status; :class:`LMIError` when no gain is in the region.
+    """
+    n, m = dm.B_u.shape
+    cols = list(cost.columns)
+    best, status = None, "not_solved"
+    for k in range(rounds):
+        Ti = np.linalg.inv(Tm)
+        Fc, Gc = Ti @ dm.F @ Tm, Ti @ dm.G_u @ Rm
+        Gw, Czc, Duc = Ti @ dm.G_d[:, cols], cost.Cz @ Tm, cost.Duz @ Rm
+        sw = math.sqrt(0.1 / dm.T) / np.linalg.norm(Gw, 2)
+        sz = 1.0 / np.linalg.norm(np.hstack([Czc, Duc]))
+        prog = _DualSDP()
+        prog.sym("Q", n)
+        prog.full("Y", m, n)
+        prog.sym("W", Czc.shape[0])
+
+        def lmis(v, Fc=Fc, Gc=Gc, Gw=sw * Gw, Czc=sz * Czc, Duc=sz * Duc):
+            region = zregion_lmis(Fc, Gc, v["Q"], v["Y"], zr)
+            gram, cost_lmi = dh2_lmis(Fc, Gc, Gw, Czc, Duc, v["Q"], v["Y"], v["W"], dm.T)
+            return [M + margin * np.eye(M.shape[0]) for M in region + [gram]] + [cost_lmi]
+
+        res = prog.solve(lmis, lambda v: np.trace(v["W"]), solver)
+        status = res["status"]
+        vals = res["values"]
+        if vals is None:
+            record(f"min H2 {k + 1}", res)
+            break
+        K = Rm @ vals["Y"] @ np.linalg.inv(vals["Q"]) @ Ti
+        Acl = dm.A + dm.B_u @ K
+        bound = math.sqrt(max(float(np.trace(vals["W"])), 0.0)) / (sw * sz)
+        h2 = dh2_norm(Acl, dm.B_d[:, cols], cost.Cz + cost.Duz @ K)
+        ok = zregion.contains(np.linalg.eigvals(Acl)) and h2 <= bound * (1 + 1e-6)
+        record(f"min H2 {k + 1}", res, h2_bound=bound, h2=h2)
+        if ok and (best is None or h2 < best[2]):
+            best = (K, bound, h2)
+        if ok and status == "optimal":
+            break
+        Tm = Tm @ recentre(vals["Q"])
+    if best is None:
+        raise LMIError(f"no gain in the z-region with a certified H2 cost (last status {status})")
+    return best[0], best[1], best[2], status
+
+
 def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None = None,
-                        noise: NoiseBound | None = None, *, tighten: float = 2e-3, rounds: int = 4,
+                        noise: NoiseBound | None = None, h2: H2Cost | None = None, *, tighten: float = 2e-3,
+                        rounds: int = 4,
                         min_rounds: int = 2, hinf_margin: float = 1e-2, hinf_rounds: int = 1, noise_rounds: int = 3,
                         solver: str = "CLARABEL", verbose: bool = False) -> dict[str, Any]:
     """Sampled-loop D-stable / H-infinity synthesis on the rescaled model (section notes below).
@@ -1404,9 +1530,14 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
        while the status is not ``optimal`` or the gain does not verify.
 
     ``noise`` adds, after stage 2 for D-stable, :func:`_noise_gain_stage`, and after stage 3 for
-    H-infinity, ``noise_rounds`` of :func:`_noise_hinf_stage`. Returns ``K`` (u = K x on the original 24 states),
-    ``gamma`` (the certified bound, None for D-stable), ``status``, ``solve_s``, ``stages``.
+    H-infinity, ``noise_rounds`` of :func:`_noise_hinf_stage`. ``h2`` (D-stable only, without ``noise``)
+    selects, after stage 2, the in-region gain of least H2 cost (:func:`_h2_stage`) instead of the
+    max-margin one. Returns ``K`` (u = K x on the original 24 states), ``gamma`` (the certified bound,
+    None for D-stable), ``h2`` and ``h2_bound`` (verified and certified H2 norms, None without
+    ``h2``), ``status``, ``solve_s``, ``stages``.
     """
+    if h2 is not None and (hinf is not None or noise is not None):
+        raise ValueError("the H2 selection is for the D-stable design without a noise bound")
     n, m = dm.B_u.shape
     zr = zregion.tightened(tighten)
     F, Gu = dm.F, dm.G_u
@@ -1459,9 +1590,12 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
             break
     if best_K is None:
         raise LMIError(f"no gain in the z-region (last status {status})")
+    out = {"K": best_K, "gamma": None, "h2": None, "h2_bound": None, "status": status, "stages": stages}
     if noise is not None and hinf is None:
-        best_K, status = _noise_gain_stage(dm, zr, zregion, noise, best_K, Tm, Rm, rounds, solver, record)
-    out = {"K": best_K, "gamma": None, "status": status, "stages": stages}
+        out["K"], out["status"] = _noise_gain_stage(dm, zr, zregion, noise, best_K, Tm, Rm, rounds, solver, record)
+    if h2 is not None:
+        out["K"], out["h2_bound"], out["h2"], out["status"] = _h2_stage(dm, zr, zregion, h2, Tm, Rm, rounds, solver,
+                                                                        record)
     if hinf is not None:
         Bw, Cz, Duz, Dwz = hinf
         K0 = best_K
@@ -1510,7 +1644,7 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
 
 
 def _finish_discrete(dm: DiscreteModel, region: Region, zr: ZRegion, out, kind, weights=None, hinf_data=None,
-                     noise=None) -> Design:
+                     noise=None, h2_cost=None) -> Design:
     K = out["K"]
     Acl = dm.A + dm.B_u @ K
     z = np.linalg.eigvals(Acl)
@@ -1526,20 +1660,23 @@ def _finish_discrete(dm: DiscreteModel, region: Region, zr: ZRegion, out, kind, 
                       f"independently (in region: {ok})", RuntimeWarning, stacklevel=3)
     return Design(K=K, poles=z, in_region=ok, gamma_tilde=out["gamma"], hinf=hn, solve_s=out["solve_s"],
                   status=out["status"], region=region, weights=weights, kind=kind, stages=out["stages"],
-                  discrete=True, rate_hz=dm.rate_hz, z_region=zr, hinf_sweep=hs, noise=noise)
+                  discrete=True, rate_hz=dm.rate_hz, z_region=zr, hinf_sweep=hs, noise=noise, h2_cost=h2_cost,
+                  h2=out.get("h2"), h2_bound=out.get("h2_bound"))
 
 
 def design_dstable_discrete(lin24, region: Region = THESIS_REGION, rate_hz: float = 100.0,
-                            cone_rule: str = "inner", noise: NoiseBound | None = None, **kw) -> Design:
+                            cone_rule: str = "inner", noise: NoiseBound | None = None,
+                            h2: H2Cost | None = None, **kw) -> Design:
     """Sampled-loop D-stable gain at ``rate_hz``: the z-region of ``region`` (:class:`ZRegion`).
 
     The model is :func:`discretize` (ZOH, accumulators); the LMIs are (3.19)-(3.21) carried to
-    the z-plane (:func:`zregion_lmis`); ``noise`` adds the :class:`NoiseBound`.
+    the z-plane (:func:`zregion_lmis`). The gain is the max-margin one, or with ``h2`` (e.g.
+    :func:`thesis_h2_cost`) the in-region gain of least H2 cost; ``noise`` adds the :class:`NoiseBound`.
     """
     dm = discretize(lin24, rate_hz)
     zr = ZRegion.from_s_region(region, rate_hz, cone_rule)
-    out = synthesize_discrete(dm, zr, None, noise, **kw)
-    return _finish_discrete(dm, region, zr, out, "dstable", noise=noise)
+    out = synthesize_discrete(dm, zr, None, noise, h2, **kw)
+    return _finish_discrete(dm, region, zr, out, "dstable", noise=noise, h2_cost=h2)
 
 
 def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWeights | None = None,

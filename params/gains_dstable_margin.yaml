@@ -3,10 +3,10 @@
 # Valid only for the vehicle with the fingerprint below; regenerate, do not edit.
 format: tiltrotor-linear-gains/1
 kind: dstable
-date: '2026-12-16T09:50:09+00:00'
+date: '2026-12-16T23:00:53+00:00'
 vehicle_fingerprint: f7300c2cc940e3ca
 vehicle_source: /work/main/params/vehicle.yaml
-command: tiltrotor design dstable --discrete --rate=100
+command: tiltrotor design dstable --discrete --rate=100 --select=margin
 region: {alpha: 2.4, cone_rad: 0.3141592653589793, cone_deg: 18.0, radius: 80.0, center: 0.0}
 weights: null
 gamma_tilde: null
@@ -18,6 +18,7 @@ z_region: {r_decay: 0.9762857097579093, rho: 0.5506710358827784, cone_rad: 0.208
   rate_hz: 100.0, cone_rule: inner}
 hinf_sweep: null
 noise: null
+h2: null
 poles_s:
 - [-2.577524669067703, -0.3749527899747897]
 - [-2.577524669067703, 0.3749527899747897]
@@ -48,10 +49,10 @@ solver:
   clarabel: 0.11.1
   cvxpy: 1.9.3
   status: optimal
-  solve_s: 65.707
+  solve_s: 12.282
   stages:
-  - {stage: max-margin 1, status: optimal, solve_s: 31.924, t: 0.002121822390537302}
-  - {stage: max-margin 2, status: optimal, solve_s: 33.783, t: 0.7382505411372311}
+  - {stage: max-margin 1, status: optimal, solve_s: 5.655, t: 0.002121822390537302}
+  - {stage: max-margin 2, status: optimal, solve_s: 6.627, t: 0.7382505411372311}
 states: [x, y, z, phi, theta, psi, alpha_R, alpha_L, gamma_1, gamma_2, x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot, alpha_R_dot,
   alpha_L_dot, gamma_1_dot, gamma_2_dot, int_x, int_y, int_z, int_psi]
 inputs: [f_R, f_L, tau_alpha_R, tau_alpha_L]
