@@ -255,12 +255,16 @@ def _sampled(g, dm):
     return Acl, np.linalg.eigvals(Acl)
 
 
-@pytest.mark.parametrize("kind", ["dstable", "dstable_margin", "hinf"])
-def test_shipped_discrete_gains(kind, params, dm):
-    """The shipped sampled-loop designs at 100 Hz (the default files of both laws, D-stable's the H2 selection, and
-    the max-margin D-stable ``gains_dstable_margin.yaml``), verified without the solver."""
-    g = load_gains(params_path("gains_dstable_margin.yaml") if kind == "dstable_margin" else gains_path(kind), params)
-    kind = kind.split("_")[0]
+_SHIPPED = {"dstable": "gains_dstable.yaml", "dstable_margin": "gains_dstable_margin.yaml", "hinf": "gains_hinf.yaml",
+            "hinf_h2": "gains_hinf_h2.yaml"}
+
+
+@pytest.mark.parametrize("name", list(_SHIPPED))
+def test_shipped_discrete_gains(name, params, dm):
+    """The shipped sampled-loop designs at 100 Hz (the default files of both laws, D-stable's the H2 selection; the
+    max-margin D-stable; the H-inf alternation from the least-H2 gain), verified without the solver."""
+    g = load_gains(params_path(_SHIPPED[name]), params)
+    kind = name.split("_")[0]
     assert g.discrete and g.rate_hz == RATE
     region = lmi.Region.from_dict(g.region)
     assert region == lmi.THESIS_REGION
@@ -280,6 +284,12 @@ def test_shipped_discrete_gains(kind, params, dm):
         assert h == pytest.approx(sw, rel=1e-6) and h == pytest.approx(g.hinf, rel=1e-6)
         assert h == pytest.approx(g.hinf_sweep, rel=1e-6)
         assert h <= g.gamma_tilde * (1 + 1e-6)                 # the LMI certificate bounds the norm
+        if name == "hinf_h2":            # the kept step optimal (two of 18 stages inaccurate); measured 90.24 (214.35)
+            stages = g_stages(g)
+            assert g.status == "optimal" and stages[2]["stage"] == "min H2 1"
+            assert [st["hinf"] for st in stages if st["stage"].endswith(": gain") and st["status"] == "optimal"][-1] \
+                == pytest.approx(h, rel=1e-9)
+            assert h < 92.0 and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
     else:
         assert g.status == "optimal"
     if g.h2 is not None:                                       # the default D-stable file: least H2 cost in the region
@@ -289,6 +299,12 @@ def test_shipped_discrete_gains(kind, params, dm):
         assert h2 == pytest.approx(g.h2["h2"], rel=1e-9) and h2 <= g.h2["h2_bound"]       # measured 0.687, 49.4
         margin = load_gains(params_path("gains_dstable_margin.yaml"), params).K
         assert h2 < 0.5 * lmi.dh2_norm(dm.A + dm.B_u @ margin, dm.B_d[:, list(cost.columns)], cost.Cz + cost.Duz @ margin)
+
+
+def g_stages(g) -> list:
+    """The solver stages recorded in a gain file."""
+    from dynamics.config import load_yaml_mapping
+    return load_yaml_mapping(g.source)["solver"]["stages"]
 
 
 def test_dstable_discrete_design_end_to_end(lin24, dm, params):
@@ -397,10 +413,10 @@ def test_design_cmd_discrete_bad_arguments(capsys):
     assert design_cmd.main(["dstable", "--noise-aware", "--no-write"]) == 2
     assert "--noise-aware" in capsys.readouterr().err
     assert design_cmd.main(["dstable", "--discrete", "--rate", "-5", "--no-write"]) == 2
-    for argv in (["dstable", "--select", "margin"], ["hinf", "--discrete", "--select", "h2"],
+    for argv in (["dstable", "--select", "margin"], ["hinf", "--select", "h2"],
                  ["dstable", "--discrete", "--noise-aware", "--select", "h2"]):
         assert design_cmd.main(argv + ["--no-write"]) == 2
-        assert "--select: only with dstable --discrete, without --noise-aware" in capsys.readouterr().err
+        assert "--select: only with --discrete, without --noise-aware" in capsys.readouterr().err
 
 
 def test_design_cmd_default_files_name_the_selection():
@@ -410,6 +426,8 @@ def test_design_cmd_default_files_name_the_selection():
     assert out("dstable", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_dstable.yaml")
     assert out("dstable", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_dstable_margin.yaml")
     assert out("dstable", lmi.THESIS_REGION, False, False) == params_path("gains_dstable_thesis.yaml")
+    assert out("hinf", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_hinf_h2.yaml")
+    assert out("hinf", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_hinf.yaml")
 
 
 @pytest.mark.slow

@@ -18,7 +18,9 @@ eigenvalues in the z-region, ||H||_inf by symplectic bisection and by a frequenc
 to Nyquist). ``--noise-aware`` adds the bound on the control response to the LKFUI's
 estimation error (``NoiseBound``). The discrete D-stable gain is, among the gains with a common
 certificate for the z-region, the one of least sampled-loop H2 cost (``--select h2``, the
-default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``). Default files:
+default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``); ``hinf --select h2``
+starts from that least-H2 gain and alternates separate certificates and the gain
+(``params/gains_hinf_h2.yaml``). Default files:
 ``params/gains_<kind>.yaml`` for the discrete design (the set ``tiltrotor sim`` flies),
 ``params/gains_dstable_margin.yaml`` for the max-margin one, ``params/gains_<kind>_lkfui.yaml`` for
 the noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
@@ -57,8 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="z-plane cone at z = 1: 'inner' stays inside the exact image of the s-region "
                              "(default), 'matched' takes the thesis angle")
     parser.add_argument("--select", choices=("h2", "margin"),
-                        help="discrete dstable: the in-region gain of least H2 cost, force disturbances to the "
-                             "thesis outputs (default), or the max-margin one")
+                        help="--discrete, not --noise-aware: dstable takes the in-region gain of least H2 cost, "
+                             "force disturbances to the thesis outputs (default), or the max-margin one; hinf "
+                             "starts from the max-margin gain (default) or from that least-H2 gain, then alternates "
+                             "separate certificates and the gain")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
     parser.add_argument("--noise-sigma", metavar="POS,VEL",
@@ -67,6 +71,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-du", default="6,0.6", metavar="THRUST,TORQUE",
                         help="allowed 3-sigma command response, N per rotor and N m per servo (default 6,0.6)")
     add_vehicle_arguments(parser)
+
+
+def _named_selection(kind: str, select: str | None) -> bool:
+    """Whether ``--select`` is not the law's default (D-stable: h2, H-inf: margin), so it names the file and command."""
+    return (kind, select) in (("dstable", "margin"), ("hinf", "h2"))
 
 
 def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise: bool = False,
@@ -82,8 +91,8 @@ def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise:
     else:
         if noise:
             tags.append("lkfui")
-        if select == "margin":
-            tags.append("margin")
+        if _named_selection(kind, select):
+            tags.append(select)
         if rate is not None and rate != default_rate:
             tags.append(f"{rate:g}hz".replace(".", "p"))
     return params_path("_".join([f"gains_{kind}"] + tags) + ".yaml")
@@ -145,16 +154,17 @@ def run(args: argparse.Namespace) -> int:
         raise ParamError("--noise-aware", None, "only with --discrete")
     if not rate > 0:
         raise ParamError("--rate", None, f"must be positive, got {rate:g}")
-    if args.select is not None and not (args.discrete and args.kind == "dstable" and not args.noise_aware):
-        raise ParamError("--select", None, "only with dstable --discrete, without --noise-aware")
+    if args.select is not None and not (args.discrete and not args.noise_aware):
+        raise ParamError("--select", None, "only with --discrete, without --noise-aware")
     noise = _noise_bound(args, lmi) if args.noise_aware else None
-    select = None if noise is not None or args.kind != "dstable" or not args.discrete else args.select or "h2"
+    select = None if noise is not None or not args.discrete else args.select or \
+        ("h2" if args.kind == "dstable" else "margin")
+    h2 = lmi.thesis_h2_cost() if select == "h2" else None
     try:
         if args.discrete and args.kind == "dstable":
-            h2 = lmi.thesis_h2_cost() if select == "h2" else None
             design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise, h2)
         elif args.discrete:
-            design = lmi.design_hinf_discrete(lin, region, lmi.thesis_weights(), rate, args.cone, noise)
+            design = lmi.design_hinf_discrete(lin, region, lmi.thesis_weights(), rate, args.cone, noise, h2)
         elif args.kind == "dstable":
             design = lmi.design_dstable(lin, region)
         else:
@@ -171,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
             [f"--set={o}" for o in args.overrides] + ([f"--psi={args.psi:g}"] if args.psi else [])
         if args.discrete:
             argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else []) \
-                + (["--select=margin"] if select == "margin" else [])
+                + ([f"--select={select}"] if _named_selection(args.kind, select) else [])
         if args.noise_aware:
             argv += ["--noise-aware"] + ([f"--noise-sigma={args.noise_sigma}"] if args.noise_sigma else []) + \
                 [f"--noise-du={args.noise_du}"]

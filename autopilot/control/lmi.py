@@ -52,7 +52,7 @@ default of ``tiltrotor design dstable --discrete``) it is the in-region gain of 
 H2 cost (:func:`_h2_stage`, verified by :func:`dh2_norm`), not the max-margin one. With a
 :class:`NoiseBound` the gain is then moved, under fixed certificates, to one whose response to
 the estimation error stays within the bound (:func:`_noise_gain_stage` for D-stable,
-:func:`_noise_hinf_stage` for H-infinity).
+:func:`_alternating_hinf_stage` for H-infinity).
 """
 
 from __future__ import annotations
@@ -1346,19 +1346,21 @@ class _BalancedHinf:
         return math.sqrt(max(self.mus * mu, 0.0)) * self.sw / self.sz
 
 
-def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: NoiseBound, hinf: tuple,
-                      K: np.ndarray, Rm: np.ndarray, rounds: int, margin: float, solver: str,
-                      record) -> tuple[np.ndarray, float, str]:
-    """The H-infinity gain within ``noise``: certificates and gain alternated from the H-infinity gain ``K``.
+def _alternating_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: NoiseBound | None, hinf: tuple,
+                            K: np.ndarray, Rm: np.ndarray, rounds: int, margin: float, solver: str,
+                            record, label: str = "noise bound") -> tuple[np.ndarray, float, str]:
+    """The H-infinity gain (within ``noise`` if given): certificates and gain alternated from the gain ``K``.
 
     Each round, in the balanced realisation of the current closed loop (:class:`_BalancedHinf`):
     (a) separate certificates for the current gain, the z-region's (max margin, trace Q <= n) and
     the bounded-real lemma's at 1.1 times the current squared norm (max margin); (b) with both
     fixed, the gain and mu: min mu subject to the region LMIs and the lemma <= -``margin`` I,
-    both affine in K, and :meth:`NoiseBound.gain_lmis`. Separate certificates remove the
-    conservatism of a common one; the bound is exact in K. A gain is kept when it is in the
-    z-region, within the bound and its verified sampled-loop norm is below the certified one and
-    the best so far. Returns the gain, its certified gamma and the last status.
+    both affine in K, and :meth:`NoiseBound.gain_lmis` when ``noise`` is given. Separate
+    certificates remove the conservatism of a common one; the noise bound is exact in K. A gain is
+    verified when it is in the z-region, within the bound and its sampled-loop norm is below the
+    certified one; of the verified gains, the lowest norm from a step the solver reports
+    ``optimal`` is returned (any verified one if none is), with its certified gamma and that step's
+    status. Stages are recorded as ``"<label> k: ..."``.
     """
     n, m = dm.B_u.shape
     Bw, Cz, Duz, Dwz = hinf
@@ -1368,9 +1370,9 @@ def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
         bal = _BalancedHinf(dm, hinf, K, Rm, h)
         Kc = np.linalg.solve(Rm, K @ bal.Tm)
         res = _certificate(lambda Q: zregion_lmis(bal.Fc, bal.Gc, Q, Kc @ Q, zr), n, solver, trace_cap=n)
-        record(f"noise bound {k + 1}: region certificate", res)
+        record(f"{label} {k + 1}: region certificate", res)
         res_h = _certificate(lambda Q: [bal.lmi(Q, Kc @ Q, 1.1)], n, solver, form="primal")
-        record(f"noise bound {k + 1}: H-infinity certificate", res_h)
+        record(f"{label} {k + 1}: H-infinity certificate", res_h)
         if res["values"] is None or res_h["values"] is None:
             break
         QR, QH = res["values"]["Q"], res_h["values"]["Q"]
@@ -1381,26 +1383,29 @@ def _noise_hinf_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: N
         def lmis(v, bal=bal, QR=QR, QH=QH):
             L = [M + margin * np.eye(2 * n) for M in zregion_lmis(bal.Fc, bal.Gc, QR, v["K"] @ QR, zr)]
             H = bal.lmi(QH, v["K"] @ QH, v["mu"])
-            return L + [H + margin * np.eye(H.shape[0])] + noise.gain_lmis(Rm @ v["K"] @ bal.Ti)
+            bound = noise.gain_lmis(Rm @ v["K"] @ bal.Ti) if noise is not None else []
+            return L + [H + margin * np.eye(H.shape[0])] + bound
 
         res = prog.solve(lmis, lambda v: v["mu"], solver, form="primal")
         status = res["status"]
         if res["values"] is None:
-            record(f"noise bound {k + 1}: gain", res)
+            record(f"{label} {k + 1}: gain", res)
             break
         Kn = Rm @ res["values"]["K"] @ bal.Ti
         bound = bal.gamma(res["values"]["mu"])
         hn = dhinf_norm(dm.A + dm.B_u @ Kn, Bw, Cz + Duz @ Kn, Dwz)
-        ok = zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn)) and hn <= bound * (1 + 1e-6) and noise.holds(Kn)
-        record(f"noise bound {k + 1}: gain", res, gamma=bound, hinf=hn)
+        ok = (zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ Kn)) and hn <= bound * (1 + 1e-6)
+              and (noise is None or noise.holds(Kn)))
+        record(f"{label} {k + 1}: gain", res, gamma=bound, hinf=hn)
         if not ok:
             break
-        if best is None or hn < best[1]:
-            best = (Kn, hn, bound)
+        rank = (status != "optimal", hn)           # a step the solver reports optimal first, then the lower norm
+        if best is None or rank < best[3]:
+            best = (Kn, bound, status, rank)
         K, h = Kn, hn
     if best is None:
-        raise LMIError(f"no verified H-infinity gain within the noise bound (last status {status})")
-    return best[0], best[2], status
+        raise LMIError(f"no verified H-infinity gain from the {label} rounds (last status {status})")
+    return best[0], best[1], best[2]
 
 
 def _noise_gain_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, noise: NoiseBound, K: np.ndarray,
@@ -1508,7 +1513,7 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
                         noise: NoiseBound | None = None, h2: H2Cost | None = None, *, tighten: float = 2e-3,
                         rounds: int = 4,
                         min_rounds: int = 2, hinf_margin: float = 1e-2, hinf_rounds: int = 1, noise_rounds: int = 3,
-                        solver: str = "CLARABEL", verbose: bool = False) -> dict[str, Any]:
+                        alternation_rounds: int = 5, solver: str = "CLARABEL", verbose: bool = False) -> dict[str, Any]:
     """Sampled-loop D-stable / H-infinity synthesis on the rescaled model (section notes below).
 
     Stages (each solved through the conic dual, :class:`_DualSDP`):
@@ -1530,14 +1535,16 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
        while the status is not ``optimal`` or the gain does not verify.
 
     ``noise`` adds, after stage 2 for D-stable, :func:`_noise_gain_stage`, and after stage 3 for
-    H-infinity, ``noise_rounds`` of :func:`_noise_hinf_stage`. ``h2`` (D-stable only, without ``noise``)
+    H-infinity, ``noise_rounds`` of :func:`_alternating_hinf_stage`. ``h2`` (without ``noise``)
     selects, after stage 2, the in-region gain of least H2 cost (:func:`_h2_stage`) instead of the
-    max-margin one. Returns ``K`` (u = K x on the original 24 states), ``gamma`` (the certified bound,
-    None for D-stable), ``h2`` and ``h2_bound`` (verified and certified H2 norms, None without
-    ``h2``), ``status``, ``solve_s``, ``stages``.
+    max-margin one; for H-infinity, stage 3 is then replaced by ``alternation_rounds`` of
+    :func:`_alternating_hinf_stage` from that gain (separate certificates, every step ``optimal``).
+    Returns ``K`` (u = K x on the original 24 states), ``gamma`` (the certified bound, None for
+    D-stable), ``h2`` and ``h2_bound`` (verified and certified H2 norms of a D-stable gain, None
+    otherwise), ``status``, ``solve_s``, ``stages``.
     """
-    if h2 is not None and (hinf is not None or noise is not None):
-        raise ValueError("the H2 selection is for the D-stable design without a noise bound")
+    if h2 is not None and noise is not None:
+        raise ValueError("the H2 selection is for the designs without a noise bound")
     n, m = dm.B_u.shape
     zr = zregion.tightened(tighten)
     F, Gu = dm.F, dm.G_u
@@ -1596,7 +1603,11 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
     if h2 is not None:
         out["K"], out["h2_bound"], out["h2"], out["status"] = _h2_stage(dm, zr, zregion, h2, Tm, Rm, rounds, solver,
                                                                         record)
-    if hinf is not None:
+    if hinf is not None and h2 is not None:
+        K, gamma, status = _alternating_hinf_stage(dm, zr, zregion, None, hinf, out["K"], Rm, alternation_rounds,
+                                                   hinf_margin / 100, solver, record, label="alternation")
+        out.update(K=K, gamma=gamma, status=status, h2=None, h2_bound=None)
+    elif hinf is not None:
         Bw, Cz, Duz, Dwz = hinf
         K0 = best_K
         g0 = dhinf_norm(dm.A + dm.B_u @ K0, Bw, Cz + Duz @ K0, Dwz)
@@ -1636,8 +1647,8 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
             raise LMIError(f"no verified H-infinity gain in the z-region (last status {status})")
         out.update(K=best[0], gamma=best[2], status=status)
         if noise is not None:
-            K, gamma, status = _noise_hinf_stage(dm, zr, zregion, noise, hinf, best[0], Rm, noise_rounds,
-                                                 hinf_margin / 100, solver, record)
+            K, gamma, status = _alternating_hinf_stage(dm, zr, zregion, noise, hinf, best[0], Rm, noise_rounds,
+                                                       hinf_margin / 100, solver, record)
             out.update(K=K, gamma=gamma, status=status)
     out["solve_s"] = sum(s["solve_s"] for s in stages)
     return out
@@ -1681,16 +1692,18 @@ def design_dstable_discrete(lin24, region: Region = THESIS_REGION, rate_hz: floa
 
 def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWeights | None = None,
                          rate_hz: float = 100.0, cone_rule: str = "inner", noise: NoiseBound | None = None,
-                         **kw) -> Design:
+                         h2: H2Cost | None = None, **kw) -> Design:
     """Sampled-loop D-stable H-infinity gain: z-region LMIs with the discrete bounded-real lemma.
 
     The weights (3.39)-(3.40) act on the sampled performance output z_k = C_z x_k + D_uz u_k
     + D_wz d_k with the disturbance held over each period (ZOH, B_d of :func:`discretize`).
-    ``hinf`` is verified by :func:`dhinf_norm` and ``hinf_sweep`` by :func:`dhinf_sweep`.
+    ``hinf`` is verified by :func:`dhinf_norm` and ``hinf_sweep`` by :func:`dhinf_sweep`. With
+    ``h2`` the synthesis starts from the least-H2 D-stable gain and alternates separate
+    certificates and the gain (:func:`synthesize_discrete`) instead of the common-certificate stage.
     """
     w = weights or thesis_weights()
     dm = discretize(lin24, rate_hz)
     zr = ZRegion.from_s_region(region, rate_hz, cone_rule)
     data = (dm.B_d, w.Cz, w.Duz, w.Dwz)
-    out = synthesize_discrete(dm, zr, data, noise, **kw)
+    out = synthesize_discrete(dm, zr, data, noise, h2, **kw)
     return _finish_discrete(dm, region, zr, out, "hinf", w, data, noise)
