@@ -290,11 +290,11 @@ def test_sampled_loop_designs_on_harsh_at_100hz():
 
 
 def test_the_hinf_gain_alternated_from_the_least_h2_one_flies_disturbed_fast_and_harsh():
-    """``params/gains_hinf_h2.yaml`` (||H||inf 90.2, the default's 214.4): measured MSE x / y / psi on disturbed
-    1.91e-5 / 4.17e-6 / 2.09e-5, fast x 4.38e-5, harsh x 2.18e-4, no saturation (bounds ~30 % above). It tracks x
+    """``params/gains_hinf_h2.yaml`` (||H||inf 83.6, the default's 214.4): measured MSE x / y / psi on disturbed
+    1.90e-5 / 4.16e-6 / 1.76e-5, fast x 4.32e-5, harsh x 2.17e-4, no saturation (bounds ~30 % above). It tracks x
     7-21x worse than the default H-inf file: a lower norm with the thesis weights is not better x tracking."""
     gains = str(params_path("gains_hinf_h2.yaml"))
-    bounds = {"disturbed": {"x": 2.5e-5, "y": 5.4e-6, "psi": 2.7e-5}, "fast": {"x": 5.7e-5}, "harsh": {"x": 2.8e-4}}
+    bounds = {"disturbed": {"x": 2.5e-5, "y": 5.4e-6, "psi": 2.3e-5}, "fast": {"x": 5.6e-5}, "harsh": {"x": 2.8e-4}}
     for name, b in bounds.items():
         res = fly(name, "hinf", gains)
         assert res.stable and res.scores["saturation_s"] == 0.0, name

@@ -284,12 +284,11 @@ def test_shipped_discrete_gains(name, params, dm):
         assert h == pytest.approx(sw, rel=1e-6) and h == pytest.approx(g.hinf, rel=1e-6)
         assert h == pytest.approx(g.hinf_sweep, rel=1e-6)
         assert h <= g.gamma_tilde * (1 + 1e-6)                 # the LMI certificate bounds the norm
-        if name == "hinf_h2":            # the kept step optimal (two of 18 stages inaccurate); measured 90.24 (214.35)
+        if name == "hinf_h2":                    # every one of the 18 stages optimal; measured 83.58 (default 214.35)
             stages = g_stages(g)
-            assert g.status == "optimal" and stages[2]["stage"] == "min H2 1"
-            assert [st["hinf"] for st in stages if st["stage"].endswith(": gain") and st["status"] == "optimal"][-1] \
-                == pytest.approx(h, rel=1e-9)
-            assert h < 92.0 and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
+            assert g.status == "optimal" and all(st["status"] == "optimal" for st in stages)
+            assert stages[2]["stage"] == "min H2 1" and stages[-1]["hinf"] == pytest.approx(h, rel=1e-9)
+            assert h < 85.0 and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
     else:
         assert g.status == "optimal"
     if g.h2 is not None:                                       # the default D-stable file: least H2 cost in the region

@@ -19,8 +19,8 @@ to Nyquist). ``--noise-aware`` adds the bound on the control response to the LKF
 estimation error (``NoiseBound``). The discrete D-stable gain is, among the gains with a common
 certificate for the z-region, the one of least sampled-loop H2 cost (``--select h2``, the
 default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``); ``hinf --select h2``
-starts from that least-H2 gain and alternates separate certificates and the gain
-(``params/gains_hinf_h2.yaml``). Default files:
+starts from the least-H2 gain of its own disturbance input (all of d, not only the forces) and
+alternates separate certificates and the gain (``params/gains_hinf_h2.yaml``). Default files:
 ``params/gains_<kind>.yaml`` for the discrete design (the set ``tiltrotor sim`` flies),
 ``params/gains_dstable_margin.yaml`` for the max-margin one, ``params/gains_<kind>_lkfui.yaml`` for
 the noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
@@ -61,8 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--select", choices=("h2", "margin"),
                         help="--discrete, not --noise-aware: dstable takes the in-region gain of least H2 cost, "
                              "force disturbances to the thesis outputs (default), or the max-margin one; hinf "
-                             "starts from the max-margin gain (default) or from that least-H2 gain, then alternates "
-                             "separate certificates and the gain")
+                             "starts from the max-margin gain (default) or from the least-H2 gain of all its "
+                             "disturbances, then alternates separate certificates and the gain")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
     parser.add_argument("--noise-sigma", metavar="POS,VEL",
@@ -159,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
     noise = _noise_bound(args, lmi) if args.noise_aware else None
     select = None if noise is not None or not args.discrete else args.select or \
         ("h2" if args.kind == "dstable" else "margin")
-    h2 = lmi.thesis_h2_cost() if select == "h2" else None
+    h2 = None if select != "h2" else lmi.thesis_h2_cost() if args.kind == "dstable" else \
+        lmi.thesis_h2_cost(columns=lmi.ALL_DISTURBANCES)
     try:
         if args.discrete and args.kind == "dstable":
             design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise, h2)

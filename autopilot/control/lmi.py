@@ -75,7 +75,7 @@ __all__ = [
     "sigma_max_sweep", "closed_loop", "linear_feedforward", "linear_control",
     "DiscreteModel", "discretize", "ZRegion", "inner_cone", "z_to_s", "zregion_lmis", "dhinf_lmi", "NoiseBound",
     "synthesize_discrete", "design_dstable_discrete", "design_hinf_discrete", "dhinf_norm", "dhinf_sweep",
-    "dsigma_max_sweep", "H2Cost", "thesis_h2_cost", "dh2_norm", "dh2_lmis",
+    "dsigma_max_sweep", "H2Cost", "thesis_h2_cost", "dh2_norm", "dh2_lmis", "FORCES", "ALL_DISTURBANCES",
 ]
 
 
@@ -1195,18 +1195,24 @@ class H2Cost:
         return {"name": self.name, "disturbance_columns": list(self.columns)}
 
 
-def thesis_h2_cost(input_weight: float = 0.1) -> H2Cost:
-    """The force disturbances on x, y, z to the thesis's performance output (3.39)-(3.40), every input weighted too.
+FORCES, ALL_DISTURBANCES = (0, 1, 2), tuple(range(10))      # columns of B_d: the forces on x, y, z; all of d
+
+
+def thesis_h2_cost(input_weight: float = 0.1, columns: tuple = FORCES) -> H2Cost:
+    """The disturbances ``columns`` (default the forces on x, y, z) to the thesis's performance output (3.39)-(3.40).
 
     The printed D_uz weighs the rotors only through their sum (rows of the translational
     velocities), so ``input_weight`` I on the four inputs is appended: without it the
-    differential thrust is free and the cost does not bound it.
+    differential thrust is free and the cost does not bound it. The D-stable default takes the
+    forces; the H-infinity synthesis from an H2 gain takes ``ALL_DISTURBANCES``, its own input.
     """
     w = thesis_weights()
     m = w.Duz.shape[1]
     Cz = np.vstack([w.Cz, np.zeros((m, w.Cz.shape[1]))])
     Duz = np.vstack([w.Duz, input_weight * np.eye(m)])
-    return H2Cost((0, 1, 2), Cz, Duz, f"thesis (3.39)-(3.40) outputs + {input_weight:g} I on u, forces on x, y, z")
+    what = "forces on x, y, z" if tuple(columns) == FORCES else \
+        "all of d" if tuple(columns) == ALL_DISTURBANCES else f"d columns {list(columns)}"
+    return H2Cost(tuple(columns), Cz, Duz, f"thesis (3.39)-(3.40) outputs + {input_weight:g} I on u, {what}")
 
 
 def dh2_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> float:
@@ -1698,8 +1704,9 @@ def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWei
     The weights (3.39)-(3.40) act on the sampled performance output z_k = C_z x_k + D_uz u_k
     + D_wz d_k with the disturbance held over each period (ZOH, B_d of :func:`discretize`).
     ``hinf`` is verified by :func:`dhinf_norm` and ``hinf_sweep`` by :func:`dhinf_sweep`. With
-    ``h2`` the synthesis starts from the least-H2 D-stable gain and alternates separate
-    certificates and the gain (:func:`synthesize_discrete`) instead of the common-certificate stage.
+    ``h2`` (``tiltrotor design hinf --select h2``: :func:`thesis_h2_cost` of ``ALL_DISTURBANCES``)
+    the synthesis starts from that least-H2 D-stable gain and alternates separate certificates and
+    the gain (:func:`synthesize_discrete`) instead of the common-certificate stage.
     """
     w = weights or thesis_weights()
     dm = discretize(lin24, rate_hz)
