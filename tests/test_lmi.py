@@ -256,13 +256,15 @@ def _sampled(g, dm):
 
 
 _SHIPPED = {"dstable": "gains_dstable.yaml", "dstable_margin": "gains_dstable_margin.yaml", "hinf": "gains_hinf.yaml",
-            "hinf_h2": "gains_hinf_h2.yaml"}
+            "hinf_h2": "gains_hinf_h2.yaml", "hinf_h2_matched": "gains_hinf_h2_matched.yaml"}
+_HINF_H2_BOUND = {"hinf_h2": 85.0, "hinf_h2_matched": 76.0}     # measured 83.58 (inner cone), 75.27 (matched)
 
 
 @pytest.mark.parametrize("name", list(_SHIPPED))
 def test_shipped_discrete_gains(name, params, dm):
     """The shipped sampled-loop designs at 100 Hz (the default files of both laws, D-stable's the H2 selection; the
-    max-margin D-stable; the H-inf alternation from the least-H2 gain), verified without the solver."""
+    max-margin D-stable; the H-inf alternation from the least-H2 gain, with the inner and the matched z-cone),
+    verified without the solver."""
     g = load_gains(params_path(_SHIPPED[name]), params)
     kind = name.split("_")[0]
     assert g.discrete and g.rate_hz == RATE
@@ -274,7 +276,7 @@ def test_shipped_discrete_gains(name, params, dm):
     Acl, z = _sampled(g, dm)
     assert zr.contains(z)
     assert zr.margins(z).min() > 3e-4              # measured 1.57e-3 (dstable), 1.68e-3 (margin), 7.5e-4 (hinf)
-    assert lmi.in_region(lmi.z_to_s(z, RATE), region)          # the inner cone keeps ln(z)/T in the region
+    assert lmi.in_region(lmi.z_to_s(z, RATE), region)          # ln(z)/T in the thesis region (matched: 15.8 deg)
     if kind == "hinf":
         assert g.status in ("optimal", "optimal_inaccurate")   # recorded, never hidden
         w = lmi.HinfWeights.from_dict(g.weights)
@@ -284,11 +286,11 @@ def test_shipped_discrete_gains(name, params, dm):
         assert h == pytest.approx(sw, rel=1e-6) and h == pytest.approx(g.hinf, rel=1e-6)
         assert h == pytest.approx(g.hinf_sweep, rel=1e-6)
         assert h <= g.gamma_tilde * (1 + 1e-6)                 # the LMI certificate bounds the norm
-        if name == "hinf_h2":                    # every one of the 18 stages optimal; measured 83.58 (default 214.35)
+        if name in _HINF_H2_BOUND:               # every one of the 18 stages optimal (the default: 214.35)
             stages = g_stages(g)
             assert g.status == "optimal" and all(st["status"] == "optimal" for st in stages)
             assert stages[2]["stage"] == "min H2 1" and stages[-1]["hinf"] == pytest.approx(h, rel=1e-9)
-            assert h < 85.0 and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
+            assert h < _HINF_H2_BOUND[name] and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
     else:
         assert g.status == "optimal"
     if g.h2 is not None:                                       # the default D-stable file: least H2 cost in the region
@@ -427,6 +429,8 @@ def test_design_cmd_default_files_name_the_selection():
     assert out("dstable", lmi.THESIS_REGION, False, False) == params_path("gains_dstable_thesis.yaml")
     assert out("hinf", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_hinf_h2.yaml")
     assert out("hinf", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_hinf.yaml")
+    assert out("hinf", lmi.THESIS_REGION, False, True, select="h2", cone="matched") == \
+        params_path("gains_hinf_h2_matched.yaml")                  # --cone matched never overwrites the default
 
 
 @pytest.mark.slow

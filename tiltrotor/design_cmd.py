@@ -79,7 +79,8 @@ def _named_selection(kind: str, select: str | None) -> bool:
 
 
 def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise: bool = False,
-                 rate: float | None = None, default_rate: float | None = None, select: str | None = None) -> Path:
+                 rate: float | None = None, default_rate: float | None = None, select: str | None = None,
+                 cone: str = "inner") -> Path:
     from dynamics.config import params_path
 
     tags = []
@@ -93,6 +94,8 @@ def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise:
             tags.append("lkfui")
         if _named_selection(kind, select):
             tags.append(select)
+        if cone != "inner":
+            tags.append(cone)
         if rate is not None and rate != default_rate:
             tags.append(f"{rate:g}hz".replace(".", "p"))
     return params_path("_".join([f"gains_{kind}"] + tags) + ".yaml")
@@ -177,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     out = None
     if design.in_region and not args.no_write:
         out = Path(args.out) if args.out else _default_out(args.kind, region, bool(args.region), args.discrete,
-                                                           args.noise_aware, rate, default_rate, select)
+                                                           args.noise_aware, rate, default_rate, select, args.cone)
         argv = ["tiltrotor", "design", args.kind] + (["--region", args.region] if args.region else []) + \
             [f"--set={o}" for o in args.overrides] + ([f"--psi={args.psi:g}"] if args.psi else [])
         if args.discrete:
