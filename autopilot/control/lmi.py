@@ -1305,6 +1305,11 @@ def _balanced_coordinates(Acl, Bw, Ccl) -> np.ndarray:
     return Lc @ Vt.T @ np.diag(s ** -0.5)
 
 
+def _gain(vals: dict, Rm: np.ndarray, Tm: np.ndarray) -> np.ndarray:
+    """The gain K = R Y Q^-1 T^-1 on the original states of a solution (Q, Y = K~ Q) posed in x = T x~, u = R u~."""
+    return Rm @ vals["Y"] @ np.linalg.inv(vals["Q"]) @ np.linalg.inv(Tm)
+
+
 def _certificate(lmis_of_q, n: int, solver: str, trace_cap: float | None = None, form: str = "dual") -> dict:
     """Max-margin certificate of a fixed gain: Q with every ``lmis_of_q(Q)`` <= -t I, max t (``_DualSDP.solve``).
 
@@ -1499,7 +1504,7 @@ def _h2_stage(dm: DiscreteModel, zr: ZRegion, zregion: ZRegion, cost: H2Cost, Tm
         if vals is None:
             record(f"min H2 {k + 1}", res)
             break
-        K = Rm @ vals["Y"] @ np.linalg.inv(vals["Q"]) @ Ti
+        K = _gain(vals, Rm, Tm)
         Acl = dm.A + dm.B_u @ K
         bound = math.sqrt(max(float(np.trace(vals["W"])), 0.0)) / (sw * sz)
         h2 = dh2_norm(Acl, dm.B_d[:, cols], cost.Cz + cost.Duz @ K)
@@ -1566,9 +1571,6 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
         if verbose:
             print(rec, flush=True)
 
-    def gain(vals, Tm):
-        return Rm @ vals["Y"] @ np.linalg.inv(vals["Q"]) @ np.linalg.inv(Tm)
-
     def inside(K):
         return zregion.contains(np.linalg.eigvals(dm.A + dm.B_u @ K))
 
@@ -1592,7 +1594,7 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
         if vals is None:
             record(f"max-margin {k + 1}", res)
             break
-        K = gain(vals, Tm)
+        K = _gain(vals, Rm, Tm)
         ok = inside(K)
         record(f"max-margin {k + 1}", res, t=vals["t"])
         status = res["status"]
@@ -1636,7 +1638,7 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
             if vals is None:
                 record(f"min gamma {k + 1}", res)
                 break
-            K = gain(vals, bal.Tm)
+            K = _gain(vals, Rm, bal.Tm)
             bound = bal.gamma(vals["mu"])
             h = dhinf_norm(dm.A + dm.B_u @ K, Bw, Cz + Duz @ K, Dwz)
             ok = inside(K) and h <= bound * (1 + 1e-6)
