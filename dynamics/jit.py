@@ -40,8 +40,17 @@ KEEP_CACHES = 8       # source states whose compiled kernels are kept (the other
 
 
 def _use_cache(path: Path) -> None:
-    """Point numba at ``path``; when it is new, drop all but the :data:`KEEP_CACHES` newest siblings."""
-    if not path.is_dir():
+    """Point numba at ``path``; when it is new, drop all but the :data:`KEEP_CACHES` most recently used siblings.
+
+    Using a cache marks it (its mtime), so a checkout in use keeps its kernels however many other
+    checkouts (each a source state: the key holds the files' mtimes) compile beside it.
+    """
+    if path.is_dir():
+        try:
+            os.utime(path)
+        except OSError:
+            pass
+    else:
         try:
             path.mkdir(parents=True, exist_ok=True)
             others = sorted((p for p in path.parent.iterdir() if p.is_dir() and p != path),
