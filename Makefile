@@ -11,7 +11,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test,view,cluster]'
+	$(BIN)/python -m pip install --quiet -e '.[test,view,cluster,sdpa]'
 	$(BIN)/python scripts/compile_kernels.py
 	touch $@
 

@@ -1,11 +1,13 @@
 """Sampled-loop LMI synthesis times (issue 15): D-stable and H-infinity at 100 Hz, thesis region.
 
 Runs :func:`autopilot.control.lmi.design_dstable_discrete` (the default selection of
-``tiltrotor design dstable --discrete``: the in-region gain of least H2 cost, :func:`thesis_h2_cost`) and (unless ``--dstable-only``)
-:func:`design_hinf_discrete` on the nominal vehicle, and reports per design the solver status,
+``tiltrotor design dstable --discrete``: the in-region gain of least H2 cost, :func:`thesis_h2_cost`) and (unless
+``--dstable-only``) :func:`design_hinf_discrete`: the route from the least-H2 gain solved by SDPA
+(``design hinf --discrete --select h2``, inner and matched cone) and (unless ``--h2-only``) the
+common-certificate default, on the nominal vehicle, and reports per design the solver status,
 the wall time of each stage, the sampled-loop verification (largest |z|, smallest region margin,
 ||H||_inf by symplectic bisection and by sweep) and the machine load (1-min average) at start
-and end, since the 2-core machine is shared. Usage: ``bench_design.py [--dstable-only] [--rate HZ]``.
+and end, since the 2-core machine is shared. Usage: ``bench_design.py [--dstable-only | --h2-only] [--rate HZ]``.
 Last line: JSON.
 """
 
@@ -49,11 +51,17 @@ def main(argv: list[str]) -> dict:
         d = lmi.design_dstable_discrete(lin, lmi.THESIS_REGION, rate, h2=lmi.thesis_h2_cost())
         out["dstable"] = record(d, time.perf_counter() - t0, load0)
         print(f"dstable: {d.status}, {out['dstable']['wall_s']} s", file=sys.stderr)
-        if "--dstable-only" not in argv:
+        if "--dstable-only" in argv:
+            return out
+        h2 = lmi.thesis_h2_cost(columns=lmi.ALL_DISTURBANCES)
+        for key, kw in (("hinf_h2", {"h2": h2}), ("hinf_h2_matched", {"h2": h2, "cone_rule": "matched"}),
+                        ("hinf", {})):
+            if key == "hinf" and "--h2-only" in argv:
+                continue
             load0, t0 = os.getloadavg()[0], time.perf_counter()
-            h = lmi.design_hinf_discrete(lin, lmi.THESIS_REGION, lmi.thesis_weights(), rate)
-            out["hinf"] = record(h, time.perf_counter() - t0, load0)
-            print(f"hinf: {h.status}, {out['hinf']['wall_s']} s, ||H|| {h.hinf:.4g}", file=sys.stderr)
+            h = lmi.design_hinf_discrete(lin, lmi.THESIS_REGION, lmi.thesis_weights(), rate, **kw)
+            out[key] = record(h, time.perf_counter() - t0, load0)
+            print(f"{key}: {h.status}, {out[key]['wall_s']} s, ||H|| {h.hinf:.4g}", file=sys.stderr)
     return out
 
 

@@ -290,22 +290,22 @@ def test_sampled_loop_designs_on_harsh_at_100hz():
 
 
 @pytest.mark.parametrize("file,bounds", [
-    ("gains_hinf_h2.yaml", {"disturbed": {"x": 2.5e-5, "y": 5.4e-6, "psi": 2.3e-5}, "fast": {"x": 5.6e-5},
+    ("gains_hinf_h2.yaml", {"disturbed": {"x": 2.5e-5, "y": 4.2e-6, "psi": 7.2e-6}, "fast": {"x": 5.8e-5},
                             "harsh": {"x": 2.8e-4}}),
-    ("gains_hinf_h2_matched.yaml", {"disturbed": {"x": 2.8e-5, "y": 7.6e-6, "psi": 4.1e-5}, "fast": {"x": 6.1e-5},
-                                    "harsh": {"x": 3.2e-4}})], ids=["inner", "matched"])
+    ("gains_hinf_h2_matched.yaml", {"disturbed": {"x": 1.9e-5, "y": 5.2e-6, "psi": 5.7e-6}, "fast": {"x": 4.5e-5},
+                                    "harsh": {"x": 2.0e-4}})], ids=["inner", "matched"])
 def test_the_hinf_gains_alternated_from_the_least_h2_one_fly_disturbed_fast_and_harsh(file, bounds):
-    """``params/gains_hinf_h2.yaml`` (||H||inf 83.6) and ``gains_hinf_h2_matched.yaml`` (75.3; the default's 214.4):
-    measured MSE x / y / psi on disturbed 1.90e-5 / 4.16e-6 / 1.76e-5 and 2.11e-5 / 5.82e-6 / 3.14e-5, fast x 4.32e-5
-    and 4.66e-5, harsh x 2.17e-4 and 2.48e-4, no saturation (bounds ~30 % above). They track x 7-24x worse than the
-    default H-inf file: a lower norm with the thesis weights is not better x tracking."""
+    """``params/gains_hinf_h2.yaml`` (||H||inf 63.98) and ``gains_hinf_h2_matched.yaml`` (57.75; the default's 214.4):
+    measured MSE x / y / psi on disturbed 1.95e-5 / 3.20e-6 / 5.49e-6 and 1.43e-5 / 3.97e-6 / 4.36e-6, fast x 4.48e-5
+    and 3.43e-5, harsh x 2.19e-4 and 1.56e-4, no saturation (bounds ~30 % above). They track x 5.6-21x worse than the
+    default H-inf file (psi 4x better on disturbed): a lower norm with the thesis weights is not better x tracking."""
     gains = str(params_path(file))
     for name, b in bounds.items():
         res = fly(name, "hinf", gains)
         assert res.stable and res.scores["saturation_s"] == 0.0, name
         for k, v in b.items():
             assert res.scores["mse"][k] < v, (name, k, res.scores["mse"][k])
-        assert res.scores["mse"]["x"] > 5 * fly(name, "hinf").scores["mse"]["x"], name
+        assert res.scores["mse"]["x"] > 4 * fly(name, "hinf").scores["mse"]["x"], name
 
 
 def test_sampled_loop_gain_flown_at_another_rate_warns(model):

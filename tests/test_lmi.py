@@ -1,5 +1,6 @@
 """LMI designs of chapter 3: D-stable (3.19)-(3.21), H-infinity (3.31), stored gains."""
 
+import importlib.util
 import json
 import math
 
@@ -231,8 +232,12 @@ def test_zregion_approximation_of_the_thesis_region():
     assert inner.contains(np.exp(np.array([s]) * T)) and lmi.in_region(np.array([s]), lmi.THESIS_REGION)
 
 
-def test_rescaled_brl_is_the_discrete_norm(rng):
-    """(dhinf_lmi) is an exact form of the discrete bounded-real lemma: its optimum is the norm."""
+_SOLVERS = ["CLARABEL"] + (["SDPA"] if importlib.util.find_spec("sdpap") else [])
+
+
+@pytest.mark.parametrize("solver", _SOLVERS)
+def test_rescaled_brl_is_the_discrete_norm(rng, solver):
+    """(dhinf_lmi) is an exact form of the discrete bounded-real lemma: its optimum is the norm (both solvers)."""
     T = 0.01
     for _ in range(2):
         n, m, p = 4, 2, 3
@@ -245,9 +250,43 @@ def test_rescaled_brl_is_the_discrete_norm(rng):
         prog.scalar("mu")
         F = (A - np.eye(n)) / T
         res = prog.solve(lambda v: [lmi.dhinf_lmi(F, np.zeros((n, 1)), Bw / T, C, np.zeros((p, 1)), D, v["Q"],
-                                                  np.zeros((1, n)), v["mu"], T)], lambda v: v["mu"])
+                                                  np.zeros((1, n)), v["mu"], T)], lambda v: v["mu"], solver)
         assert res["status"] == "optimal"
         assert math.sqrt(res["values"]["mu"]) == pytest.approx(lmi.dhinf_norm(A, Bw, C, D), rel=1e-5)
+
+
+@pytest.mark.skipif("SDPA" not in _SOLVERS, reason="the [sdpa] extra is not installed")
+def test_sdpa_lmi_form_against_a_closed_form():
+    """``_solve_sdpa``: min t s.t. [[x, 1], [1, 2]] - t I <= 0 and x >= 0.5 (an LP block) has the closed form x = 0.5,
+    t = lambda_max = 1.25 + sqrt(0.75^2 + 1) = 2.5; an infeasible LMI (x <= -1 and x >= 1) returns no values."""
+    prog = lmi._DualSDP()
+    prog.scalar("x")
+    prog.scalar("t")
+
+    def lmis(v):
+        return [np.array([[v["x"], 1.0], [1.0, 2.0]]) - v["t"] * np.eye(2), np.array([[0.5 - v["x"]]])]
+    res = prog.solve(lmis, lambda v: v["t"], "SDPA")
+    lam = 1.25 + math.sqrt(0.75 ** 2 + 1.0)                  # largest eigenvalue of [[0.5, 1], [1, 2]]
+    assert res["status"] == "optimal"
+    assert res["values"]["x"] == pytest.approx(0.5, abs=1e-5) and res["values"]["t"] == pytest.approx(lam, rel=1e-6)
+    bad = prog.solve(lambda v: [np.array([[v["x"] + 1.0]]), np.array([[1.0 - v["x"]]])], lambda v: v["t"], "SDPA")
+    assert bad["status"] in ("infeasible", "unbounded") and bad["values"] is None
+
+
+def test_sdpa_missing_is_a_clear_error(monkeypatch):
+    """Without sdpa-python the SDPA route stops with what to install, not an ImportError deep inside."""
+    import builtins
+    real = builtins.__import__
+
+    def no_sdpap(name, *a, **k):
+        if name.startswith("sdpap"):
+            raise ImportError(name)
+        return real(name, *a, **k)
+    monkeypatch.setattr(builtins, "__import__", no_sdpap)
+    prog = lmi._DualSDP()
+    prog.scalar("x")
+    with pytest.raises(lmi.LMIError, match=r"sdpa-python.*\[sdpa\].*--solver clarabel"):
+        prog.solve(lambda v: [np.array([[-v["x"]]])], lambda v: v["x"], "SDPA")
 
 
 def _sampled(g, dm):
@@ -257,7 +296,7 @@ def _sampled(g, dm):
 
 _SHIPPED = {"dstable": "gains_dstable.yaml", "dstable_margin": "gains_dstable_margin.yaml", "hinf": "gains_hinf.yaml",
             "hinf_h2": "gains_hinf_h2.yaml", "hinf_h2_matched": "gains_hinf_h2_matched.yaml"}
-_HINF_H2_BOUND = {"hinf_h2": 85.0, "hinf_h2_matched": 76.0}     # measured 83.58 (inner cone), 75.27 (matched)
+_HINF_H2_BOUND = {"hinf_h2": 66.0, "hinf_h2_matched": 60.0}     # measured 63.98 (inner cone), 57.75 (matched)
 
 
 @pytest.mark.parametrize("name", list(_SHIPPED))
@@ -286,10 +325,11 @@ def test_shipped_discrete_gains(name, params, dm):
         assert h == pytest.approx(sw, rel=1e-6) and h == pytest.approx(g.hinf, rel=1e-6)
         assert h == pytest.approx(g.hinf_sweep, rel=1e-6)
         assert h <= g.gamma_tilde * (1 + 1e-6)                 # the LMI certificate bounds the norm
-        if name in _HINF_H2_BOUND:               # every one of the 18 stages optimal (the default: 214.35)
+        if name in _HINF_H2_BOUND:               # every one of the 14 SDPA stages optimal (the default: 214.35)
             stages = g_stages(g)
             assert g.status == "optimal" and all(st["status"] == "optimal" for st in stages)
-            assert stages[2]["stage"] == "min H2 1" and stages[-1]["hinf"] == pytest.approx(h, rel=1e-9)
+            assert [st["stage"] for st in stages[:2]] == ["max-margin 1", "min H2 1"] and len(stages) == 14
+            assert stages[-1]["hinf"] == pytest.approx(h, rel=1e-9)
             assert h < _HINF_H2_BOUND[name] and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
     else:
         assert g.status == "optimal"
@@ -418,6 +458,9 @@ def test_design_cmd_discrete_bad_arguments(capsys):
                  ["dstable", "--discrete", "--noise-aware", "--select", "h2"]):
         assert design_cmd.main(argv + ["--no-write"]) == 2
         assert "--select: only with --discrete, without --noise-aware" in capsys.readouterr().err
+    assert design_cmd.main(["hinf", "--solver", "sdpa", "--no-write"]) == 2
+    err = capsys.readouterr().err
+    assert "--solver" in err and "only with --discrete" in err
 
 
 def test_design_cmd_default_files_name_the_selection():

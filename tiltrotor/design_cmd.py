@@ -20,7 +20,8 @@ estimation error (``NoiseBound``). The discrete D-stable gain is, among the gain
 certificate for the z-region, the one of least sampled-loop H2 cost (``--select h2``, the
 default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``); ``hinf --select h2``
 starts from the least-H2 gain of its own disturbance input (all of d, not only the forces) and
-alternates separate certificates and the gain (``params/gains_hinf_h2.yaml``). Default files:
+alternates separate certificates and the gain (``params/gains_hinf_h2.yaml``), solved by SDPA (the
+``[sdpa]`` extra; ``--solver clarabel`` takes 8x longer). Default files:
 ``params/gains_<kind>.yaml`` for the discrete design (the set ``tiltrotor sim`` flies),
 ``params/gains_dstable_margin.yaml`` for the max-margin one, ``params/gains_<kind>_lkfui.yaml`` for
 the noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
@@ -63,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "force disturbances to the thesis outputs (default), or the max-margin one; hinf "
                              "starts from the max-margin gain (default) or from the least-H2 gain of all its "
                              "disturbances, then alternates separate certificates and the gain")
+    parser.add_argument("--solver", choices=("clarabel", "sdpa"),
+                        help="--discrete: the SDP solver (default: sdpa for hinf --select h2, from the [sdpa] "
+                             "extra; clarabel otherwise)")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
     parser.add_argument("--noise-sigma", metavar="POS,VEL",
@@ -159,16 +163,20 @@ def run(args: argparse.Namespace) -> int:
         raise ParamError("--rate", None, f"must be positive, got {rate:g}")
     if args.select is not None and not (args.discrete and not args.noise_aware):
         raise ParamError("--select", None, "only with --discrete, without --noise-aware")
+    if args.solver is not None and not args.discrete:
+        raise ParamError("--solver", args.solver, "only with --discrete")
     noise = _noise_bound(args, lmi) if args.noise_aware else None
     select = None if noise is not None or not args.discrete else args.select or \
         ("h2" if args.kind == "dstable" else "margin")
     h2 = None if select != "h2" else lmi.thesis_h2_cost() if args.kind == "dstable" else \
         lmi.thesis_h2_cost(columns=lmi.ALL_DISTURBANCES)
+    solver = {} if args.solver is None else {"solver": args.solver.upper()}
     try:
         if args.discrete and args.kind == "dstable":
-            design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise, h2)
+            design = lmi.design_dstable_discrete(lin, region, rate, args.cone, noise, h2, **solver)
         elif args.discrete:
-            design = lmi.design_hinf_discrete(lin, region, lmi.thesis_weights(), rate, args.cone, noise, h2)
+            design = lmi.design_hinf_discrete(lin, region, lmi.thesis_weights(), rate, args.cone, noise, h2,
+                                              **solver)
         elif args.kind == "dstable":
             design = lmi.design_dstable(lin, region)
         else:
@@ -185,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
             [f"--set={o}" for o in args.overrides] + ([f"--psi={args.psi:g}"] if args.psi else [])
         if args.discrete:
             argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else []) \
-                + ([f"--select={select}"] if _named_selection(args.kind, select) else [])
+                + ([f"--select={select}"] if _named_selection(args.kind, select) else []) \
+                + ([f"--solver={args.solver}"] if args.solver else [])
         if args.noise_aware:
             argv += ["--noise-aware"] + ([f"--noise-sigma={args.noise_sigma}"] if args.noise_sigma else []) + \
                 [f"--noise-du={args.noise_du}"]

@@ -1003,6 +1003,8 @@ class _DualSDP:
             dk = np.sqrt(np.asarray(Aj[:, diag].multiply(Aj[:, diag]).sum(axis=0)).ravel() + np.diag(L0) ** 2)
             dk = 1.0 / np.sqrt(np.maximum(dk, 1e-6 * max(float(dk.max()), 1e-300)))
             mats.append((s, Aj @ sps.diags(np.outer(dk, dk).ravel()), L0 * np.outer(dk, dk)))
+        if solver == "SDPA":
+            return self._finish(lmis, *_solve_sdpa(c, mats))
         if form == "primal":
             x = cp.Variable(N)
             cons = []
@@ -1028,14 +1030,21 @@ class _DualSDP:
             prob = cp.Problem(cp.Maximize(obj), [con])
         t0 = time.perf_counter()
         status = _solve(prob, solver)
-        out: dict[str, Any] = {"status": status, "solve_s": time.perf_counter() - t0, "values": None}
+        solve_s = time.perf_counter() - t0
+        cands = []
+        if status in ("optimal", "optimal_inaccurate"):
+            if form == "primal":
+                cands = [np.asarray(x.value, float)] if x.value is not None else []
+            else:
+                y = None if con.dual_value is None else np.asarray(con.dual_value, float).ravel()
+                cands = [] if y is None else [y, -y]     # cvxpy's sign convention for equality multipliers
+        return self._finish(lmis, status, solve_s, cands)
+
+    def _finish(self, lmis, status: str, solve_s: float, cands: list) -> dict[str, Any]:
+        """The result dict of :meth:`solve`: of the candidate solutions, the one whose LMIs are most negative."""
+        out: dict[str, Any] = {"status": status, "solve_s": solve_s, "values": None}
         if status not in ("optimal", "optimal_inaccurate"):
             return out
-        if form == "primal":
-            cands = [np.asarray(x.value, float)] if x.value is not None else []
-        else:
-            y = None if con.dual_value is None else np.asarray(con.dual_value, float).ravel()
-            cands = [] if y is None else [y, -y]     # cvxpy's sign convention for equality multipliers
         best = None
         for xv in cands:
             vals = self.unpack(xv)
@@ -1045,6 +1054,55 @@ class _DualSDP:
         if best is not None:
             out["values"], out["max_eig"] = best[1], best[0]
         return out
+
+
+#: SDPA's phases as the cvxpy status names the stages report. SDPA's primal is the LMI problem
+#: itself (SeDuMi's dual): "pINF_dFEAS" is an infeasible LMI, "pFEAS_dINF" an unbounded one.
+_SDPA_STATUS = {"pdOPT": "optimal", "pFEAS": "optimal_inaccurate", "dFEAS": "optimal_inaccurate",
+                "pdFEAS": "optimal_inaccurate", "pdINF": "infeasible", "pINF_dFEAS": "infeasible",
+                "dUNBD": "infeasible", "pFEAS_dINF": "unbounded", "pUNBD": "unbounded", "noINFO": "solver_error"}
+
+#: SDPA's relative gap and feasibility tolerances (epsilonStar, epsilonDash). With its default
+#: 1e-7 these LMIs end at pdFEAS with a relative gap of about 3e-7 (the same gains).
+SDPA_TOLERANCE = 1e-6
+
+
+def _solve_sdpa(c: np.ndarray, mats: list) -> tuple[str, float, list]:
+    """min c^T x s.t. L0_j + sum_i x_i A_j[i] <= 0 by SDPA (sdpa-python), in SeDuMi's dual (LMI) form.
+
+    The x are SeDuMi's free dual variables y, which SDPA's primal takes as they are (no split
+    free variables, no conic slacks): its Schur complement is of the size of x, about 100-400
+    here, where Clarabel's KKT system carries every PSD slack. Called below sdpa-python's
+    ``sdpap.solve``, whose post-solve recomputation of the feasibility errors (ARPACK on every
+    block) costs a third of the solver's own time. Returns the status, the solver time and
+    ``[x]`` (empty on failure).
+    """
+    try:
+        from sdpap.param import param
+        from sdpap.sdpacall.sdpacall import get_backend_info, solve_sdpa
+        from sdpap.symcone import SymCone
+    except ImportError:
+        raise LMIError("the SDPA solver needs the sdpa-python package: pip install 'tiltrotor-sitl[sdpa]' "
+                       "(GPL-2.0), or design with Clarabel (--solver clarabel)") from None
+    import scipy.sparse as sps
+
+    lp = [(Aj, L0) for s, Aj, L0 in mats if s == 1]
+    sd = [(s, Aj, L0) for s, Aj, L0 in mats if s > 1]
+    rows = [Aj for Aj, _ in lp] + [(Aj + Aj[:, np.arange(s * s).reshape(s, s).T.ravel()]) / 2 for s, Aj, _ in sd]
+    rhs = [-L0.ravel() for _, L0 in lp] + [-((L0 + L0.T) / 2).ravel() for _, _, L0 in sd]
+    A = sps.hstack(rows, format="csc")                  # row i: vec F_i; SeDuMi's c - A^T y in K is -L(x) >= 0
+    cone = SymCone(l=sum(L0.size for _, L0 in lp), s=tuple(s for s, _, _ in sd))
+    option = param({"print": "no", "epsilonStar": SDPA_TOLERANCE, "epsilonDash": SDPA_TOLERANCE},
+                   get_backend_info()["gmp"])
+    t0 = time.perf_counter()
+    try:
+        _, y, _, info = solve_sdpa(A, sps.csc_matrix(-c[:, None]), sps.csc_matrix(np.concatenate(rhs)[:, None]),
+                                   cone, option)
+    except Exception as exc:   # numerical failures inside the backend
+        return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0], time.perf_counter() - t0, []
+    status = _SDPA_STATUS.get(info["phasevalue"], "solver_error")
+    xs = [np.asarray(y.toarray(), float).ravel()] if status in ("optimal", "optimal_inaccurate") else []
+    return status, time.perf_counter() - t0, xs
 
 
 # ---------------------------------------------------------------------------- sampled-loop norm
@@ -1698,6 +1756,10 @@ def design_dstable_discrete(lin24, region: Region = THESIS_REGION, rate_hz: floa
     return _finish_discrete(dm, region, zr, out, "dstable", noise=noise, h2_cost=h2)
 
 
+#: The H-infinity route from the least-H2 gain: its solver and rounds (``synthesize_discrete`` keywords).
+H2_ROUTE = {"solver": "SDPA", "min_rounds": 1, "alternation_rounds": 4}
+
+
 def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWeights | None = None,
                          rate_hz: float = 100.0, cone_rule: str = "inner", noise: NoiseBound | None = None,
                          h2: H2Cost | None = None, **kw) -> Design:
@@ -1707,9 +1769,13 @@ def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWei
     + D_wz d_k with the disturbance held over each period (ZOH, B_d of :func:`discretize`).
     ``hinf`` is verified by :func:`dhinf_norm` and ``hinf_sweep`` by :func:`dhinf_sweep`. With
     ``h2`` (``tiltrotor design hinf --select h2``: :func:`thesis_h2_cost` of ``ALL_DISTURBANCES``)
-    the synthesis starts from that least-H2 D-stable gain and alternates separate certificates and
-    the gain (:func:`synthesize_discrete`) instead of the common-certificate stage.
+    the synthesis starts from that least-H2 D-stable gain (after one max-margin round) and
+    alternates separate certificates and the gain four times (:func:`synthesize_discrete`) instead
+    of the common-certificate stage, solved by SDPA (:data:`H2_ROUTE`; every stage's unknowns are
+    few, its Schur complement small).
     """
+    if h2 is not None:
+        kw = {**H2_ROUTE, **kw}
     w = weights or thesis_weights()
     dm = discretize(lin24, rate_hz)
     zr = ZRegion.from_s_region(region, rate_hz, cone_rule)
