@@ -254,16 +254,17 @@ def test_the_100hz_sampled_loop_designs_are_in_the_z_region(model):
         g = load_gains(path, model.params, kind=kind)
         assert g.discrete and g.rate_hz == 100.0
         z = np.abs(np.linalg.eigvals(dm.A + dm.B_u @ g.K)).max()
-        assert z < 0.9763    # inside |z| < e^(-2.4 T); measured 0.9747 (dstable), 0.9746 (margin), 0.9755 (hinf)
+        assert z < 0.9763    # inside |z| < e^(-2.4 T); measured 0.9747 (dstable), 0.9746 (margin), 0.9756 (hinf)
 
 
 def test_sampled_loop_designs_fly_disturbed_and_fast_at_100hz():
     """Measured (100 Hz, truth), the default files: D-stable disturbed MSE x 6.33e-6, y 2.98e-6, psi 3.76e-5;
-    fast x 1.84e-5; H-inf disturbed x 1.70e-6, y 1.27e-6, psi 2.30e-5; fast x 6.15e-6. Bounds ~30 % above."""
+    fast x 1.84e-5; H-inf (||H||inf 63.98) disturbed x 1.95e-5, y 3.20e-6, psi 5.49e-6; fast x 4.48e-5. Bounds
+    ~30 % above."""
     bounds = {("dstable", "disturbed"): {"x": 8.2e-6, "y": 3.9e-6, "psi": 4.9e-5},
               ("dstable", "fast"): {"x": 2.4e-5},
-              ("hinf", "disturbed"): {"x": 2.2e-6, "y": 1.7e-6, "psi": 3.0e-5},
-              ("hinf", "fast"): {"x": 8.0e-6}}
+              ("hinf", "disturbed"): {"x": 2.5e-5, "y": 4.2e-6, "psi": 7.2e-6},
+              ("hinf", "fast"): {"x": 5.8e-5}}
     for (ctl, name), b in bounds.items():
         res = fly(name, ctl)
         assert res.stable and res.t_end == pytest.approx(85.0 if name == "disturbed" else 65.0), (ctl, name)
@@ -274,13 +275,13 @@ def test_sampled_loop_designs_fly_disturbed_and_fast_at_100hz():
 
 
 def test_sampled_loop_designs_on_harsh_at_100hz():
-    """Both default files fly the 2 N steps of `harsh` (measured MSE x: H-inf 1.03e-5; D-stable 5.59e-5, psi
+    """Both default files fly the 2 N steps of `harsh` (measured MSE x: H-inf 2.19e-4; D-stable 5.59e-5, psi
     4.79e-4; bounds ~30 % above). The max-margin D-stable gain, whose only objective is the region, diverges at the
     first step (t = 10.53 s): in the linear ZOH response to that step its yaw peaks at 2.09 rad, the H2 selection's
     at 0.11 rad."""
     h = fly("harsh", "hinf")
     assert h.stable and h.t_end == pytest.approx(85.0)
-    assert h.scores["mse"]["x"] < 1.4e-5
+    assert h.scores["mse"]["x"] < 2.8e-4
     d = fly("harsh", "dstable")
     assert d.stable and d.t_end == pytest.approx(85.0)
     assert d.scores["mse"]["x"] < 7.3e-5 and d.scores["mse"]["psi"] < 6.3e-4
@@ -290,22 +291,24 @@ def test_sampled_loop_designs_on_harsh_at_100hz():
 
 
 @pytest.mark.parametrize("file,bounds", [
-    ("gains_hinf_h2.yaml", {"disturbed": {"x": 2.5e-5, "y": 4.2e-6, "psi": 7.2e-6}, "fast": {"x": 5.8e-5},
-                            "harsh": {"x": 2.8e-4}}),
-    ("gains_hinf_h2_matched.yaml", {"disturbed": {"x": 1.9e-5, "y": 5.2e-6, "psi": 5.7e-6}, "fast": {"x": 4.5e-5},
-                                    "harsh": {"x": 2.0e-4}})], ids=["inner", "matched"])
-def test_the_hinf_gains_alternated_from_the_least_h2_one_fly_disturbed_fast_and_harsh(file, bounds):
-    """``params/gains_hinf_h2.yaml`` (||H||inf 63.98) and ``gains_hinf_h2_matched.yaml`` (57.75; the default's 214.4):
-    measured MSE x / y / psi on disturbed 1.95e-5 / 3.20e-6 / 5.49e-6 and 1.43e-5 / 3.97e-6 / 4.36e-6, fast x 4.48e-5
-    and 3.43e-5, harsh x 2.19e-4 and 1.56e-4, no saturation (bounds ~30 % above). They track x 5.6-21x worse than the
-    default H-inf file (psi 4x better on disturbed): a lower norm with the thesis weights is not better x tracking."""
+    ("gains_hinf_matched.yaml", {"disturbed": {"x": 1.9e-5, "y": 5.2e-6, "psi": 5.7e-6}, "fast": {"x": 4.5e-5},
+                                 "harsh": {"x": 2.0e-4}}),
+    ("gains_hinf_margin.yaml", {"disturbed": {"x": 2.2e-6, "y": 1.7e-6, "psi": 3.0e-5}, "fast": {"x": 8.0e-6},
+                                "harsh": {"x": 1.4e-5}})], ids=["matched", "margin"])
+def test_the_other_sampled_loop_hinf_files_fly_disturbed_fast_and_harsh(file, bounds):
+    """``params/gains_hinf_matched.yaml`` (the default route with the 18 deg z-cone, ||H||inf 57.75) and
+    ``gains_hinf_margin.yaml`` (the common-certificate design, 214.4): measured MSE x / y / psi on disturbed
+    1.43e-5 / 3.97e-6 / 4.36e-6 and 1.70e-6 / 1.27e-6 / 2.30e-5, fast x 3.43e-5 and 6.15e-6, harsh x 1.56e-4 and
+    1.03e-5, no saturation (bounds ~30 % above). The 214.4 gain tracks x 5.6-21x better than the default (63.98),
+    psi 4x worse on disturbed: a lower norm with the thesis weights is not better x tracking."""
     gains = str(params_path(file))
     for name, b in bounds.items():
         res = fly(name, "hinf", gains)
         assert res.stable and res.scores["saturation_s"] == 0.0, name
         for k, v in b.items():
             assert res.scores["mse"][k] < v, (name, k, res.scores["mse"][k])
-        assert res.scores["mse"]["x"] > 4 * fly(name, "hinf").scores["mse"]["x"], name
+        if file == "gains_hinf_margin.yaml":
+            assert 4 * res.scores["mse"]["x"] < fly(name, "hinf").scores["mse"]["x"], name
 
 
 def test_sampled_loop_gain_flown_at_another_rate_warns(model):
@@ -363,8 +366,8 @@ def test_the_linear_modes_fly_the_square_mission_on_the_lkfui(mode):
     """The square mission turns the yaw by 90 deg at each corner. With the law taken about the reference's yaw the
     linear modes the autopilot flies (params/autopilot.yaml) follow it on the LKFUI; about psi = 0 both diverged
     within 9 s (the x error commanded a pitch that moved the vehicle along y). Measured over 30 s, airborne start (the
-    noise-aware designs) MSE x, y: DSTABLE 0.051, 0.045 m^2 (the previous variant: 0.057, 0.051), HINF 0.0137,
-    0.0076 m^2 (the previous variant: 0.017, 0.010, its thrust on a limit half the time), both with the thrust off
+    noise-aware designs) MSE x, y: DSTABLE 0.051, 0.045 m^2 (the previous variant: 0.057, 0.051), HINF 0.0136,
+    0.0078 m^2 (the previous variant: 0.017, 0.010, its thrust on a limit half the time), both with the thrust off
     its limits in every period; bounds 1.5x."""
     res = runner.run_mission("missions/square.plan", mode.lower(), duration=30.0, overrides=["sitl.spawn=air"])
     assert res.stable, res.reason
@@ -397,8 +400,8 @@ def test_a_mission_flies_the_gain_file_and_rate_it_is_given():
 @pytest.mark.parametrize("mode", ["dstable", "hinf"])
 def test_the_noise_aware_gains_hold_a_minute_on_the_lkfui_inside_the_thrust_limits(mode):
     """Issue 15's goal for the gains the linear modes fly (params/autopilot.yaml), 60 s hover on the LKFUI: thrust
-    off its limits in >= 99.9 % of the periods (measured 99.98 % DSTABLE, 100 % HINF), MSE x, y, z (bounds 1.5x):
-    DSTABLE 4.90e-3, 8.5e-4, 9.5e-4 m^2, HINF 4.96e-3, 9.6e-4, 9.9e-4 (the previous variants' 5.33e-3, 8.63e-4,
+    off its limits in >= 99.9 % of the periods (measured 99.98 % DSTABLE, 99.95 % HINF), MSE x, y, z (bounds 1.5x):
+    DSTABLE 4.90e-3, 8.5e-4, 9.5e-4 m^2, HINF 4.62e-3, 9.3e-4, 9.8e-4 (the previous variants' 5.33e-3, 8.63e-4,
     9.15e-4 with 99.98 %, and 4.59e-3, 1.44e-3, 3.35e-3 with 54 %)."""
     from dataclasses import replace
 

@@ -256,9 +256,10 @@ def test_rescaled_brl_is_the_discrete_norm(rng, solver):
 
 
 @pytest.mark.skipif("SDPA" not in _SOLVERS, reason="the [sdpa] extra is not installed")
-def test_sdpa_lmi_form_against_a_closed_form():
+def test_sdpa_lmi_form_against_a_closed_form(capfd):
     """``_solve_sdpa``: min t s.t. [[x, 1], [1, 2]] - t I <= 0 and x >= 0.5 (an LP block) has the closed form x = 0.5,
-    t = lambda_max = 1.25 + sqrt(0.75^2 + 1) = 2.5; an infeasible LMI (x <= -1 and x >= 1) returns no values."""
+    t = lambda_max = 1.25 + sqrt(0.75^2 + 1) = 2.5; an infeasible LMI (x <= -1 and x >= 1) returns no values, and
+    what SDPA prints about it goes to stderr."""
     prog = lmi._DualSDP()
     prog.scalar("x")
     prog.scalar("t")
@@ -271,6 +272,8 @@ def test_sdpa_lmi_form_against_a_closed_form():
     assert res["values"]["x"] == pytest.approx(0.5, abs=1e-5) and res["values"]["t"] == pytest.approx(lam, rel=1e-6)
     bad = prog.solve(lambda v: [np.array([[v["x"] + 1.0]]), np.array([[1.0 - v["x"]]])], lambda v: v["t"], "SDPA")
     assert bad["status"] in ("infeasible", "unbounded") and bad["values"] is None
+    out, err = capfd.readouterr()
+    assert out == "" and "pdINF" in err          # SDPA's own diagnostics go to stderr, never into --json's stdout
 
 
 def test_sdpa_missing_is_a_clear_error(monkeypatch):
@@ -295,15 +298,15 @@ def _sampled(g, dm):
 
 
 _SHIPPED = {"dstable": "gains_dstable.yaml", "dstable_margin": "gains_dstable_margin.yaml", "hinf": "gains_hinf.yaml",
-            "hinf_h2": "gains_hinf_h2.yaml", "hinf_h2_matched": "gains_hinf_h2_matched.yaml"}
-_HINF_H2_BOUND = {"hinf_h2": 66.0, "hinf_h2_matched": 60.0}     # measured 63.98 (inner cone), 57.75 (matched)
+            "hinf_matched": "gains_hinf_matched.yaml", "hinf_margin": "gains_hinf_margin.yaml"}
+_HINF_H2_BOUND = {"hinf": 66.0, "hinf_matched": 60.0}     # measured 63.98 (inner cone), 57.75 (matched)
 
 
 @pytest.mark.parametrize("name", list(_SHIPPED))
 def test_shipped_discrete_gains(name, params, dm):
-    """The shipped sampled-loop designs at 100 Hz (the default files of both laws, D-stable's the H2 selection; the
-    max-margin D-stable; the H-inf alternation from the least-H2 gain, with the inner and the matched z-cone),
-    verified without the solver."""
+    """The shipped sampled-loop designs at 100 Hz (the default files of both laws, the H2 selections: D-stable's least
+    H2 gain, the H-inf alternation from the least-H2 gain, with the inner and the matched z-cone; the max-margin
+    D-stable; the common-certificate H-inf), verified without the solver."""
     g = load_gains(params_path(_SHIPPED[name]), params)
     kind = name.split("_")[0]
     assert g.discrete and g.rate_hz == RATE
@@ -330,7 +333,7 @@ def test_shipped_discrete_gains(name, params, dm):
             assert g.status == "optimal" and all(st["status"] == "optimal" for st in stages)
             assert [st["stage"] for st in stages[:2]] == ["max-margin 1", "min H2 1"] and len(stages) == 14
             assert stages[-1]["hinf"] == pytest.approx(h, rel=1e-9)
-            assert h < _HINF_H2_BOUND[name] and h < 0.5 * load_gains(gains_path("hinf"), params).hinf
+            assert h < _HINF_H2_BOUND[name] and h < 0.3 * load_gains(params_path(_SHIPPED["hinf_margin"]), params).hinf
     else:
         assert g.status == "optimal"
     if g.h2 is not None:                                       # the default D-stable file: least H2 cost in the region
@@ -410,8 +413,9 @@ def test_the_shipped_noise_aware_gains(kind, params, dm):
     """The linear modes' gain files (``tiltrotor design dstable --discrete --noise-aware --region 1,40,80``,
     ``... hinf ... --region 1,40,20``): sampled loop in their z-region at 100 Hz, and the 3-sigma response to the
     LKFUI's steady error within 6 N / 0.6 N m, recomputed from the filter's covariance, not read from the file
-    (measured 4.66, 4.67 N for D-stable, 3.95, 3.90 N for H-inf). H-inf: sampled ||H||_inf 573.96 by bisection and
-    sweep, below its certified 644.0, and below the 910.3 of the same design without the bound."""
+    (measured 4.66, 4.67 N for D-stable, 4.86, 4.95 N for H-inf). H-inf (the default route: from the least-H2 gain,
+    ||H||_inf 1104.9 and outside the bound, 4 SDPA rounds within it): sampled ||H||_inf 618.43 by bisection and
+    sweep, below its certified 669.0, every one of the 14 stages optimal."""
     from autopilot.estimation.lkfui import load_estimator, steady_covariance
 
     name, radius = {"dstable": ("gains_dstable_a1_c40_r80_lkfui.yaml", 80.0),
@@ -426,13 +430,15 @@ def test_the_shipped_noise_aware_gains(kind, params, dm):
     nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array([6.0, 6.0, 0.6, 0.6]))
     peaks = nb.peaks(g.K)
     assert np.all(peaks <= nb.du * (1 + 1e-6)) and peaks[:2].max() > 3.5      # the bound is used, not idle
-    assert np.abs(g.K[:2, :3]).max() > 20.0          # position gains of N per m (measured 27.2 and 22.8), not ~0
+    assert np.abs(g.K[:2, :3]).max() > 20.0          # position gains of N per m (measured 27.2 and 66.1), not ~0
     if kind == "hinf":
         w = lmi.HinfWeights.from_dict(g.weights)
         C, D = w.Cz + w.Duz @ g.K, w.Dwz
         h = lmi.dhinf_norm(Acl, dm.B_d, C, D)
         assert h == pytest.approx(lmi.dhinf_sweep(Acl, dm.B_d, C, D)[0], rel=1e-6)
-        assert h == pytest.approx(573.96, rel=1e-4) and h <= g.gamma_tilde * (1 + 1e-6)
+        assert h == pytest.approx(618.43, rel=1e-4) and h <= g.gamma_tilde * (1 + 1e-6)
+        stages = g_stages(g)
+        assert len(stages) == 14 and all(st["status"] == "optimal" for st in stages)
 
 
 @pytest.mark.slow
@@ -457,7 +463,7 @@ def test_design_cmd_discrete_bad_arguments(capsys):
     for argv in (["dstable", "--select", "margin"], ["hinf", "--select", "h2"],
                  ["dstable", "--discrete", "--noise-aware", "--select", "h2"]):
         assert design_cmd.main(argv + ["--no-write"]) == 2
-        assert "--select: only with --discrete, without --noise-aware" in capsys.readouterr().err
+        assert "--select: only with --discrete (and for dstable without --noise-aware)" in capsys.readouterr().err
     assert design_cmd.main(["hinf", "--solver", "sdpa", "--no-write"]) == 2
     err = capsys.readouterr().err
     assert "--solver" in err and "only with --discrete" in err
@@ -470,10 +476,12 @@ def test_design_cmd_default_files_name_the_selection():
     assert out("dstable", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_dstable.yaml")
     assert out("dstable", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_dstable_margin.yaml")
     assert out("dstable", lmi.THESIS_REGION, False, False) == params_path("gains_dstable_thesis.yaml")
-    assert out("hinf", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_hinf_h2.yaml")
-    assert out("hinf", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_hinf.yaml")
+    assert out("hinf", lmi.THESIS_REGION, False, True, select="h2") == params_path("gains_hinf.yaml")
+    assert out("hinf", lmi.THESIS_REGION, False, True, select="margin") == params_path("gains_hinf_margin.yaml")
     assert out("hinf", lmi.THESIS_REGION, False, True, select="h2", cone="matched") == \
-        params_path("gains_hinf_h2_matched.yaml")                  # --cone matched never overwrites the default
+        params_path("gains_hinf_matched.yaml")                  # --cone matched never overwrites the default
+    assert out("hinf", lmi.Region(1.0, math.radians(40), 20.0), True, True, noise=True, select="h2") == \
+        params_path("gains_hinf_a1_c40_r20_lkfui.yaml")
 
 
 @pytest.mark.slow

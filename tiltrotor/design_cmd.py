@@ -18,12 +18,13 @@ eigenvalues in the z-region, ||H||_inf by symplectic bisection and by a frequenc
 to Nyquist). ``--noise-aware`` adds the bound on the control response to the LKFUI's
 estimation error (``NoiseBound``). The discrete D-stable gain is, among the gains with a common
 certificate for the z-region, the one of least sampled-loop H2 cost (``--select h2``, the
-default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``); ``hinf --select h2``
-starts from the least-H2 gain of its own disturbance input (all of d, not only the forces) and
-alternates separate certificates and the gain (``params/gains_hinf_h2.yaml``), solved by SDPA (the
-``[sdpa]`` extra; ``--solver clarabel`` takes 8x longer). Default files:
+default: ``lmi.thesis_h2_cost``) or the max-margin one (``--select margin``). ``hinf`` (``--select
+h2``, the default) starts from the least-H2 gain of its own disturbance input (all of d, not only
+the forces) and alternates separate certificates and the gain, within the noise bound if any,
+solved by SDPA (the ``[sdpa]`` extra; ``--solver clarabel`` takes 8x longer); ``hinf --select
+margin`` is the common-certificate H-inf stage from the max-margin gain. Default files:
 ``params/gains_<kind>.yaml`` for the discrete design (the set ``tiltrotor sim`` flies),
-``params/gains_dstable_margin.yaml`` for the max-margin one, ``params/gains_<kind>_lkfui.yaml`` for
+``params/gains_<kind>_margin.yaml`` for ``--select margin``, ``params/gains_<kind>_lkfui.yaml`` for
 the noise-aware one, ``params/gains_<kind>_thesis.yaml`` for the continuous thesis design.
 """
 
@@ -60,12 +61,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="z-plane cone at z = 1: 'inner' stays inside the exact image of the s-region "
                              "(default), 'matched' takes the thesis angle")
     parser.add_argument("--select", choices=("h2", "margin"),
-                        help="--discrete, not --noise-aware: dstable takes the in-region gain of least H2 cost, "
-                             "force disturbances to the thesis outputs (default), or the max-margin one; hinf "
-                             "starts from the max-margin gain (default) or from the least-H2 gain of all its "
-                             "disturbances, then alternates separate certificates and the gain")
+                        help="--discrete: dstable (not --noise-aware) takes the in-region gain of least H2 cost, "
+                             "force disturbances to the thesis outputs (h2, the default), or the max-margin one; "
+                             "hinf starts from the least-H2 gain of all its disturbances and alternates separate "
+                             "certificates and the gain (h2, the default), or takes the common-certificate "
+                             "H-inf stage from the max-margin gain (margin)")
     parser.add_argument("--solver", choices=("clarabel", "sdpa"),
-                        help="--discrete: the SDP solver (default: sdpa for hinf --select h2, from the [sdpa] "
+                        help="--discrete: the SDP solver (default: sdpa for hinf, from the [sdpa] "
                              "extra; clarabel otherwise)")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
@@ -78,8 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _named_selection(kind: str, select: str | None) -> bool:
-    """Whether ``--select`` is not the law's default (D-stable: h2, H-inf: margin), so it names the file and command."""
-    return (kind, select) in (("dstable", "margin"), ("hinf", "h2"))
+    """Whether ``--select`` is not the default (h2 for both laws), so it names the file and command."""
+    return select == "margin"
 
 
 def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise: bool = False,
@@ -161,13 +163,13 @@ def run(args: argparse.Namespace) -> int:
         raise ParamError("--noise-aware", None, "only with --discrete")
     if not rate > 0:
         raise ParamError("--rate", None, f"must be positive, got {rate:g}")
-    if args.select is not None and not (args.discrete and not args.noise_aware):
-        raise ParamError("--select", None, "only with --discrete, without --noise-aware")
+    if args.select is not None and not (args.discrete and (not args.noise_aware or args.kind == "hinf")):
+        raise ParamError("--select", None, "only with --discrete (and for dstable without --noise-aware)")
     if args.solver is not None and not args.discrete:
         raise ParamError("--solver", args.solver, "only with --discrete")
     noise = _noise_bound(args, lmi) if args.noise_aware else None
-    select = None if noise is not None or not args.discrete else args.select or \
-        ("h2" if args.kind == "dstable" else "margin")
+    select = None if not args.discrete or (noise is not None and args.kind == "dstable") else args.select or \
+        "h2"
     h2 = None if select != "h2" else lmi.thesis_h2_cost() if args.kind == "dstable" else \
         lmi.thesis_h2_cost(columns=lmi.ALL_DISTURBANCES)
     solver = {} if args.solver is None else {"solver": args.solver.upper()}

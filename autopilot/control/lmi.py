@@ -57,7 +57,10 @@ the estimation error stays within the bound (:func:`_noise_gain_stage` for D-sta
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -1067,6 +1070,23 @@ _SDPA_STATUS = {"pdOPT": "optimal", "pFEAS": "optimal_inaccurate", "dFEAS": "opt
 SDPA_TOLERANCE = 1e-6
 
 
+@contextlib.contextmanager
+def _c_stdout_to_stderr():
+    """Send what C code writes to file descriptor 1 to 2 meanwhile (SDPA prints its diagnostics to stdout)."""
+    import ctypes
+
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _solve_sdpa(c: np.ndarray, mats: list) -> tuple[str, float, list]:
     """min c^T x s.t. L0_j + sum_i x_i A_j[i] <= 0 by SDPA (sdpa-python), in SeDuMi's dual (LMI) form.
 
@@ -1096,8 +1116,9 @@ def _solve_sdpa(c: np.ndarray, mats: list) -> tuple[str, float, list]:
                    get_backend_info()["gmp"])
     t0 = time.perf_counter()
     try:
-        _, y, _, info = solve_sdpa(A, sps.csc_matrix(-c[:, None]), sps.csc_matrix(np.concatenate(rhs)[:, None]),
-                                   cone, option)
+        with _c_stdout_to_stderr():
+            _, y, _, info = solve_sdpa(A, sps.csc_matrix(-c[:, None]), sps.csc_matrix(np.concatenate(rhs)[:, None]),
+                                       cone, option)
     except Exception as exc:   # numerical failures inside the backend
         return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0], time.perf_counter() - t0, []
     status = _SDPA_STATUS.get(info["phasevalue"], "solver_error")
@@ -1604,16 +1625,17 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
        while the status is not ``optimal`` or the gain does not verify.
 
     ``noise`` adds, after stage 2 for D-stable, :func:`_noise_gain_stage`, and after stage 3 for
-    H-infinity, ``noise_rounds`` of :func:`_alternating_hinf_stage`. ``h2`` (without ``noise``)
-    selects, after stage 2, the in-region gain of least H2 cost (:func:`_h2_stage`) instead of the
-    max-margin one; for H-infinity, stage 3 is then replaced by ``alternation_rounds`` of
-    :func:`_alternating_hinf_stage` from that gain (separate certificates, every step ``optimal``).
+    H-infinity, ``noise_rounds`` of :func:`_alternating_hinf_stage`. ``h2`` selects, after stage 2,
+    the in-region gain of least H2 cost (:func:`_h2_stage`) instead of the max-margin one; for
+    H-infinity, stage 3 is then replaced by ``alternation_rounds`` of :func:`_alternating_hinf_stage`
+    from that gain (separate certificates, every step ``optimal``), within ``noise`` when given
+    (the start need not be: each gain step imposes the bound).
     Returns ``K`` (u = K x on the original 24 states), ``gamma`` (the certified bound, None for
     D-stable), ``h2`` and ``h2_bound`` (verified and certified H2 norms of a D-stable gain, None
     otherwise), ``status``, ``solve_s``, ``stages``.
     """
-    if h2 is not None and noise is not None:
-        raise ValueError("the H2 selection is for the designs without a noise bound")
+    if h2 is not None and noise is not None and hinf is None:
+        raise ValueError("the H2 selection with a noise bound is for H-infinity (its alternation keeps the bound)")
     n, m = dm.B_u.shape
     zr = zregion.tightened(tighten)
     F, Gu = dm.F, dm.G_u
@@ -1666,12 +1688,13 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
     out = {"K": best_K, "gamma": None, "h2": None, "h2_bound": None, "status": status, "stages": stages}
     if noise is not None and hinf is None:
         out["K"], out["status"] = _noise_gain_stage(dm, zr, zregion, noise, best_K, Tm, Rm, rounds, solver, record)
-    if h2 is not None:
+    if h2 is not None:          # for H-infinity with a noise bound: the start, outside the bound
         out["K"], out["h2_bound"], out["h2"], out["status"] = _h2_stage(dm, zr, zregion, h2, Tm, Rm, rounds, solver,
                                                                         record)
     if hinf is not None and h2 is not None:
-        K, gamma, status = _alternating_hinf_stage(dm, zr, zregion, None, hinf, out["K"], Rm, alternation_rounds,
-                                                   hinf_margin / 100, solver, record, label="alternation")
+        K, gamma, status = _alternating_hinf_stage(dm, zr, zregion, noise, hinf, out["K"], Rm, alternation_rounds,
+                                                   hinf_margin / 100, solver, record,
+                                                   label="alternation" if noise is None else "noise bound")
         out.update(K=K, gamma=gamma, status=status, h2=None, h2_bound=None)
     elif hinf is not None:
         Bw, Cz, Duz, Dwz = hinf

@@ -3,10 +3,10 @@
 # Valid only for the vehicle with the fingerprint below; regenerate, do not edit.
 format: tiltrotor-linear-gains/1
 kind: hinf
-date: '2026-12-17T01:38:37+00:00'
+date: '2026-12-17T02:00:40+00:00'
 vehicle_fingerprint: f7300c2cc940e3ca
 vehicle_source: /work/main/params/vehicle.yaml
-command: tiltrotor design hinf --discrete --rate=100 --cone=matched --select=h2
+command: tiltrotor design hinf --discrete --rate=100 --cone=matched
 region: {alpha: 2.4, cone_rad: 0.3141592653589793, cone_deg: 18.0, radius: 80.0, center: 0.0}
 weights:
   name: thesis (3.39)-(3.40)
@@ -102,22 +102,22 @@ solver:
   clarabel: 0.11.1
   cvxpy: 1.9.3
   status: optimal
-  solve_s: 23.177
+  solve_s: 22.743
   stages:
-  - {stage: max-margin 1, status: optimal, solve_s: 3.492, t: 0.00762040016077965}
-  - {stage: min H2 1, status: optimal, solve_s: 8.162, h2_bound: 1058.060247025254, h2: 34.34065406612154}
-  - {stage: 'alternation 1: region certificate', status: optimal, solve_s: 1.138}
-  - {stage: 'alternation 1: H-infinity certificate', status: optimal, solve_s: 0.644}
-  - {stage: 'alternation 1: gain', status: optimal, solve_s: 0.833, gamma: 69.81601590178137, hinf: 65.03411211435964}
-  - {stage: 'alternation 2: region certificate', status: optimal, solve_s: 1.403}
-  - {stage: 'alternation 2: H-infinity certificate', status: optimal, solve_s: 0.768}
-  - {stage: 'alternation 2: gain', status: optimal, solve_s: 0.926, gamma: 67.49870452656448, hinf: 62.374884741124944}
-  - {stage: 'alternation 3: region certificate', status: optimal, solve_s: 1.301}
-  - {stage: 'alternation 3: H-infinity certificate', status: optimal, solve_s: 0.703}
-  - {stage: 'alternation 3: gain', status: optimal, solve_s: 0.926, gamma: 64.61904487024451, hinf: 59.736422317186566}
-  - {stage: 'alternation 4: region certificate', status: optimal, solve_s: 1.203}
-  - {stage: 'alternation 4: H-infinity certificate', status: optimal, solve_s: 0.764}
-  - {stage: 'alternation 4: gain', status: optimal, solve_s: 0.914, gamma: 62.30254368566331, hinf: 57.747676574619604}
+  - {stage: max-margin 1, status: optimal, solve_s: 3.368, t: 0.00762040016077965}
+  - {stage: min H2 1, status: optimal, solve_s: 8.173, h2_bound: 1058.060247025254, h2: 34.34065406612154}
+  - {stage: 'alternation 1: region certificate', status: optimal, solve_s: 1.192}
+  - {stage: 'alternation 1: H-infinity certificate', status: optimal, solve_s: 0.698}
+  - {stage: 'alternation 1: gain', status: optimal, solve_s: 0.868, gamma: 69.81601590178137, hinf: 65.03411211435964}
+  - {stage: 'alternation 2: region certificate', status: optimal, solve_s: 1.219}
+  - {stage: 'alternation 2: H-infinity certificate', status: optimal, solve_s: 0.716}
+  - {stage: 'alternation 2: gain', status: optimal, solve_s: 0.929, gamma: 67.49870452656448, hinf: 62.374884741124944}
+  - {stage: 'alternation 3: region certificate', status: optimal, solve_s: 1.209}
+  - {stage: 'alternation 3: H-infinity certificate', status: optimal, solve_s: 0.718}
+  - {stage: 'alternation 3: gain', status: optimal, solve_s: 0.858, gamma: 64.61904487024451, hinf: 59.736422317186566}
+  - {stage: 'alternation 4: region certificate', status: optimal, solve_s: 1.182}
+  - {stage: 'alternation 4: H-infinity certificate', status: optimal, solve_s: 0.716}
+  - {stage: 'alternation 4: gain', status: optimal, solve_s: 0.897, gamma: 62.30254368566331, hinf: 57.747676574619604}
 states: [x, y, z, phi, theta, psi, alpha_R, alpha_L, gamma_1, gamma_2, x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot, alpha_R_dot,
   alpha_L_dot, gamma_1_dot, gamma_2_dot, int_x, int_y, int_z, int_psi]
 inputs: [f_R, f_L, tau_alpha_R, tau_alpha_L]
