@@ -7,14 +7,14 @@ compid: 1                      # MAVLink component id (MAV_COMP_ID_AUTOPILOT1)
 law: NLLS                      # control law at start: NLPT, NLLS, PENDULUM, NLSD, DSTABLE or HINF (CTL_LAW)
 gains: default                 # cascade gain set of params/controllers.yaml
 estimator: lkfui               # lkfui, kf, or truth (true state from the SITL, for research)
-dstable_gains: params/gains_dstable_a1_c40_r80_lkfui.yaml  # DSTABLE mode: the noise-aware sampled-loop design
-                                                  # (alpha 1, cone 40 deg, disk 80; its 3-sigma thrust response to the
-                                                  # LKFUI's error 4.7 N <= 6 N). The thesis-region gains (435 N/m)
+dstable_gains: params/gains_dstable_a1p5_c40_r60_lkfui.yaml  # DSTABLE mode: the noise-aware sampled-loop design
+                                                  # (alpha 1.5, cone 40 deg, disk 60; its 3-sigma thrust response to
+                                                  # the LKFUI's error 4.8 N <= 6 N). The thesis-region gains (435 N/m)
                                                   # turn the LKFUI noise into thrust beyond the limits and crash
                                                   # within 1 s; they fly with --estimator truth
 hinf_gains: params/gains_hinf_a1_c40_r20_lkfui.yaml  # HINF mode: the noise-aware sampled-loop H-inf design
-                                                  # (alpha 1, cone 40 deg, disk 20; ||H||inf 574; its 3-sigma thrust
-                                                  # response to the LKFUI's error 4.0 N <= 6 N). The thesis-region
+                                                  # (alpha 1, cone 40 deg, disk 20; ||H||inf 618; its 3-sigma thrust
+                                                  # response to the LKFUI's error 3.4 N <= 4 N). The thesis-region
                                                   # H-inf gain is unstable under a 100 Hz hold (|z| = 1.66)
 gps_hold_s: 1.0                # s without a DGPS fix: hold on the estimate and warn
 gps_land_s: 5.0                # s without a DGPS fix: land where the estimate says the vehicle is

@@ -124,9 +124,9 @@ def test_switching_through_shared_laws_is_the_autopilots_select_law(model, hover
     x0 = hover.x.copy()
     x0[8] = 0.1
 
-    # the linear laws' gain files the autopilot flies (params/autopilot.yaml): the sampled-loop H-inf default
-    # (1410 N/m) switched in mid-square tumbles the vehicle, which would test nothing but NaN
-    flown = {"dstable": str(params_path("gains_dstable_a1_c40_r80_lkfui.yaml")),
+    # the linear laws' gain files the autopilot flies (params/autopilot.yaml): the thesis-region sampled-loop
+    # defaults (hundreds of N/m) switched in mid-square tumble the vehicle, which would test nothing but NaN
+    flown = {"dstable": str(params_path("gains_dstable_a1p5_c40_r60_lkfui.yaml")),
              "hinf": str(params_path("gains_hinf_a1_c40_r20_lkfui.yaml"))}
     # today's core: one CascadeController, LinearControllers made on first use
     cascade = CascadeController(model, gains, "nlls")

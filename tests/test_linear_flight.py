@@ -366,13 +366,13 @@ def test_the_linear_modes_fly_the_square_mission_on_the_lkfui(mode):
     """The square mission turns the yaw by 90 deg at each corner. With the law taken about the reference's yaw the
     linear modes the autopilot flies (params/autopilot.yaml) follow it on the LKFUI; about psi = 0 both diverged
     within 9 s (the x error commanded a pitch that moved the vehicle along y). Measured over 30 s, airborne start (the
-    noise-aware designs) MSE x, y: DSTABLE 0.051, 0.045 m^2 (the previous variant: 0.057, 0.051), HINF 0.0136,
+    noise-aware designs) MSE x, y: DSTABLE 0.0237, 0.0176 m^2 (the previous variant: 0.057, 0.051), HINF 0.0133,
     0.0078 m^2 (the previous variant: 0.017, 0.010, its thrust on a limit half the time), both with the thrust off
     its limits in every period; bounds 1.5x."""
     res = runner.run_mission("missions/square.plan", mode.lower(), duration=30.0, overrides=["sitl.spawn=air"])
     assert res.stable, res.reason
     s = res.summary()
-    bound = {"DSTABLE": (0.077, 0.067), "HINF": (0.021, 0.0115)}[mode]
+    bound = {"DSTABLE": (0.036, 0.027), "HINF": (0.020, 0.0117)}[mode]
     assert s["mse"]["x"] < bound[0] and s["mse"]["y"] < bound[1], s["mse"]
     assert s["thrust_inside_limits"] >= 0.999
     yaw = res.log.ref_psi
@@ -400,8 +400,8 @@ def test_a_mission_flies_the_gain_file_and_rate_it_is_given():
 @pytest.mark.parametrize("mode", ["dstable", "hinf"])
 def test_the_noise_aware_gains_hold_a_minute_on_the_lkfui_inside_the_thrust_limits(mode):
     """Issue 15's goal for the gains the linear modes fly (params/autopilot.yaml), 60 s hover on the LKFUI: thrust
-    off its limits in >= 99.9 % of the periods (measured 99.98 % DSTABLE, 99.95 % HINF), MSE x, y, z (bounds 1.5x):
-    DSTABLE 4.90e-3, 8.5e-4, 9.5e-4 m^2, HINF 4.62e-3, 9.3e-4, 9.8e-4 (the previous variants' 5.33e-3, 8.63e-4,
+    off its limits in >= 99.9 % of the periods (measured 100 % for both), MSE x, y, z (bounds 1.5x):
+    DSTABLE 4.80e-3, 8.8e-4, 9.3e-4 m^2, HINF 4.77e-3, 9.5e-4, 9.4e-4 (the previous variants' 5.33e-3, 8.63e-4,
     9.15e-4 with 99.98 %, and 4.59e-3, 1.44e-3, 3.35e-3 with 54 %)."""
     from dataclasses import replace
 
@@ -409,7 +409,7 @@ def test_the_noise_aware_gains_hold_a_minute_on_the_lkfui_inside_the_thrust_limi
     from sim.scenario import load_scenario
 
     flown = str(data_path(getattr(load_config({}, command="sim").autopilot, f"{mode}_gains")))
-    assert flown.endswith({"dstable": "gains_dstable_a1_c40_r80_lkfui.yaml",
+    assert flown.endswith({"dstable": "gains_dstable_a1p5_c40_r60_lkfui.yaml",
                            "hinf": "gains_hinf_a1_c40_r20_lkfui.yaml"}[mode])
     res = runner.run_scenario(replace(load_scenario("hover"), duration=60.0), mode, gains=flown, estimator="lkfui")
     assert res.stable, res.reason

@@ -410,33 +410,35 @@ def test_noise_gain_lmis_hold_exactly_when_the_peaks_are_within_the_bound():
 
 @pytest.mark.parametrize("kind", ["dstable", "hinf"])
 def test_the_shipped_noise_aware_gains(kind, params, dm):
-    """The linear modes' gain files (``tiltrotor design dstable --discrete --noise-aware --region 1,40,80``,
-    ``... hinf ... --region 1,40,20``): sampled loop in their z-region at 100 Hz, and the 3-sigma response to the
-    LKFUI's steady error within 6 N / 0.6 N m, recomputed from the filter's covariance, not read from the file
-    (measured 4.66, 4.67 N for D-stable, 4.86, 4.95 N for H-inf). H-inf (the default route: from the least-H2 gain,
-    ||H||_inf 1104.9 and outside the bound, 4 SDPA rounds within it): sampled ||H||_inf 618.43 by bisection and
-    sweep, below its certified 669.0, every one of the 14 stages optimal."""
+    """The linear modes' gain files (``tiltrotor design dstable --discrete --noise-aware --region 1.5,40,60``,
+    ``... hinf ... --region 1,40,20 --noise-du 4,0.6``): sampled loop in their z-region at 100 Hz, and the 3-sigma
+    response to the LKFUI's steady error within the file's bound (6 N / 0.6 N m; H-inf 4 N / 0.6 N m), recomputed
+    from the filter's covariance, not read from the file (measured 4.82, 4.82 N for D-stable, 3.43, 3.43 N for
+    H-inf). H-inf (the default route: from the least-H2 gain, ||H||_inf 1104.9, 3-sigma 3.71 N, 4 SDPA rounds
+    within it): sampled ||H||_inf 618.16 by bisection and sweep, below its certified 669.7, all 14 stages optimal."""
     from autopilot.estimation.lkfui import load_estimator, steady_covariance
 
-    name, radius = {"dstable": ("gains_dstable_a1_c40_r80_lkfui.yaml", 80.0),
-                    "hinf": ("gains_hinf_a1_c40_r20_lkfui.yaml", 20.0)}[kind]
+    name, alpha, radius = {"dstable": ("gains_dstable_a1p5_c40_r60_lkfui.yaml", 1.5, 60.0),
+                           "hinf": ("gains_hinf_a1_c40_r20_lkfui.yaml", 1.0, 20.0)}[kind]
     g = load_gains(params_path(name), params, kind=kind)
     assert g.discrete and g.rate_hz == RATE and g.status == "optimal"
     region = lmi.Region.from_dict(g.region)
-    assert (region.alpha, round(math.degrees(region.cone)), region.radius) == (1.0, 40, radius)
+    assert (region.alpha, round(math.degrees(region.cone)), region.radius) == (alpha, 40, radius)
     zr = lmi.ZRegion.from_s_region(region, RATE, g.z_region["cone_rule"])
     Acl, z = _sampled(g, dm)
     assert zr.contains(z) and lmi.in_region(lmi.z_to_s(z, RATE), region)
-    nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array([6.0, 6.0, 0.6, 0.6]))
+    du = {"dstable": [6.0, 6.0, 0.6, 0.6], "hinf": [4.0, 4.0, 0.6, 0.6]}[kind]
+    assert g.noise["du"] == du
+    nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array(du))
     peaks = nb.peaks(g.K)
-    assert np.all(peaks <= nb.du * (1 + 1e-6)) and peaks[:2].max() > 3.5      # the bound is used, not idle
-    assert np.abs(g.K[:2, :3]).max() > 20.0          # position gains of N per m (measured 27.2 and 66.1), not ~0
+    assert np.all(peaks <= nb.du * (1 + 1e-6)) and peaks[:2].max() > 0.8 * du[0]      # the bound is used, not idle
+    assert np.abs(g.K[:2, :3]).max() > 15.0          # position gains of N per m (measured 27.8 and 19.2), not ~0
     if kind == "hinf":
         w = lmi.HinfWeights.from_dict(g.weights)
         C, D = w.Cz + w.Duz @ g.K, w.Dwz
         h = lmi.dhinf_norm(Acl, dm.B_d, C, D)
         assert h == pytest.approx(lmi.dhinf_sweep(Acl, dm.B_d, C, D)[0], rel=1e-6)
-        assert h == pytest.approx(618.43, rel=1e-4) and h <= g.gamma_tilde * (1 + 1e-6)
+        assert h == pytest.approx(618.16, rel=1e-4) and h <= g.gamma_tilde * (1 + 1e-6)
         stages = g_stages(g)
         assert len(stages) == 14 and all(st["status"] == "optimal" for st in stages)
 
@@ -447,7 +449,7 @@ def test_noise_aware_dstable_design_end_to_end(lin24, dm):
     from autopilot.estimation.lkfui import load_estimator, steady_covariance
 
     nb = lmi.NoiseBound((0, 1, 2, 10, 11, 12), steady_covariance(load_estimator()), np.array([6.0, 6.0, 0.6, 0.6]))
-    d = lmi.design_dstable_discrete(lin24, lmi.Region.parse("1,40,80"), RATE, noise=nb)
+    d = lmi.design_dstable_discrete(lin24, lmi.Region.parse("1.5,40,60"), RATE, noise=nb)
     assert d.status == "optimal" and d.in_region
     assert np.all(nb.peaks(d.K) <= nb.du * (1 + 1e-6))
     assert [s["stage"] for s in d.stages][-2:] == ["noise bound 1: certificate", "noise bound 1: gain"]
