@@ -1791,7 +1791,7 @@ def design_hinf_discrete(lin24, region: Region = THESIS_REGION, weights: HinfWei
     The weights (3.39)-(3.40) act on the sampled performance output z_k = C_z x_k + D_uz u_k
     + D_wz d_k with the disturbance held over each period (ZOH, B_d of :func:`discretize`).
     ``hinf`` is verified by :func:`dhinf_norm` and ``hinf_sweep`` by :func:`dhinf_sweep`. With
-    ``h2`` (``tiltrotor design hinf --select h2``: :func:`thesis_h2_cost` of ``ALL_DISTURBANCES``)
+    ``h2`` (``tiltrotor design hinf --discrete``, the default: :func:`thesis_h2_cost` of ``ALL_DISTURBANCES``)
     the synthesis starts from that least-H2 D-stable gain (after one max-margin round) and
     alternates separate certificates and the gain four times (:func:`synthesize_discrete`) instead
     of the common-certificate stage, solved by SDPA (:data:`H2_ROUTE`; every stage's unknowns are
