@@ -976,6 +976,7 @@ class _DualSDP:
         ``form="dual"`` feeds Clarabel the conic dual (class notes); ``"primal"`` the LMIs
         themselves, with the same coefficients and scaling (slower, but more robust where
         the disturbance and output blocks span many decades, as in the bounded-real lemma).
+        ``solver="SDPA"`` hands the same coefficients to :func:`_solve_sdpa` (``form`` does not apply).
         """
         import cvxpy as cp
         import scipy.sparse as sps
@@ -1094,7 +1095,7 @@ def _solve_sdpa(c: np.ndarray, mats: list) -> tuple[str, float, list]:
     free variables, no conic slacks): its Schur complement is of the size of x, about 100-400
     here, where Clarabel's KKT system carries every PSD slack. Called below sdpa-python's
     ``sdpap.solve``, whose post-solve recomputation of the feasibility errors (ARPACK on every
-    block) costs a third of the solver's own time. Returns the status, the solver time and
+    block) costs a fifth of the solver's own time. Returns the status, the solver time and
     ``[x]`` (empty on failure).
     """
     try:
@@ -1688,7 +1689,7 @@ def synthesize_discrete(dm: DiscreteModel, zregion: ZRegion, hinf: tuple | None 
     out = {"K": best_K, "gamma": None, "h2": None, "h2_bound": None, "status": status, "stages": stages}
     if noise is not None and hinf is None:
         out["K"], out["status"] = _noise_gain_stage(dm, zr, zregion, noise, best_K, Tm, Rm, rounds, solver, record)
-    if h2 is not None:          # for H-infinity with a noise bound: the start, outside the bound
+    if h2 is not None:          # with a noise bound (H-infinity) the start need not hold it
         out["K"], out["h2_bound"], out["h2"], out["status"] = _h2_stage(dm, zr, zregion, h2, Tm, Rm, rounds, solver,
                                                                         record)
     if hinf is not None and h2 is not None:
