@@ -2,9 +2,10 @@
 
 Runs :func:`autopilot.control.lmi.design_dstable_discrete` (the default selection of
 ``tiltrotor design dstable --discrete``: the in-region gain of least H2 cost, :func:`thesis_h2_cost`) and (unless
-``--dstable-only``) :func:`design_hinf_discrete`: the route from the least-H2 gain solved by SDPA
-(``design hinf --discrete --select h2``, inner and matched cone) and (unless ``--h2-only``) the
-common-certificate default, on the nominal vehicle, and reports per design the solver status,
+``--dstable-only``) :func:`design_hinf_discrete`: the default route from the least-H2 gain solved by
+SDPA (``design hinf --discrete``, inner and matched cone: keys ``hinf``, ``hinf_matched``) and (unless
+``--h2-only``) the common-certificate design (``--select margin``, key ``hinf_margin``), on the
+nominal vehicle, and reports per design the solver status,
 the wall time of each stage, the sampled-loop verification (largest |z|, smallest region margin,
 ||H||_inf by symplectic bisection and by sweep) and the machine load (1-min average) at start
 and end, since the 2-core machine is shared. Usage: ``bench_design.py [--dstable-only | --h2-only] [--rate HZ]``.
@@ -54,9 +55,9 @@ def main(argv: list[str]) -> dict:
         if "--dstable-only" in argv:
             return out
         h2 = lmi.thesis_h2_cost(columns=lmi.ALL_DISTURBANCES)
-        for key, kw in (("hinf_h2", {"h2": h2}), ("hinf_h2_matched", {"h2": h2, "cone_rule": "matched"}),
-                        ("hinf", {})):
-            if key == "hinf" and "--h2-only" in argv:
+        for key, kw in (("hinf", {"h2": h2}), ("hinf_matched", {"h2": h2, "cone_rule": "matched"}),
+                        ("hinf_margin", {})):
+            if key == "hinf_margin" and "--h2-only" in argv:
                 continue
             load0, t0 = os.getloadavg()[0], time.perf_counter()
             h = lmi.design_hinf_discrete(lin, lmi.THESIS_REGION, lmi.thesis_weights(), rate, **kw)

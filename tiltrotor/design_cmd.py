@@ -67,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "certificates and the gain (h2, the default), or takes the common-certificate "
                              "H-inf stage from the max-margin gain (margin)")
     parser.add_argument("--solver", choices=("clarabel", "sdpa"),
-                        help="--discrete: the SDP solver (default: sdpa for hinf, from the [sdpa] "
+                        help="--discrete: the SDP solver (default: sdpa for hinf's h2 route, from the [sdpa] "
                              "extra; clarabel otherwise)")
     parser.add_argument("--noise-aware", action="store_true",
                         help="with --discrete: bound |K_i e| over the 3-sigma LKFUI error ellipsoid")
@@ -77,11 +77,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-du", default="6,0.6", metavar="THRUST,TORQUE",
                         help="allowed 3-sigma command response, N per rotor and N m per servo (default 6,0.6)")
     add_vehicle_arguments(parser)
-
-
-def _named_selection(kind: str, select: str | None) -> bool:
-    """Whether ``--select`` is not the default (h2 for both laws), so it names the file and command."""
-    return select == "margin"
 
 
 def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise: bool = False,
@@ -98,7 +93,7 @@ def _default_out(kind: str, region, custom: bool, discrete: bool = False, noise:
     else:
         if noise:
             tags.append("lkfui")
-        if _named_selection(kind, select):
+        if select == "margin":          # not the default (h2, both laws): it names the file and command
             tags.append(select)
         if cone != "inner":
             tags.append(cone)
@@ -195,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
             [f"--set={o}" for o in args.overrides] + ([f"--psi={args.psi:g}"] if args.psi else [])
         if args.discrete:
             argv += ["--discrete", f"--rate={rate:g}"] + ([f"--cone={args.cone}"] if args.cone != "inner" else []) \
-                + ([f"--select={select}"] if _named_selection(args.kind, select) else []) \
+                + ([f"--select={select}"] if select == "margin" else []) \
                 + ([f"--solver={args.solver}"] if args.solver else [])
         if args.noise_aware:
             argv += ["--noise-aware"] + ([f"--noise-sigma={args.noise_sigma}"] if args.noise_sigma else []) + \

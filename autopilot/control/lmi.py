@@ -304,11 +304,16 @@ def balance(A: np.ndarray, B: np.ndarray, K: np.ndarray | None = None) -> tuple[
 
 
 # ---------------------------------------------------------------------------- solving
+def _solver_error(exc: Exception) -> str:
+    """The status a stage reports for a solver that raised: ``solver_error: <type>: <first line>``."""
+    return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0]
+
+
 def _solve(prob, solver: str = "CLARABEL", **opts) -> str:
     try:
         prob.solve(solver=solver, **opts)
     except Exception as exc:  # cvxpy.error.SolverError and numerical failures
-        return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0]
+        return _solver_error(exc)
     return str(prob.status)
 
 
@@ -1121,7 +1126,7 @@ def _solve_sdpa(c: np.ndarray, mats: list) -> tuple[str, float, list]:
             _, y, _, info = solve_sdpa(A, sps.csc_matrix(-c[:, None]), sps.csc_matrix(np.concatenate(rhs)[:, None]),
                                        cone, option)
     except Exception as exc:   # numerical failures inside the backend
-        return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0], time.perf_counter() - t0, []
+        return _solver_error(exc), time.perf_counter() - t0, []
     status = _SDPA_STATUS.get(info["phasevalue"], "solver_error")
     xs = [np.asarray(y.toarray(), float).ravel()] if status in ("optimal", "optimal_inaccurate") else []
     return status, time.perf_counter() - t0, xs
