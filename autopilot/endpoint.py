@@ -44,13 +44,14 @@ class AutopilotEndpoint:
             self.ap.gps_raw = self.decoder.gps.last_raw_fields
         return frame
 
-    def answer(self, frame: sim_link.SensorFrame) -> list:
-        """Control step for ``frame``: reference and estimate first, HIL_ACTUATOR_CONTROLS last."""
+    def answer(self, frame: sim_link.SensorFrame, mav=MESSAGES) -> list:
+        """Control step for ``frame``: reference and estimate first, HIL_ACTUATOR_CONTROLS last (``mav``: as
+        :meth:`encode_answer`)."""
         w0 = time.perf_counter()
         ap = self.ap
         u = ap.control_step(frame)
         w1 = time.perf_counter()
-        msgs = self.encode_answer(frame.t, u)
+        msgs = self.encode_answer(frame.t, u, mav)
         w2 = time.perf_counter()
         self.last_encode_s = w2 - w1
         wall = w2 - w0
@@ -59,14 +60,18 @@ class AutopilotEndpoint:
         ap.load_pct = 100.0 * wall / ap.dt
         return msgs
 
-    def encode_answer(self, t: float, u) -> list:
-        """The answer to frame ``t`` under input ``u``: the autopilot's reference (if any), estimate and ``u``."""
+    def encode_answer(self, t: float, u, mav=MESSAGES) -> list:
+        """The answer to frame ``t`` under input ``u``: the autopilot's reference (if any), estimate and ``u``.
+
+        ``mav``: :data:`~mavlink_contract.wire.MESSAGES` (payloads for the link's encoder) or a
+        :class:`~mavlink_contract.wire.PayloadLink` 's ``messages`` (the messages it delivers).
+        """
         ap = self.ap
         msgs = []
         ref = ap.ref
         if ref is not None:
-            msgs.append(sim_link.encode_position_target(MESSAGES, t, ref.pos, ref.vel, ref.psi))
+            msgs.append(sim_link.encode_position_target(mav, t, ref.pos, ref.vel, ref.psi))
         x_hat = ap.x_hat
-        msgs.append(sim_link.encode_local_position(MESSAGES, t, x_hat[:3], x_hat[10:13]))
-        msgs.append(sim_link.encode_actuators(MESSAGES, t, u, self.scale, ap.armed))
+        msgs.append(sim_link.encode_local_position(mav, t, x_hat[:3], x_hat[10:13]))
+        msgs.append(sim_link.encode_actuators(mav, t, u, self.scale, ap.armed))
         return msgs

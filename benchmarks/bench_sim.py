@@ -38,14 +38,12 @@ def _stages():
     import sim.runner as runner
     import sitl.endpoint as sitl_end
     import sitl.vehicle as vehicle
-    from mavlink_contract import wire
 
     return [(vehicle.SitlVehicle, "update", "plant"), (vehicle.SitlVehicle, "sensors", "sensors"),
             (sitl_end.SitlEndpoint, "frame_messages", "codec"), (sitl_end.SitlEndpoint, "absorb", "codec"),
-            (wire.PayloadLink, "deliver", "codec"),
             (ap_end.AutopilotEndpoint, "feed", "codec"), (ap_end.AutopilotEndpoint, "answer", "codec"),
             (est.StateEstimator, "update", "estimator"), (core.Autopilot, "control_step", "core (modes, phases)"),
-            (sitl_end.SitlEndpoint, "log_row", "logging"), (runner.LogRecorder, "write", "logging")]
+            (sitl_end.SitlEndpoint, "advance", "logging"), (runner.LogRecorder, "write", "logging")]
 
 
 @contextmanager

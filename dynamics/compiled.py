@@ -366,6 +366,23 @@ def bias_force(P, q, qd, n, g):
     return tau
 
 
+@kernel
+def mass_matrix_and_bias_forces(P, q, rates, gravity):
+    """M(q) (10 x 10) and, per row j of ``rates`` (k x 10), C(q, v_j) v_j + G(q) under gravity ``gravity[j]``
+    (k x 10): :func:`mass_matrix` and k :func:`bias_force` calls, their arithmetic, on one tree."""
+    S, body, Ic = np.empty((10, 6)), np.empty((10, 10)), np.empty((10, 10))
+    rot, tmp, F, T = np.empty((3, 3, 3)), np.empty((3, 3)), np.empty(6), np.empty(14)
+    V, A, Fo, scratch = np.empty((10, 6)), np.empty((10, 6)), np.empty((10, 6)), np.empty(6)
+    _trig(q, 10, T)
+    _tree(P, T, 10, S, body, rot, tmp)
+    M = np.empty((10, 10))
+    _mass_matrix(10, S, body, Ic, F, M)
+    out = np.empty((rates.shape[0], 10))
+    for j in range(rates.shape[0]):
+        _bias(10, S, body, rates[j], gravity[j], V, A, Fo, scratch, out[j])
+    return M, out
+
+
 @kernel(inline="always")
 def _acceleration(P, T, qd, tau, n, W, out):
     """out = M^-1 (tau - C q_d - G) (n) at the configuration of T (:func:`_trig`); W from :func:`_workspace`."""
@@ -522,6 +539,14 @@ def taut_tension(P, x, u, d, ground_force):
     qdd = np.empty(10)
     _taut_acceleration(P, x[:10], x[10:], u, d, W, W[10], qdd)
     return _cable_tension(P, W[9][4], x[10:], qdd, ground_force)
+
+
+@kernel
+def taut_tension_and_rk4(P, x, u, d_tension, d, h, n):
+    """(:func:`rk4` of x, then :func:`taut_tension` at x under u and ``d_tension``) in one call: the step and
+    the log's cable columns at its start, away from the ground (no ground force)."""
+    t, rx, ry, rz = taut_tension(P, x, u, d_tension, np.empty(0))
+    return rk4(P, x, u, d, h, n), t, rx, ry, rz
 
 
 # ---------------------------------------------------------------- the slack cable with the ground

@@ -180,19 +180,47 @@ class Plant:
         n = max(1, math.ceil(dt / self.substep - 1e-9))
         h = dt / n
         if not self.cable and self.contact is None and self.actuators is None:
-            self.state = State(compiled.rk4(self._kernel_params, self.state.x, u_applied, d_kernel, h, n))
+            self.state = State.adopt(compiled.rk4(self._kernel_params, self.state.x, u_applied, d_kernel, h, n))
         else:
             for i in range(n):
                 u_eff = u_applied
                 if self.actuators is not None:
                     u_eff = self.actuators.substep(u_applied, h, self.state.x[16:18])
                 if self.taut and not self.cable and not self._contact_possible(self.state.x, h):
-                    self.state = State(compiled.rk4(self._kernel_params, self.state.x, u_eff, d_kernel, h, 1))
+                    self.state = State.adopt(compiled.rk4(self._kernel_params, self.state.x, u_eff, d_kernel, h, 1))
                 else:
                     self._substep(u_eff, h, self.time + i * h)
         self._steps += 1
         self.time += dt
         return self.state
+
+    def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension and load position at the
+        start of the period.
+
+        On the rod (taut, no actuator dynamics) away from the ground, in one compiled call
+        (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls.
+        """
+        if dt <= 0:
+            raise ValueError(f"dt must be positive, got {dt}")
+        n = max(1, math.ceil(dt / self.substep - 1e-9))
+        h = dt / n
+        x = self.state.x
+        if not (self.taut and not self.cable and self.actuators is None
+                and (self.contact is None or (n == 1 and not self._contact_possible(x, h)))):
+            start = self.tension_and_load(u)
+            self.update(u, dt, d)
+            return start
+        u_applied = compiled.saturate(np.asarray(u, dtype=float), self._u_min, self._u_max)
+        d_start = self._d                   # what tension_and_load reads: the last period's disturbance
+        self.last_input = u_applied
+        self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
+        y, t, rx, ry, rz = compiled.taut_tension_and_rk4(self._kernel_params, x, u_applied, d_start,
+                                                         _NO_FORCE if d is None else self._d, h, n)
+        self.state = State.adopt(y)
+        self._steps += 1
+        self.time += dt
+        return t, np.array([x[0] + rx, x[1] + ry, x[2] + rz])
 
     def _contact_possible(self, x: np.ndarray, h: float) -> bool:
         if self.contact is None:

@@ -23,6 +23,13 @@ class State:
         self.x = np.array(self.x, dtype=float).reshape(20)
 
     @classmethod
+    def adopt(cls, x: np.ndarray) -> "State":
+        """A State around ``x`` itself, not a copy (``x``: a fresh float 20-vector nobody else writes)."""
+        s = object.__new__(cls)
+        s.x = x
+        return s
+
+    @classmethod
     def from_q(cls, q, qd=None) -> "State":
         x = np.zeros(20)
         x[:10] = q

@@ -35,6 +35,7 @@ The CRC is the function pymavlink's ``x25crc`` uses, ``fastcrc``'s ``mcrf4xx``
 
 from __future__ import annotations
 
+import functools
 import inspect
 import re
 import struct
@@ -74,7 +75,7 @@ class _Spec:
     """One message class compiled: its payload packers, its field builder and its framing constants."""
 
     __slots__ = ("cls", "msgid", "extra", "size", "unpack", "pack_msg", "pack_args", "build", "light",
-                 "build_light", "encoded")
+                 "build_light", "encoded", "delivered")
 
     def __init__(self, cls):
         for name in cls.fieldnames:
@@ -143,17 +144,22 @@ class _Spec:
         self.light = ns["_L"] = type(f"Light_{cls.msgname}", (LightMessage,),
                                      {"__slots__": tuple(slots), "_type": cls.msgname, "_msgid": self.msgid,
                                       "_fieldnames": tuple(cls.fieldnames), "_cls": cls, "__module__": __name__})
-        ns["_new"], ns["_Encoded"], ns["_spec"] = object.__new__, Encoded, self
+        ns["_new"], ns["_Encoded"], ns["_spec"], ns["_unpack"] = object.__new__, Encoded, self, unpacker.unpack
         src = (f"def pack_msg(m):\n    return _pack({', '.join(a for a, _ in wire_args)})\n"
                f"def pack_args({', '.join(params)}):\n    return _pack({', '.join(b for _, b in wire_args)})\n"
                f"def encoded({', '.join(params)}):\n"
                f"    return _Encoded(_spec, _pack({', '.join(b for _, b in wire_args)}))\n"
                f"def build(t, hdr, msgbuf, payload, crc):\n{strs}    return {{{', '.join(items)}}}\n"
                f"def build_light(t, sysid, compid, seq):\n    m = _new(_L)\n"
-               f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{sets}    return m\n")
+               f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{sets}    return m\n"
+               f"def delivered(_link, {', '.join(params)}):\n"
+               f"    t = _unpack(_pack({', '.join(b for _, b in wire_args)}))\n"
+               f"    m = _new(_L)\n    seq = _link.seq\n    _link.seq = (seq + 1) & 0xFF\n"
+               f"    m._srcSystem = _link.sysid\n    m._srcComponent = _link.compid\n    m._seq = seq\n"
+               f"{sets}    return m\n")
         exec(compile(src, f"<wire:{cls.msgname}>", "exec"), ns)
         self.pack_msg, self.pack_args, self.build = ns["pack_msg"], ns["pack_args"], ns["build"]
-        self.build_light, self.encoded = ns["build_light"], ns["encoded"]
+        self.build_light, self.encoded, self.delivered = ns["build_light"], ns["encoded"], ns["delivered"]
 
 
 _SPECS: dict[type, _Spec] = {}
@@ -538,6 +544,9 @@ class PayloadLink:
         if not (0 <= sysid <= 255 and 0 <= compid <= 255 and 0 <= seq <= 255):
             raise ValueError(f"PayloadLink: sysid {sysid}, compid {compid}, seq {seq} must be 0..255")
         self.sysid, self.compid, self.seq = int(sysid), int(compid), int(seq)
+        #: ``messages.<name>_encode(...)``: the light message the receiver decodes, as ``deliver`` of that
+        #: payload (this sender's ids, the next sequence number), without the payload object in between.
+        self.messages = _DeliveredMessages(self)
 
     def deliver(self, msgs) -> list:
         """The light messages a receiver decodes from ``msgs`` (what :meth:`FastEncoder.pack_many` sends)."""
@@ -549,3 +558,19 @@ class PayloadLink:
             seq = (seq + 1) & 0xFF
         self.seq = seq
         return out
+
+
+class _DeliveredMessages:
+    """A stand-in for a ``mavlink.MAVLink`` as the ``mav`` of ``*_encode`` calls: each returns the
+    :class:`LightMessage` its :class:`PayloadLink` delivers (what ``link.deliver([MESSAGES.<name>_encode(...)])``
+    returns, field for field, the link's sequence number advanced)."""
+
+    def __init__(self, link: PayloadLink):
+        self._link = link
+
+    def __getattr__(self, name: str):
+        if not name.endswith("_encode"):
+            raise AttributeError(name)
+        fn = functools.partial(_spec_of(_class_named(name)).delivered, self._link)
+        setattr(self, name, fn)     # later look-ups skip __getattr__
+        return fn

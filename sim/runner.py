@@ -164,17 +164,17 @@ def control_period(flight: Flight) -> np.ndarray | None:
     """Frame k out, answer in, as the lockstep pair: returns the command for [t_k, t_k+1) (None: no answer)."""
     ap_end, sitl_end = flight.autopilot, flight.sitl
     answer = None
-    for msg in flight.sitl_link.deliver(sitl_end.frame_messages()):
+    for msg in sitl_end.frame_messages(flight.sitl_link.messages):      # = sitl_link.deliver(frame_messages())
         frame = ap_end.feed(msg)
         if frame is not None:
-            answer = ap_end.answer(frame)
+            answer = ap_end.answer(frame, flight.autopilot_link.messages)
     if answer is None:
         return None
     est = ap_end.ap.estimator.last
     flight.est_dist.append(est.disturbance if est is not None else _NO_ESTIMATE)
     flight.est_dist_mean.append(est.disturbance_mean if est is not None else _NO_ESTIMATE)
     u = None
-    for msg in flight.autopilot_link.deliver(answer):
+    for msg in answer:
         r = sitl_end.absorb(msg)
         if r is not None and abs(r[0] - sitl_end.v.t) < 0.5e-6:
             u = r[1]

@@ -38,9 +38,9 @@ class SitlEndpoint:
         self.est_pos = np.full(3, np.nan)
         self.bad_fields = 0
 
-    def frame_messages(self) -> list:
+    def frame_messages(self, mav=MESSAGES) -> list:
         """The sensor frame at the vehicle's current time t_k, encoded (:meth:`sensor_frame`, :meth:`encode_frame`)."""
-        return self.encode_frame(self.sensor_frame())
+        return self.encode_frame(self.sensor_frame(), mav)
 
     def sensor_frame(self) -> sim_link.SensorFrame:
         """The sensor frame at the vehicle's current time t_k.
@@ -52,9 +52,10 @@ class SitlEndpoint:
         return self.v.sensors(truth=self.v.config.send_truth or self.v.k == 0)
 
     @staticmethod
-    def encode_frame(frame: sim_link.SensorFrame) -> list:
-        """The frame's messages, as payloads the link's encoder frames."""
-        return sim_link.encode_sensor_frame(MESSAGES, frame)
+    def encode_frame(frame: sim_link.SensorFrame, mav=MESSAGES) -> list:
+        """The frame's messages: payloads the link's encoder frames (``mav``: :data:`~mavlink_contract.wire.MESSAGES`),
+        or a :class:`~mavlink_contract.wire.PayloadLink` 's ``messages``, the messages it delivers."""
+        return sim_link.encode_sensor_frame(mav, frame)
 
     def absorb(self, msg) -> tuple[float, np.ndarray] | None:
         """Record a reference/estimate message; return (t, u) for an actuator message, else None."""
@@ -98,6 +99,13 @@ class SitlEndpoint:
         self.log.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
     def advance(self, u: np.ndarray) -> None:
-        """Log row k under ``u``, then advance the vehicle to t_k+1."""
-        self.log_row(u)
-        self.v.update(u)
+        """Log row k under ``u``, then advance the vehicle to t_k+1 (:meth:`log_row` then the update, in one pass)."""
+        if self.log is None:
+            self.v.update(u)
+            return
+        v = self.v
+        u = v.params.saturate(np.asarray(u, float))
+        d = v.disturbance(v.t)[:3] if v.disturbance is not None else np.zeros(3)
+        t, x = v.t, v.state.x.copy()
+        tether = v.update(u, tether_row=True)
+        self.log.write(t, x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos, tether=tether)

@@ -146,11 +146,21 @@ class SitlVehicle:
         ``crash_tilt_deg`` on the ground, or its body went below the ground. ``crash_reason`` says which."""
         return bool(self.crash_reason)
 
-    def update(self, u: np.ndarray) -> None:
-        """Advance one control period under ``u`` (saturated) and the disturbance profile."""
+    def update(self, u: np.ndarray, tether_row: bool = False) -> np.ndarray | None:
+        """Advance one control period under ``u`` (saturated) and the disturbance profile.
+
+        With ``tether_row``, returns :meth:`tether_row` ``(u)`` at the period's start (the plant computes it with
+        its step: :meth:`dynamics.integrate.Plant.update_with_tension`), else None.
+        """
         self.d = self.disturbance(self.t) if self.disturbance is not None else np.zeros(10)
         sink_before, touching_before = -float(self.plant.state.x[12]), self.on_ground()
-        self.plant.update(u, self.dt, self.d)
+        row = None
+        if tether_row:
+            taut = float(self.plant.taut)
+            tension, p4 = self.plant.update_with_tension(u, self.dt, self.d)
+            row = np.array([tension, taut, p4[0], p4[1], p4[2], float(touching_before)])
+        else:
+            self.plant.update(u, self.dt, self.d)
         if not touching_before and self.on_ground():
             self.landings.append((self.k * self.dt + self.dt, max(0.0, sink_before, -float(self.plant.state.x[12]))))
         self.u = self.plant.last_input
@@ -158,6 +168,7 @@ class SitlVehicle:
         self.t = self.k * self.dt
         if self.plant.contact is not None and not self.crash_reason:
             self._check_crash()
+        return row
 
     def _check_crash(self) -> None:
         c, x = self.config, self.plant.state.x

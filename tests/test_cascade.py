@@ -278,3 +278,42 @@ def test_nominal_terms_are_pinocchios_m_g_and_christoffel_products(model, hover,
         level3 = [0, 1, 8, 9]
         np.testing.assert_allclose(c3, C[:, level3] @ qd[level3], rtol=0, atol=1e-12 * scale)
         np.testing.assert_allclose(c2, C[:, 4:6] @ qd[4:6], rtol=0, atol=1e-12 * scale)
+
+
+def test_nominal_terms_are_the_separate_passes_bit_for_bit(model, hover, rng):
+    """The one-tree nominal terms: M, G, C q_dot and the two Christoffel products of separate mass_matrix and
+    bias_force passes (christoffel_times), to the bit (the flights before the fused kernel)."""
+    from autopilot.control.cascade import christoffel_times, nominal_terms
+    from dynamics.compiled import bias_force, mass_matrix
+
+    K, g = model._kernel_params, model.params.g
+    for _ in range(50):
+        x = hover.x + rng.normal(0.0, 0.3, 20) * np.r_[[1.0] * 10, [5.0] * 10]
+        q, qd = x[:10], x[10:]
+        w3, w2 = np.zeros(10), np.zeros(10)
+        w3[[0, 1, 8, 9]], w2[4:6] = qd[[0, 1, 8, 9]], qd[4:6]
+        want = (mass_matrix(K, q, 10), bias_force(K, q, np.zeros(10), 10, g), bias_force(K, q, qd, 10, 0.0),
+                christoffel_times(K, q, qd, w3), christoffel_times(K, q, qd, w2))
+        for got, ref in zip(nominal_terms(K, x), want):
+            assert np.array_equal(got, ref)
+
+
+def test_reference_packed_is_the_reference_in_the_kernels_layout():
+    """A trajectory's reference carries its packed vector (pos .. snap, yaw and rates): the fields are views of it,
+    read-only, and the cascade takes it as is, equal to the vector any other reference point packs to."""
+    from autopilot.control.cascade import reference_vector
+    from autopilot.control.reference import square_path
+
+    traj = square_path()
+    for t in (-1.0, 0.0, 3.3, 7.9, 12.0, traj.end_time + 1.0):
+        ref = traj.evaluate(t)
+        p = ref.packed
+        assert not p.flags.writeable and reference_vector(ref) is p
+        assert np.array_equal(p, np.concatenate([ref.pos, ref.vel, ref.acc, ref.jerk, ref.snap,
+                                                 [ref.psi, ref.psi_dot, ref.psi_ddot]]))
+        assert all(np.shares_memory(getattr(ref, k), p) for k in ("pos", "vel", "acc", "jerk", "snap"))
+        point = RefPoint(pos=ref.pos.copy(), vel=ref.vel.copy(), acc=ref.acc.copy(), psi=ref.psi,
+                         psi_dot=ref.psi_dot, psi_ddot=ref.psi_ddot)
+        generic = reference_vector(point)
+        assert np.array_equal(generic[:9], p[:9]) and np.array_equal(generic[15:], p[15:])
+        assert not generic[9:15].any()            # no jerk, no snap: zeros

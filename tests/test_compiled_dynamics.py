@@ -248,3 +248,28 @@ def test_rk4_tension_is_the_step_then_the_tension(rng):
         x1, t1 = compiled.rk4_tension(P, x, u, d, 0.01)
         assert np.array_equal(x1, compiled.rk4(P, x, u, d, 0.01, 1))
         assert t1 == compiled.taut_tension(P, x1, u, d, np.empty(0))[0]
+
+
+def test_taut_tension_and_rk4_is_the_tension_then_the_step(rng):
+    """The log's fused call (the cable's columns at the period's start, then its RK4 steps): bit for bit the two."""
+    model = MODELS[1]
+    P = model._kernel_params
+    for q, qd, u, d in _states(rng, 20):
+        x = np.concatenate([q, qd])
+        d_before = rng.normal(0.0, 0.5, 10)
+        y, *tension = compiled.taut_tension_and_rk4(P, x, u, d_before, d, 0.005, 2)
+        assert np.array_equal(y, compiled.rk4(P, x, u, d, 0.005, 2))
+        assert tuple(tension) == compiled.taut_tension(P, x, u, d_before, np.empty(0))
+
+
+@pytest.mark.parametrize("model", MODELS[:2], ids=["nominal", "perturbed1"])
+def test_mass_matrix_and_bias_forces_share_one_tree_bit_for_bit(model, rng):
+    """M(q) and several C(q, v) v + G passes on one tree: mass_matrix and bias_force of each, bit for bit."""
+    P = model._kernel_params
+    for q, qd, _, _ in _states(rng, 20):
+        rates = np.stack([np.zeros(10), qd, 2.0 * qd, rng.normal(0.0, 1.0, 10)])
+        gravity = np.array([model.params.g, 0.0, model.params.g, 0.0])
+        M, b = compiled.mass_matrix_and_bias_forces(P, q, rates, gravity)
+        assert np.array_equal(M, compiled.mass_matrix(P, q, 10))
+        for j in range(4):
+            assert np.array_equal(b[j], compiled.bias_force(P, q, rates[j], 10, gravity[j]))

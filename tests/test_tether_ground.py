@@ -261,3 +261,33 @@ def test_the_autopilot_starts_disarmed_on_the_ground_and_armed_in_the_air(ground
         u = control_period(flight)
         assert flight.autopilot.ap.armed is armed
         assert bool((u[:2] == 0).all()) is (not armed)
+
+
+@pytest.mark.parametrize("sets, fused", [({"spawn": "air", "spawn_altitude_m": 5.0, "tether": "rod"}, 150),
+                                         ({"spawn": "air", "spawn_altitude_m": 5.0, "tether": "rod", "substep": 0.005}, 0),
+                                         ({"spawn": "air", "tether": "cable"}, 0),
+                                         ({"spawn": "ground", "tether": "cable"}, 0)],
+                         ids=["rod", "rod-substeps", "cable", "landed"])
+def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monkeypatch):
+    """``update(u, tether_row=True)`` (the log's cable columns computed with the step): the row ``tether_row(u)``
+    gives before ``update(u)``, and the same state after, bit for bit -- the rod in the air on the fused call,
+    with substeps, the cable and on the ground on the separate ones."""
+    from dynamics import compiled
+
+    sitl_keys = ("spawn", "spawn_altitude_m", "substep")
+    conf = load_config({"sitl": {k: v for k, v in sets.items() if k in sitl_keys},
+                        "vehicle": {k: v for k, v in sets.items() if k not in sitl_keys}}, command="sitl")
+    a, b = (SitlVehicle(conf.vehicle, conf.sitl, conf.gps) for _ in range(2))
+    calls, kernel = [], compiled.taut_tension_and_rk4
+    monkeypatch.setattr(compiled, "taut_tension_and_rk4", lambda *args: calls.append(1) or kernel(*args))
+    rng = np.random.default_rng(4)
+    trim = a.equilibrium.u
+    for k in range(150):
+        u = trim * (1.0 + rng.normal(0.0, 0.05, 4)) if sets["spawn"] == "air" else trim * (k / 100.0)
+        want = a.tether_row(u)
+        a.update(u)
+        got = b.update(u, tether_row=True)
+        assert np.array_equal(got, want, equal_nan=True), k
+        assert np.array_equal(b.plant.state.x, a.plant.state.x) and b.t == a.t
+    assert len(calls) == fused
+    assert b.update(trim) is None

@@ -459,6 +459,29 @@ def test_payload_link_delivers_what_the_light_decoder_parses(name):
         PayloadLink(256, 1)
 
 
+@pytest.mark.parametrize("name", SITL_LINK)
+def test_payload_link_messages_are_what_it_delivers(name):
+    """``link.messages.<name>_encode(...)`` (the runner's path, no payload object): the message ``link.deliver`` of
+    ``MESSAGES.<name>_encode(...)`` returns, fields bit for bit, ids and the same run of sequence numbers."""
+    cls, rng = _cls(name), random.Random(name + "delivered")
+    direct, via = PayloadLink(1, 25, seq=250), PayloadLink(1, 25, seq=250)
+    encode = getattr(MESSAGES, f"{name.lower()}_encode")
+    delivered = getattr(direct.messages, f"{name.lower()}_encode")
+    for k in range(100):
+        args = _args(cls, rng, zeros=(k % 20 == 0))
+        a, (b,) = delivered(*args), via.deliver([encode(*args)])
+        assert type(a) is type(b) and a.get_type() == name
+        assert (a.get_srcSystem(), a.get_srcComponent(), a.get_seq()) == (1, 25, (250 + k) % 256) == \
+            (b.get_srcSystem(), b.get_srcComponent(), b.get_seq())
+        for field, ftype in zip(cls.fieldnames, cls.fieldtypes):
+            assert _same(getattr(a, field), getattr(b, field)), field
+            if ftype == "char":
+                assert getattr(a, f"_{field}_raw") == getattr(b, f"_{field}_raw")
+    assert direct.seq == via.seq == (250 + 100) % 256
+    with pytest.raises(AttributeError):
+        direct.messages.attitude          # only the *_encode verbs
+
+
 def test_light_messages_serve_the_link():
     """What sim_link, the GPS forwarding and the processes read: attributes, get_fieldnames, to_dict, ==, str."""
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=25)

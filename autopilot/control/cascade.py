@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dynamics.compiled import G as _K_GRAVITY
-from dynamics.compiled import bias_force, generalized_input, mass_matrix
+from dynamics.compiled import bias_force, generalized_input, mass_matrix_and_bias_forces
 from dynamics.jit import kernel
 from dynamics.kinematics import (body_thrust_kernel, drag_torque_ratio, euler_rate_matrix_kernel,
                                  load_offset_jacobian_kernel, load_offset_kernel, rotation_body_to_world_kernel,
@@ -52,6 +52,8 @@ from dynamics.linalg import lu_solve, lu_solve_vector, matmul, matvec
 from dynamics.model import TiltrotorModel
 
 from .gains import PID, GainSet, InnerGains, OuterGains
+from .reference import (PACKED_ACC, PACKED_JERK, PACKED_LEN, PACKED_POS, PACKED_PSI, PACKED_PSI_DDOT, PACKED_PSI_DOT,
+                        PACKED_SNAP, PACKED_VEL, Reference)
 
 MODES = ("nlpt", "nlls", "pendulum", "nlsd")
 
@@ -112,8 +114,9 @@ class RefPoint:
 # ---------------------------------------------------------------------------- packed inputs of the kernels
 # The compiled levels take flat float arrays; these are their layouts.
 
-# Reference point: position, velocity, acceleration (ENU), yaw and its rates, jerk, snap.
-R_POS, R_VEL, R_ACC, R_PSI, R_PSI_DOT, R_PSI_DDOT, R_JERK, R_SNAP, R_LEN = 0, 3, 6, 9, 10, 11, 12, 15, 18
+# Reference point: position, velocity, acceleration, jerk, snap (ENU), yaw and its rates: Reference.packed's.
+R_POS, R_VEL, R_ACC, R_JERK, R_SNAP = PACKED_POS, PACKED_VEL, PACKED_ACC, PACKED_JERK, PACKED_SNAP
+R_PSI, R_PSI_DOT, R_PSI_DDOT, R_LEN = PACKED_PSI, PACKED_PSI_DOT, PACKED_PSI_DDOT, PACKED_LEN
 # Controller state: the integrators (CascadeState order) and the thrust memory.
 STATE_FIELDS = ("z", "psi", "x", "y", "load_x", "load_y", "d_x", "d_y")
 S_THRUST, S_LEN = 8, 10
@@ -137,10 +140,13 @@ _NO_DERIVATIVE = np.zeros(3)
 
 
 def reference_vector(ref) -> np.ndarray:
-    """The reference point as the kernels take it (R_* layout); missing ``jerk``/``snap`` count as zero."""
+    """The reference point as the kernels take it (R_* layout, a :class:`~autopilot.control.reference.Reference` 's
+    ``packed``); missing ``jerk``/``snap`` count as zero."""
+    if type(ref) is Reference and ref.packed is not None:
+        return ref.packed
     jerk, snap = getattr(ref, "jerk", None), getattr(ref, "snap", None)
-    return np.concatenate((ref.pos, ref.vel, ref.acc, (ref.psi, ref.psi_dot, ref.psi_ddot),
-                           _NO_DERIVATIVE if jerk is None else jerk, _NO_DERIVATIVE if snap is None else snap),
+    return np.concatenate((ref.pos, ref.vel, ref.acc, _NO_DERIVATIVE if jerk is None else jerk,
+                           _NO_DERIVATIVE if snap is None else snap, (ref.psi, ref.psi_dot, ref.psi_ddot)),
                           dtype=float)
 
 
@@ -395,14 +401,18 @@ def nominal_terms(K, x):
     (:func:`dynamics.compiled.model_parameters`).
     """
     q, qd = x[:10], x[10:]
-    zero = np.zeros(10)
     w3 = np.zeros(10)
     for i in _LEVEL3:
         w3[i] = qd[i]
     w2 = np.zeros(10)
     w2[4], w2[5] = qd[4], qd[5]
-    return (mass_matrix(K, q, 10), bias_force(K, q, zero, 10, K[_K_GRAVITY]), bias_force(K, q, qd, 10, 0.0),
-            christoffel_times(K, q, qd, w3), christoffel_times(K, q, qd, w2))
+    # one tree for G, c = C qd and the bias passes of christoffel_times(qd, w3) and (qd, w2)
+    rates = np.zeros((6, 10))
+    rates[1], rates[2], rates[3], rates[4], rates[5] = qd, qd + w3, w3, qd + w2, w2
+    gravity = np.zeros(6)
+    gravity[0] = K[_K_GRAVITY]
+    M, b = mass_matrix_and_bias_forces(K, q, rates, gravity)
+    return M, b[0], b[1], 0.5 * ((b[2] - b[1]) - b[3]), 0.5 * ((b[4] - b[1]) - b[5])
 
 
 @kernel
@@ -674,11 +684,22 @@ def _rates_dict(rates: np.ndarray) -> dict:
     return {STATE_FIELDS[k]: float(rates[k]) for k in range(2, 8) if not math.isnan(rates[k])}
 
 
+_PACKED_STEP: dict[tuple, tuple] = {}
+
+
 def _packed(mode: str, model: TiltrotorModel, gains: GainSet, ref):
-    if mode not in gains.modes:
-        gains.outer(mode)                  # ParamError: the set has no gains for it
-    table, opts = packed_gains(gains)
-    return _mode_index(mode), reference_vector(ref), model_vector(model), table, opts
+    """(mode index, reference, model, gain table, options) as the kernels take them; all but the reference are
+    packed once per (mode, model, gain set), kept while they live."""
+    hit = _PACKED_STEP.get((mode, id(model), id(gains)))
+    if hit is None or hit[0] is not model or hit[1] is not gains:
+        if mode not in gains.modes:
+            gains.outer(mode)                  # ParamError: the set has no gains for it
+        table, opts = packed_gains(gains)
+        if len(_PACKED_STEP) >= 64:            # a long campaign's models and gain sets: keep the recent ones
+            _PACKED_STEP.clear()
+        hit = _PACKED_STEP[(mode, id(model), id(gains))] = (model, gains, _mode_index(mode), model_vector(model),
+                                                            table, opts)
+    return hit[2], reference_vector(ref), hit[3], hit[4], hit[5]
 
 
 def level3_attitude(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet,

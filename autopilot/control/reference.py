@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, Sequence
 
 import numpy as np
@@ -75,6 +75,11 @@ PathOrder = Literal["snap", "jerk"]
 PathMode = Literal["rest", "pass"]
 
 
+#: :attr:`Reference.packed`'s layout: position, velocity, acceleration, jerk, snap (ENU), yaw and its rates.
+PACKED_POS, PACKED_VEL, PACKED_ACC, PACKED_JERK, PACKED_SNAP, PACKED_PSI, PACKED_PSI_DOT, PACKED_PSI_DDOT, PACKED_LEN = (
+    0, 3, 6, 9, 12, 15, 16, 17, 18)
+
+
 @dataclass(frozen=True, slots=True)
 class Reference:
     """Reference state at one instant.
@@ -99,6 +104,9 @@ class Reference:
     done : bool
         True once the final waypoint is reached and every hold is over; the
         reference then stays at the final point.
+    packed : numpy.ndarray or None
+        All of it in one read-only array (``PACKED_*`` layout, what the
+        compiled laws take; ``pos`` ... ``snap`` are views of it), or None.
     """
 
     t: float
@@ -112,6 +120,7 @@ class Reference:
     psi_ddot: float
     segment: int
     done: bool
+    packed: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 # ----------------------------------------------------------------------------
@@ -581,19 +590,21 @@ class Trajectory:
         if t != t:
             raise ValueError("evaluation time t must not be NaN")
         done = t >= self._t_end
+        packed = np.empty(PACKED_LEN)
         if done:
-            out, seg = self._last, self._last_seg
+            packed[:PACKED_PSI], seg = self._last.reshape(PACKED_PSI), self._last_seg
         elif t <= self._t_begin:
-            out, seg = self._first, 0
+            packed[:PACKED_PSI], seg = self._first.reshape(PACKED_PSI), 0
         else:
             i = bisect_right(self._starts, t) - 1
             s = (t - self._starts[i]) * self._inv[i]
-            out = self._D[i] @ (s ** _EXPS)
-            out.flags.writeable = False
+            packed[:PACKED_PSI] = (self._D[i] @ (s ** _EXPS)).reshape(PACKED_PSI)
             seg = self._segs[i]
         psi, psi_dot, psi_ddot = self._yaw(t)
-        return Reference(t, out[0], out[1], out[2], out[3], out[4],
-                         psi, psi_dot, psi_ddot, seg, done)
+        packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
+        packed.flags.writeable = False
+        return Reference(t, packed[0:3], packed[3:6], packed[6:9], packed[9:12], packed[12:15],
+                         psi, psi_dot, psi_ddot, seg, done, packed)
 
     __call__ = evaluate
 
