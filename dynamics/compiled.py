@@ -542,11 +542,13 @@ def taut_tension(P, x, u, d, ground_force):
 
 
 @kernel
-def taut_tension_and_rk4(P, x, u, d_tension, d, h, n):
-    """(:func:`rk4` of x, then :func:`taut_tension` at x under u and ``d_tension``) in one call: the step and
-    the log's cable columns at its start, away from the ground (no ground force)."""
-    t, rx, ry, rz = taut_tension(P, x, u, d_tension, np.empty(0))
-    return rk4(P, x, u, d, h, n), t, rx, ry, rz
+def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n):
+    """u saturated (:func:`saturate`), then :func:`rk4` of x and :func:`taut_tension` at x under it and
+    ``d_tension``, in one call: (the saturated u, the step, the log's cable columns at its start), away from the
+    ground (no ground force)."""
+    us = saturate(u, lo, hi)
+    t, rx, ry, rz = taut_tension(P, x, us, d_tension, np.empty(0))
+    return us, rk4(P, x, us, d, h, n), t, rx, ry, rz
 
 
 # ---------------------------------------------------------------- the slack cable with the ground

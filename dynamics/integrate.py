@@ -211,12 +211,11 @@ class Plant:
             start = self.tension_and_load(u)
             self.update(u, dt, d)
             return start
-        u_applied = compiled.saturate(np.asarray(u, dtype=float), self._u_min, self._u_max)
         d_start = self._d                   # what tension_and_load reads: the last period's disturbance
-        self.last_input = u_applied
         self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
-        y, t, rx, ry, rz = compiled.taut_tension_and_rk4(self._kernel_params, x, u_applied, d_start,
-                                                         _NO_FORCE if d is None else self._d, h, n)
+        self.last_input, y, t, rx, ry, rz = compiled.taut_tension_and_rk4(
+            self._kernel_params, x, np.asarray(u, dtype=float), self._u_min, self._u_max, d_start,
+            _NO_FORCE if d is None else self._d, h, n)
         self.state = State.adopt(y)
         self._steps += 1
         self.time += dt

@@ -104,8 +104,12 @@ class SitlEndpoint:
             self.v.update(u)
             return
         v = self.v
-        u = v.params.saturate(np.asarray(u, float))
-        d = v.disturbance(v.t)[:3] if v.disturbance is not None else np.zeros(3)
+        d = v.disturbance(v.t)[:3] if v.disturbance is not None else _NO_DISTURBANCE
         t, x = v.t, v.state.x.copy()
         tether = v.update(u, tether_row=True)
-        self.log.write(t, x, u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos, tether=tether)
+        # v.u: u saturated as the plant applied it, VehicleParams.saturate's values
+        self.log.write(t, x, v.u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos, tether=tether)
+
+
+_NO_DISTURBANCE = np.zeros(3)
+_NO_DISTURBANCE.flags.writeable = False

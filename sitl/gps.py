@@ -225,24 +225,25 @@ class DgpsEmulator:
         """Measure fixes ks (batched; same draws as one at a time) and queue the kept ones."""
         prm = self.params
         m = len(ks)
-        tk = np.array([self.fix_time(int(k)) for k in ks])
         # Noise first, for every fix, so dropouts never shift the noise stream.
-        z = self._noise_rng.standard_normal((m, 6))
-        lost = self._drop_rng.random(m) < prm.dropout_prob
-        sig = np.array([prm.pos_sigma_m] * 3 + [prm.vel_sigma_m_s] * 3)
-        pm = p + np.outer(tk - t, v) + z[:, :3] * sig[:3]
-        vm = v + z[:, 3:] * sig[3:]
+        z = self._noise_rng.standard_normal((m, 6)).tolist()
+        lost = (self._drop_rng.random(m) < prm.dropout_prob).tolist()
+        sp, sv = prm.pos_sigma_m, prm.vel_sigma_m_s
+        px, py, pz = p.tolist()
+        vx, vy, vz = v.tolist()
         self.fixes_taken += m
-        for i, k in enumerate(ks):
-            k = int(k)
-            if lost[i] or self._in_outage(tk[i]):
+        for i, k in enumerate(ks.tolist()):
+            tk = self.fix_time(k)
+            if lost[i] or self._in_outage(tk):
                 self.fixes_dropped += 1
                 continue
-            lat, lon, alt = enu_to_geodetic(*pm[i].tolist(), self.home)
+            # p + (t_k - t) v + noise, v + noise: float by float, the order numpy's arrays summed in
+            dt, (n0, n1, n2, n3, n4, n5) = tk - t, z[i]
+            pm = ((px + dt * vx) + n0 * sp, (py + dt * vy) + n1 * sp, (pz + dt * vz) + n2 * sp)
+            lat, lon, alt = enu_to_geodetic(*pm, self.home)
             self._pending.append(GpsFix(
-                seq=k, t_validity=float(tk[i]), t_available=float(tk[i]) + prm.latency_s,
-                time_usec=self._fix_usec(k),
-                p_enu=tuple(float(c) for c in pm[i]), v_enu=tuple(float(c) for c in vm[i]),
+                seq=k, t_validity=tk, t_available=tk + prm.latency_s, time_usec=self._fix_usec(k),
+                p_enu=pm, v_enu=(vx + n3 * sv, vy + n4 * sv, vz + n5 * sv),
                 lat_deg=lat, lon_deg=lon, alt_m=alt,
                 h_acc_m=prm.pos_sigma_m, v_acc_m=prm.pos_sigma_m, vel_acc_m_s=prm.vel_sigma_m_s,
                 fix_type=GPS_FIX_TYPE_DGPS, satellites_visible=prm.satellites))

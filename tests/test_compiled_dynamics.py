@@ -257,9 +257,12 @@ def test_taut_tension_and_rk4_is_the_tension_then_the_step(rng):
     for q, qd, u, d in _states(rng, 20):
         x = np.concatenate([q, qd])
         d_before = rng.normal(0.0, 0.5, 10)
-        y, *tension = compiled.taut_tension_and_rk4(P, x, u, d_before, d, 0.005, 2)
-        assert np.array_equal(y, compiled.rk4(P, x, u, d, 0.005, 2))
-        assert tuple(tension) == compiled.taut_tension(P, x, u, d_before, np.empty(0))
+        lo, hi = np.array(model.params.u_min), np.array(model.params.u_max)
+        u = u * 1.6 - 2.0                             # beyond the limits on some draws
+        us, y, *tension = compiled.taut_tension_and_rk4(P, x, u, lo, hi, d_before, d, 0.005, 2)
+        assert np.array_equal(us, model.params.saturate(u))
+        assert np.array_equal(y, compiled.rk4(P, x, us, d, 0.005, 2))
+        assert tuple(tension) == compiled.taut_tension(P, x, us, d_before, np.empty(0))
 
 
 @pytest.mark.parametrize("model", MODELS[:2], ids=["nominal", "perturbed1"])

@@ -473,3 +473,14 @@ def test_the_vertical_cycle_holds_climbs_and_descends_at_its_rates_to_the_presse
     assert tr.evaluate(tr.end_time + 5.0).pos[2] == pytest.approx(0.098)   # 5 cm below: the gear pressed down
     with pytest.raises(ValueError, match="must be above the start"):
         vertical_cycle([0, 0, 0.148], height=0.1)
+
+
+def test_evaluate_builds_the_reference_its_constructor_builds():
+    """The fast construction of evaluate(): every field the dataclass's own constructor sets, still frozen."""
+    traj = square_path()
+    for t in (-1.0, 2.5, 9.0, traj.end_time + 1.0):
+        ref = traj.evaluate(t)
+        again = Reference(**{f.name: getattr(ref, f.name) for f in dataclasses.fields(Reference)})
+        assert again == ref and again.packed is ref.packed and repr(again) == repr(ref)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            ref.psi = 0.0

@@ -289,5 +289,6 @@ def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monk
         got = b.update(u, tether_row=True)
         assert np.array_equal(got, want, equal_nan=True), k
         assert np.array_equal(b.plant.state.x, a.plant.state.x) and b.t == a.t
+        assert np.array_equal(b.u, b.params.saturate(u)) and np.array_equal(b.u, a.u)   # the row's input
     assert len(calls) == fused
     assert b.update(trim) is None

@@ -685,11 +685,15 @@ def _rates_dict(rates: np.ndarray) -> dict:
 
 
 _PACKED_STEP: dict[tuple, tuple] = {}
+_LAST_PACKED = [(None, None, 0, None, None, None, "")]
 
 
 def _packed(mode: str, model: TiltrotorModel, gains: GainSet, ref):
     """(mode index, reference, model, gain table, options) as the kernels take them; all but the reference are
     packed once per (mode, model, gain set), kept while they live."""
+    hit = _LAST_PACKED[0]
+    if hit[0] is model and hit[1] is gains and hit[6] == mode:       # the usual case: the last step's
+        return hit[2], reference_vector(ref), hit[3], hit[4], hit[5]
     hit = _PACKED_STEP.get((mode, id(model), id(gains)))
     if hit is None or hit[0] is not model or hit[1] is not gains:
         if mode not in gains.modes:
@@ -698,7 +702,8 @@ def _packed(mode: str, model: TiltrotorModel, gains: GainSet, ref):
         if len(_PACKED_STEP) >= 64:            # a long campaign's models and gain sets: keep the recent ones
             _PACKED_STEP.clear()
         hit = _PACKED_STEP[(mode, id(model), id(gains))] = (model, gains, _mode_index(mode), model_vector(model),
-                                                            table, opts)
+                                                            table, opts, mode)
+    _LAST_PACKED[0] = hit
     return hit[2], reference_vector(ref), hit[3], hit[4], hit[5]
 
 

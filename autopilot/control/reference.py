@@ -123,6 +123,20 @@ class Reference:
     packed: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
+(_SET_T, _SET_POS, _SET_VEL, _SET_ACC, _SET_JERK, _SET_SNAP, _SET_PSI, _SET_PSI_DOT, _SET_PSI_DDOT, _SET_SEGMENT,
+ _SET_DONE, _SET_PACKED) = (Reference.__dict__[f].__set__ for f in Reference.__slots__)
+
+
+def _new_reference(t, pos, vel, acc, jerk, snap, psi, psi_dot, psi_ddot, segment, done, packed) -> Reference:
+    """``Reference(...)`` of every field without the frozen ``__init__`` 's ``object.__setattr__`` per field:
+    the slots set directly, half the cost."""
+    ref = object.__new__(Reference)
+    _SET_T(ref, t), _SET_POS(ref, pos), _SET_VEL(ref, vel), _SET_ACC(ref, acc), _SET_JERK(ref, jerk)
+    _SET_SNAP(ref, snap), _SET_PSI(ref, psi), _SET_PSI_DOT(ref, psi_dot), _SET_PSI_DDOT(ref, psi_ddot)
+    _SET_SEGMENT(ref, segment), _SET_DONE(ref, done), _SET_PACKED(ref, packed)
+    return ref
+
+
 # ----------------------------------------------------------------------------
 # Validation helpers
 # ----------------------------------------------------------------------------
@@ -603,8 +617,8 @@ class Trajectory:
         psi, psi_dot, psi_ddot = self._yaw(t)
         packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
         packed.flags.writeable = False
-        return Reference(t, packed[0:3], packed[3:6], packed[6:9], packed[9:12], packed[12:15],
-                         psi, psi_dot, psi_ddot, seg, done, packed)
+        return _new_reference(t, packed[0:3], packed[3:6], packed[6:9], packed[9:12], packed[12:15],
+                              psi, psi_dot, psi_ddot, seg, done, packed)
 
     __call__ = evaluate
 
