@@ -19,7 +19,7 @@ from dynamics.config import ParamError
 from dynamics.contact import GROUND_Z, check_contact_substep
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.integrate import Plant
-from dynamics.kinematics import body_rates_kernel
+from dynamics.kinematics import readings_kernel
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
 from dynamics.state import State
@@ -31,13 +31,9 @@ from mavlink_contract.sim_link import SensorFrame
 from .config import SitlConfig
 from .gps import DgpsEmulator, SensorParams
 
-#: State indices of the readings of :meth:`SitlVehicle.sensors` in frame order: eta, (body rates, computed),
-#: alpha, alpha_dot, gamma, gamma_dot.
-_SENSED = np.array([3, 4, 5, 13, 14, 15, 6, 7, 16, 17, 8, 9, 18, 19])
-
-
 def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
-    """Which readings of :data:`_SENSED` get white noise and their sigmas (None: no noise at all)."""
+    """Which readings (:func:`dynamics.kinematics.readings_kernel`: eta, body rates, alpha, alpha_dot, gamma,
+    gamma_dot) get white noise and their sigmas (None: no noise at all)."""
     groups = ((0, 3, c.attitude_sigma_rad), (3, 6, c.gyro_sigma_rad_s), (6, 8, c.servo_sigma_rad),
               (8, 10, c.servo_rate_sigma_rad_s), (10, 12, c.load_sigma_rad), (12, 14, c.load_rate_sigma_rad_s))
     at = [i for lo, hi, s in groups if s > 0 for i in range(lo, hi)]
@@ -100,6 +96,7 @@ class SitlVehicle:
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
         self._baro_rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))   # its own: the others unchanged
         self._baro_sigma = sensors.baro_sigma3_m / 3.0
+        self._baro_block: list[float] = []       # the next draws, last first
         self._noise_at, self._noise_sigma = _noise_layout(config)
         self._home_alt = sensors.home_alt_m
         self.disturbance = disturbance
@@ -204,15 +201,22 @@ class SitlVehicle:
         """Whether any gear point touches the ground (the SITL's truth; never sent as a flag)."""
         return self.plant.contact is not None and self.plant.contact.any_gear_touching()
 
+    _BARO_BLOCK = 256
+
+    def _baro_draw(self) -> float:
+        """The barometer's next noise draw: the stream of one ``normal`` per reading, drawn in blocks."""
+        if not self._baro_block:
+            self._baro_block = self._baro_rng.normal(0.0, self._baro_sigma, self._BARO_BLOCK).tolist()[::-1]
+        return self._baro_block.pop()
+
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
-        v = x[_SENSED]                                        # eta, (rates), alpha, alpha_dot, gamma, gamma_dot
-        v[3:6] = body_rates_kernel(x[3], x[4], x[13:16])      # body rates omega_B = W_eta eta_dot (2.39)
+        v = readings_kernel(x)          # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
         fixes = self.gps.sample(self.t, x[0:3], x[10:13])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
-        alt = self._home_alt + x[2] + (self._baro_rng.normal(0.0, self._baro_sigma) if self._baro_sigma > 0 else 0.0)
+        alt = self._home_alt + x[2] + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
         return SensorFrame(t=self.t, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
                            gamma_dot=v[12:14], fixes=tuple(fixes), truth=x.copy() if truth else None,
                            pressure_hpa=isa_pressure_hpa(alt))

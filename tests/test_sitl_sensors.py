@@ -34,3 +34,20 @@ def test_readings_are_the_state_plus_one_draw_per_noisy_reading_in_frame_order(o
             assert np.array_equal(g, want)
         assert np.array_equal(frame.truth, x) and frame.truth is not x
         v.t += 0.01
+
+
+def test_barometer_noise_is_one_draw_per_reading_of_its_own_stream():
+    """The barometer's pressure is the ISA pressure at home + z + one normal draw per frame of the stream of seed
+    [seed, 11] (drawn in blocks: the same values as one call per reading, past a block's end)."""
+    from mavlink_contract.geodesy import isa_pressure_hpa
+
+    conf = plan_config([], **{"sitl.spawn": "air"})
+    v = SitlVehicle(conf.vehicle, conf.sitl, conf.gps, seed=5)
+    ref = np.random.default_rng(np.random.SeedSequence([5, 11]))
+    sigma = conf.gps.baro_sigma3_m / 3.0
+    assert sigma > 0
+    for _ in range(2 * SitlVehicle._BARO_BLOCK + 7):
+        x = v.plant.state.x
+        want = isa_pressure_hpa(conf.gps.home_alt_m + x[2] + ref.normal(0.0, sigma))
+        assert v.sensors().pressure_hpa == want
+        v.t += 0.01
