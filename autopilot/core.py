@@ -439,6 +439,8 @@ class Autopilot:
         if self.estimator.kind == "truth":
             return
         age = t - (self.last_fix_t if self.last_fix_t is not None else 0.0)
+        if not self.failsafe and age <= self.cfg.gps_hold_s and age <= self.cfg.gps_land_s:   # fixes flowing
+            return
         airborne = self.landed_state not in (LandedState.ON_GROUND, LandedState.UNDEFINED)
         if age > self.cfg.gps_land_s and self.failsafe != "gps_land":
             self.failsafe = "gps_land"

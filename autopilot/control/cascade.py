@@ -58,7 +58,7 @@ from .reference import (PACKED_ACC, PACKED_JERK, PACKED_LEN, PACKED_POS, PACKED_
 MODES = ("nlpt", "nlls", "pendulum", "nlsd")
 
 
-@dataclass
+@dataclass(slots=True)
 class CascadeState:
     """Explicit controller memory (no hidden state).
 
