@@ -149,34 +149,37 @@ class SitlVehicle:
         With ``tether_row``, returns :meth:`tether_row` ``(u)`` at the period's start (the plant computes it with
         its step: :meth:`dynamics.integrate.Plant.update_with_tension`), else None.
         """
+        plant, dt = self.plant, self.dt
         self.d = self.disturbance(self.t) if self.disturbance is not None else np.zeros(10)
-        sink_before, touching_before = -float(self.plant.state.x[12]), self.on_ground()
+        sink_before, touching_before = -float(plant.state.x[12]), self.on_ground()
         row = None
         if tether_row:
-            taut = float(self.plant.taut)
-            tension, p4 = self.plant.update_with_tension(u, self.dt, self.d)
+            taut = float(plant.taut)
+            tension, p4 = plant.update_with_tension(u, dt, self.d)
             row = np.array([tension, taut, p4[0], p4[1], p4[2], float(touching_before)])
         else:
-            self.plant.update(u, self.dt, self.d)
-        if not touching_before and self.on_ground():
-            self.landings.append((self.k * self.dt + self.dt, max(0.0, sink_before, -float(self.plant.state.x[12]))))
-        self.u = self.plant.last_input
+            plant.update(u, dt, self.d)
+        touching = self.on_ground()
+        if touching and not touching_before:
+            self.landings.append((self.k * dt + dt, max(0.0, sink_before, -float(plant.state.x[12]))))
+        self.u = plant.last_input
         self.k += 1
-        self.t = self.k * self.dt
-        if self.plant.contact is not None and not self.crash_reason:
-            self._check_crash()
+        self.t = self.k * dt
+        if plant.contact is not None and not self.crash_reason:
+            self._check_crash(touching)
         return row
 
-    def _check_crash(self) -> None:
-        c, x = self.config, self.plant.state.x
-        for speed in self.plant.contact.gear.take_touchdowns():
+    def _check_crash(self, touching: bool) -> None:
+        """Set ``crash_reason`` after a period that ended ``touching`` the ground (any gear point) or not."""
+        c, x, gear = self.config, self.plant.state.x, self.plant.contact.gear
+        for speed in (gear.take_touchdowns() if gear.new_touchdowns else ()):
             self.touchdowns.append((self.t, speed))
             if speed > c.crash_touchdown_speed_m_s:
                 self.crash_reason = (f"touchdown at {speed:.2f} m/s (limit {c.crash_touchdown_speed_m_s:g}) "
                                      f"at t = {self.t:.2f} s, roll {math.degrees(x[3]):.1f} deg, "
                                      f"pitch {math.degrees(x[4]):.1f} deg")
                 return
-        if self.plant.contact.any_gear_touching():
+        if touching:
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(x[3]) * math.cos(x[4])))))
             if tilt > c.crash_tilt_deg:
                 self.crash_reason = (f"tipped over: tilt {tilt:.1f} deg on the ground (limit {c.crash_tilt_deg:g}) "
