@@ -34,9 +34,25 @@ def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
     x, y, z and psi are free (section 3.3.1); the ten unknowns
     [phi, theta, alpha_R, alpha_L, gamma_1, gamma_2, f_R, f_L, tau_aR, tau_aL]
     solve the ten equations B(q) u - G(q) = 0 with f_R, f_L > 0. Solved by
-    Levenberg-Marquardt from the level-hover guess, to machine precision.
+    Levenberg-Marquardt from the level-hover guess, to machine precision, once per model class, parameters
+    and arguments (a flight asks four times, a study thousands): the cached point's arrays are read-only.
     """
     psi = float(psi)
+    key = (type(model), model.params, psi, tuple(float(c) for c in position), bool(inverted))
+    eq = _SOLVED.get(key)
+    if eq is None:
+        eq = _solve_hover(model, psi, position, inverted)
+        if len(_SOLVED) >= 256:
+            _SOLVED.clear()
+        _SOLVED[key] = eq
+    return eq
+
+
+_SOLVED: dict[tuple, Equilibrium] = {}
+
+
+def _solve_hover(model: TiltrotorModel, psi: float, position, inverted: bool) -> Equilibrium:
+    """:func:`hover_equilibrium`, solved."""
 
     def unpack(z):
         q = np.array([*position, z[0], z[1], psi, z[2], z[3], z[4], z[5]], dtype=float)
@@ -53,4 +69,6 @@ def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
     res = float(np.max(np.abs(residual(sol.x))))
     if u[0] <= 0 or u[1] <= 0 or res > 1e-8:
         raise RuntimeError(f"hover equilibrium not found (residual {res:.3g}, thrusts {u[:2]})")
-    return Equilibrium(q=q, u=np.asarray(u, float), residual=res)
+    q, u = np.array(q, float), np.array(u, float)
+    q.flags.writeable = u.flags.writeable = False
+    return Equilibrium(q=q, u=u, residual=res)

@@ -17,7 +17,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from dynamics.config import ParamError, as_float, as_vector, load_yaml_mapping, params_path
+from configuration.loader import read_yaml
+from dynamics.config import ParamError, as_float, as_vector, params_path
 from dynamics.kinematics import COORDINATE_NAMES
 
 SCENARIO_DIR = params_path("scenarios")
@@ -74,7 +75,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not path.exists():
             raise ParamError(path, None, f"unknown scenario {name_or_path!r} "
                                          f"(known: {', '.join(scenario_names())})")
-    raw = load_yaml_mapping(path)
+    raw = read_yaml(path)[0]             # parsed once per file version (a study loads it per run)
     src = str(path)
     allowed = {"name", "description", "duration", "controller", "vehicle", "load", "initial", "reference",
                "disturbances", "swing_after", "extra", "estimator", "gains", "force_noise", "spawn"}
