@@ -542,13 +542,52 @@ def taut_tension(P, x, u, d, ground_force):
 
 
 @kernel
+def _same_values(a, b):
+    """``a`` and ``b`` of one length, equal entry by entry with the same signs (so every sum with them is too)."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    for i in range(a.shape[0]):
+        if not (a[i] == b[i] and math.copysign(1.0, a[i]) == math.copysign(1.0, b[i])):
+            return False
+    return True
+
+
+@kernel
 def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n):
     """u saturated (:func:`saturate`), then :func:`rk4` of x and :func:`taut_tension` at x under it and
     ``d_tension``, in one call: (the saturated u, the step, the log's cable columns at its start), away from the
-    ground (no ground force)."""
+    ground (no ground force).
+
+    When ``d_tension`` is ``d`` in value, the tension takes the first stage's q_dd, the acceleration
+    :func:`taut_tension` would compute again (the same call on the same inputs).
+    """
     us = saturate(u, lo, hi)
-    t, rx, ry, rz = taut_tension(P, x, us, d_tension, np.empty(0))
-    return us, rk4(P, x, us, d, h, n), t, rx, ry, rz
+    shared = _same_values(d_tension, d)
+    t = rx = ry = rz = 0.0
+    if not shared:
+        t, rx, ry, rz = taut_tension(P, x, us, d_tension, np.empty(0))
+    W = _workspace()
+    tau = W[10]
+    k1, k2, k3, k4, z = np.empty(20), np.empty(20), np.empty(20), np.empty(20), np.empty(20)
+    y = x.copy()
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for step in range(n):          # rk4's steps, its arithmetic
+        _derivative(P, y, us, d, W, tau, k1)
+        if step == 0 and shared:   # W[9][4]: the cosines and sines at x, as taut_tension leaves them
+            t, rx, ry, rz = _cable_tension(P, W[9][4], x[10:], k1[10:], np.empty(0))
+        for i in range(20):
+            z[i] = y[i] + hh * k1[i]
+        _derivative(P, z, us, d, W, tau, k2)
+        for i in range(20):
+            z[i] = y[i] + hh * k2[i]
+        _derivative(P, z, us, d, W, tau, k3)
+        for i in range(20):
+            z[i] = y[i] + h * k3[i]
+        _derivative(P, z, us, d, W, tau, k4)
+        for i in range(20):
+            y[i] = y[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
+    return us, y, t, rx, ry, rz
 
 
 # ---------------------------------------------------------------- the slack cable with the ground

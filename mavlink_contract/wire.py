@@ -133,8 +133,7 @@ class _Spec:
             p, kind = tuple_pos[name]
             if kind == "str":
                 slots += [name, f"_{name}_raw"]
-                sets += (f"    r = t[{p}].rstrip(b'\\x00')\n    m._{name}_raw = r\n"
-                         f"    m.{name} = r.split(b'\\x00', 1)[0].decode('ascii', errors='replace')\n")
+                sets += f"    m._{name}_raw, m.{name} = _TEXTS.get(t[{p}]) or _text(t[{p}])\n"
             elif kind:
                 slots.append(name)
                 sets += f"    m.{name} = list(t[{p}:{p + kind}])\n"
@@ -145,6 +144,7 @@ class _Spec:
                                      {"__slots__": tuple(slots), "_type": cls.msgname, "_msgid": self.msgid,
                                       "_fieldnames": tuple(cls.fieldnames), "_cls": cls, "__module__": __name__})
         ns["_new"], ns["_Encoded"], ns["_spec"], ns["_unpack"] = object.__new__, Encoded, self, unpacker.unpack
+        ns["_TEXTS"], ns["_text"] = _TEXTS, _text
         src = (f"def pack_msg(m):\n    return _pack({', '.join(a for a, _ in wire_args)})\n"
                f"def pack_args({', '.join(params)}):\n    return _pack({', '.join(b for _, b in wire_args)})\n"
                f"def encoded({', '.join(params)}):\n"
@@ -163,6 +163,17 @@ class _Spec:
 
 
 _SPECS: dict[type, _Spec] = {}
+_TEXTS: dict[bytes, tuple[bytes, str]] = {}       # a char field's wire bytes -> (raw, text), the names that repeat
+
+
+def _text(wire: bytes) -> tuple[bytes, str]:
+    """A char field as pymavlink decodes it: the bytes without trailing NULs, the text up to the first NUL
+    (remembered for the first 256 distinct values: a link's names, ``servo_load`` and ``truth``, repeat)."""
+    raw = wire.rstrip(b"\x00")
+    out = raw, raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
+    if len(_TEXTS) < 256:
+        _TEXTS[wire] = out
+    return out
 
 
 def _spec_of(cls) -> _Spec:

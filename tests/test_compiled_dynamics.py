@@ -259,10 +259,12 @@ def test_taut_tension_and_rk4_is_the_tension_then_the_step(rng):
         d_before = rng.normal(0.0, 0.5, 10)
         lo, hi = np.array(model.params.u_min), np.array(model.params.u_max)
         u = u * 1.6 - 2.0                             # beyond the limits on some draws
-        us, y, *tension = compiled.taut_tension_and_rk4(P, x, u, lo, hi, d_before, d, 0.005, 2)
-        assert np.array_equal(us, model.params.saturate(u))
-        assert np.array_equal(y, compiled.rk4(P, x, us, d, 0.005, 2))
-        assert tuple(tension) == compiled.taut_tension(P, x, us, d_before, np.empty(0))
+        for before in (d_before, d, d.copy(), -0.0 * d, np.empty(0)):   # a change of disturbance, none, the same
+            for n in (1, 2):
+                us, y, *tension = compiled.taut_tension_and_rk4(P, x, u, lo, hi, before, d, 0.01 / n, n)
+                assert np.array_equal(us, model.params.saturate(u))
+                assert np.array_equal(y, compiled.rk4(P, x, us, d, 0.01 / n, n))
+                assert tuple(tension) == compiled.taut_tension(P, x, us, before, np.empty(0))
 
 
 @pytest.mark.parametrize("model", MODELS[:2], ids=["nominal", "perturbed1"])
