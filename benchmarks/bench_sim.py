@@ -43,7 +43,8 @@ def _stages():
             (sitl_end.SitlEndpoint, "frame_messages", "codec"), (sitl_end.SitlEndpoint, "absorb", "codec"),
             (ap_end.AutopilotEndpoint, "feed", "codec"), (ap_end.AutopilotEndpoint, "answer", "codec"),
             (est.StateEstimator, "update", "estimator"), (core.Autopilot, "control_step", "core (modes, phases)"),
-            (sitl_end.SitlEndpoint, "advance", "logging"), (runner.LogRecorder, "write", "logging")]
+            (sitl_end.SitlEndpoint, "advance", "logging"), (runner.LogRecorder, "write", "logging"),
+            (runner, "fly", "runner loop"), (runner, "control_period", "runner loop")]
 
 
 @contextmanager
@@ -118,7 +119,8 @@ def timer_cost() -> float:
 
 def breakdown(scenario: str, estimator: str | None = None) -> dict:
     """Microseconds per period of each stage (one timed run, wall time on a quiet machine, each stage's timer
-    cost subtracted); the remainder of the untimed run's CPU time per period is the runner's loop and the rest."""
+    cost subtracted); the remainder of the untimed run's CPU time per period is the set-up (configuration,
+    both ends), the scoring and what the timers miss (it carries the runs' spread)."""
     overhead = timer_cost()
     _, _, _ = timed_run(scenario, estimator)
     c_plain, _, steps = timed_run(scenario, estimator)
@@ -127,7 +129,7 @@ def breakdown(scenario: str, estimator: str | None = None) -> dict:
         timed_run(scenario, estimator)
     calls = totals.pop("_calls")
     per_step = {k: round(1e6 * (v - calls[k] * overhead) / steps, 1) for k, v in sorted(totals.items())}
-    per_step["runner loop and the rest"] = round(1e6 * c_plain / steps - sum(per_step.values()), 1)
+    per_step["set-up, scoring and the rest"] = round(1e6 * c_plain / steps - sum(per_step.values()), 1)
     per_step["total"] = round(1e6 * c_plain / steps, 1)
     return per_step
 
