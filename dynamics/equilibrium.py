@@ -35,7 +35,7 @@ def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
     [phi, theta, alpha_R, alpha_L, gamma_1, gamma_2, f_R, f_L, tau_aR, tau_aL]
     solve the ten equations B(q) u - G(q) = 0 with f_R, f_L > 0. Solved by
     Levenberg-Marquardt from the level-hover guess, to machine precision, once per model class, parameters
-    and arguments (a flight asks four times, a study thousands): the cached point's arrays are read-only.
+    and arguments (a flight asks four times, a study thousands); each call gets its own copy of the arrays.
     """
     psi = float(psi)
     key = (type(model), model.params, psi, tuple(float(c) for c in position), bool(inverted))
@@ -45,7 +45,7 @@ def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
         if len(_SOLVED) >= 256:
             _SOLVED.clear()
         _SOLVED[key] = eq
-    return eq
+    return Equilibrium(q=eq.q.copy(), u=eq.u.copy(), residual=eq.residual)
 
 
 _SOLVED: dict[tuple, Equilibrium] = {}
@@ -69,6 +69,4 @@ def _solve_hover(model: TiltrotorModel, psi: float, position, inverted: bool) ->
     res = float(np.max(np.abs(residual(sol.x))))
     if u[0] <= 0 or u[1] <= 0 or res > 1e-8:
         raise RuntimeError(f"hover equilibrium not found (residual {res:.3g}, thrusts {u[:2]})")
-    q, u = np.array(q, float), np.array(u, float)
-    q.flags.writeable = u.flags.writeable = False
-    return Equilibrium(q=q, u=u, residual=res)
+    return Equilibrium(q=np.array(q, float), u=np.array(u, float), residual=res)

@@ -308,7 +308,8 @@ def test_reference_packed_is_the_reference_in_the_kernels_layout():
     for t in (-1.0, 0.0, 3.3, 7.9, 12.0, traj.end_time + 1.0):
         ref = traj.evaluate(t)
         p = ref.packed
-        assert not p.flags.writeable and reference_vector(ref) is p
+        r = reference_vector(ref)
+        assert not p.flags.writeable and r.flags.writeable and np.array_equal(r, p)
         assert np.array_equal(p, np.concatenate([ref.pos, ref.vel, ref.acc, ref.jerk, ref.snap,
                                                  [ref.psi, ref.psi_dot, ref.psi_ddot]]))
         assert all(np.shares_memory(getattr(ref, k), p) for k in ("pos", "vel", "acc", "jerk", "snap"))

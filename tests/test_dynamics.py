@@ -385,20 +385,23 @@ def test_drag_torque_ratio_is_the_yaw_torque_per_newton_2_56(model, params):
     assert B[5, 1] == pytest.approx(-drag_torque_ratio(params) * np.cos(params.beta), rel=1e-15)
 
 
-def test_hover_equilibrium_is_solved_once_per_vehicle_and_read_only():
+def test_hover_equilibrium_is_solved_once_per_vehicle_each_caller_its_own_copy():
     """The cached equilibrium: one solve per (model class, parameters, yaw, position, inverted), the solver's
-    values, its arrays read-only so no caller can change another's."""
+    values, and every caller its own arrays (changing them changes no other caller's)."""
+    from dynamics import equilibrium
     from dynamics.equilibrium import _solve_hover, hover_equilibrium
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle
 
     p = load_vehicle()
+    solves = len(equilibrium._SOLVED)
     a, b = hover_equilibrium(TiltrotorModel(p)), hover_equilibrium(TiltrotorModel(load_vehicle()))
-    assert a is b
+    assert len(equilibrium._SOLVED) <= solves + 1
     fresh = _solve_hover(TiltrotorModel(p), 0.0, (0.0, 0.0, 0.0), False)
-    assert np.array_equal(a.q, fresh.q) and np.array_equal(a.u, fresh.u) and a.residual == fresh.residual
-    with pytest.raises(ValueError):
-        a.u[0] = 0.0
+    for eq in (a, b):
+        assert np.array_equal(eq.q, fresh.q) and np.array_equal(eq.u, fresh.u) and eq.residual == fresh.residual
+    a.u[0] = 0.0
+    assert b.u[0] == fresh.u[0] == hover_equilibrium(TiltrotorModel(p)).u[0]
     other = hover_equilibrium(TiltrotorModel(p.perturbed(0.3, np.random.default_rng(1))))
     assert other is not a and not np.array_equal(other.u, a.u)
     assert hover_equilibrium(TiltrotorModel(p), position=(0.0, 0.0, 2.0)).q[2] == 2.0

@@ -140,10 +140,11 @@ _NO_DERIVATIVE = np.zeros(3)
 
 
 def reference_vector(ref) -> np.ndarray:
-    """The reference point as the kernels take it (R_* layout, a :class:`~autopilot.control.reference.Reference` 's
-    ``packed``); missing ``jerk``/``snap`` count as zero."""
+    """The reference point as the kernels take it (R_* layout: a copy of a
+    :class:`~autopilot.control.reference.Reference` 's ``packed``, writable as every other, so the kernels keep one
+    compiled signature); missing ``jerk``/``snap`` count as zero."""
     if type(ref) is Reference and ref.packed is not None:
-        return ref.packed
+        return ref.packed.copy()
     jerk, snap = getattr(ref, "jerk", None), getattr(ref, "snap", None)
     return np.concatenate((ref.pos, ref.vel, ref.acc, _NO_DERIVATIVE if jerk is None else jerk,
                            _NO_DERIVATIVE if snap is None else snap, (ref.psi, ref.psi_dot, ref.psi_ddot)),
