@@ -466,25 +466,32 @@ def rk4(P, x, u, d, h, n):
     x + (0.5 h) k2 and x + h k3, every sum in the order numpy evaluates rk4_step's.
     """
     W = _workspace()
-    tau = W[10]
-    k1, k2, k3, k4, z = np.empty(20), np.empty(20), np.empty(20), np.empty(20), np.empty(20)
+    k = np.empty((5, 20))          # k1 .. k4 and the stage point
     y = x.copy()
+    for _ in range(n):
+        _derivative(P, y, u, d, W, W[10], k[0])
+        _rk4_rest(P, y, u, d, h, W, k)
+    return y
+
+
+@kernel(inline="always")
+def _rk4_rest(P, y, u, d, h, W, k):
+    """The RK4 step of y after its first stage k[0]: the stages at y + (0.5 h) k1, y + (0.5 h) k2, y + h k3, then
+    y += (h/6)(k1 + 2 k2 + 2 k3 + k4), in place (k: rows k1 .. k4 and the stage point)."""
+    tau, z = W[10], k[4]
     hh = 0.5 * h
     h6 = h / 6.0
-    for _ in range(n):
-        _derivative(P, y, u, d, W, tau, k1)
-        for i in range(20):
-            z[i] = y[i] + hh * k1[i]
-        _derivative(P, z, u, d, W, tau, k2)
-        for i in range(20):
-            z[i] = y[i] + hh * k2[i]
-        _derivative(P, z, u, d, W, tau, k3)
-        for i in range(20):
-            z[i] = y[i] + h * k3[i]
-        _derivative(P, z, u, d, W, tau, k4)
-        for i in range(20):
-            y[i] = y[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
-    return y
+    for i in range(20):
+        z[i] = y[i] + hh * k[0, i]
+    _derivative(P, z, u, d, W, tau, k[1])
+    for i in range(20):
+        z[i] = y[i] + hh * k[1, i]
+    _derivative(P, z, u, d, W, tau, k[2])
+    for i in range(20):
+        z[i] = y[i] + h * k[2, i]
+    _derivative(P, z, u, d, W, tau, k[3])
+    for i in range(20):
+        y[i] = y[i] + h6 * (((k[0, i] + 2.0 * k[1, i]) + 2.0 * k[2, i]) + k[3, i])
 
 
 @kernel
@@ -567,26 +574,13 @@ def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n):
     if not shared:
         t, rx, ry, rz = taut_tension(P, x, us, d_tension, np.empty(0))
     W = _workspace()
-    tau = W[10]
-    k1, k2, k3, k4, z = np.empty(20), np.empty(20), np.empty(20), np.empty(20), np.empty(20)
+    k = np.empty((5, 20))
     y = x.copy()
-    hh = 0.5 * h
-    h6 = h / 6.0
-    for step in range(n):          # rk4's steps, its arithmetic
-        _derivative(P, y, us, d, W, tau, k1)
+    for step in range(n):          # rk4's steps
+        _derivative(P, y, us, d, W, W[10], k[0])
         if step == 0 and shared:   # W[9][4]: the cosines and sines at x, as taut_tension leaves them
-            t, rx, ry, rz = _cable_tension(P, W[9][4], x[10:], k1[10:], np.empty(0))
-        for i in range(20):
-            z[i] = y[i] + hh * k1[i]
-        _derivative(P, z, us, d, W, tau, k2)
-        for i in range(20):
-            z[i] = y[i] + hh * k2[i]
-        _derivative(P, z, us, d, W, tau, k3)
-        for i in range(20):
-            z[i] = y[i] + h * k3[i]
-        _derivative(P, z, us, d, W, tau, k4)
-        for i in range(20):
-            y[i] = y[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
+            t, rx, ry, rz = _cable_tension(P, W[9][4], x[10:], k[0, 10:], np.empty(0))
+        _rk4_rest(P, y, us, d, h, W, k)
     return us, y, t, rx, ry, rz
 
 
