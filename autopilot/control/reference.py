@@ -131,9 +131,18 @@ def _new_reference(t, pos, vel, acc, jerk, snap, psi, psi_dot, psi_ddot, segment
     """``Reference(...)`` of every field without the frozen ``__init__`` 's ``object.__setattr__`` per field:
     the slots set directly, half the cost."""
     ref = object.__new__(Reference)
-    _SET_T(ref, t), _SET_POS(ref, pos), _SET_VEL(ref, vel), _SET_ACC(ref, acc), _SET_JERK(ref, jerk)
-    _SET_SNAP(ref, snap), _SET_PSI(ref, psi), _SET_PSI_DOT(ref, psi_dot), _SET_PSI_DDOT(ref, psi_ddot)
-    _SET_SEGMENT(ref, segment), _SET_DONE(ref, done), _SET_PACKED(ref, packed)
+    _SET_T(ref, t)
+    _SET_POS(ref, pos)
+    _SET_VEL(ref, vel)
+    _SET_ACC(ref, acc)
+    _SET_JERK(ref, jerk)
+    _SET_SNAP(ref, snap)
+    _SET_PSI(ref, psi)
+    _SET_PSI_DOT(ref, psi_dot)
+    _SET_PSI_DDOT(ref, psi_ddot)
+    _SET_SEGMENT(ref, segment)
+    _SET_DONE(ref, done)
+    _SET_PACKED(ref, packed)
     return ref
 
 
