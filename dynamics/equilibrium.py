@@ -69,4 +69,4 @@ def _solve_hover(model: TiltrotorModel, psi: float, position, inverted: bool) ->
     res = float(np.max(np.abs(residual(sol.x))))
     if u[0] <= 0 or u[1] <= 0 or res > 1e-8:
         raise RuntimeError(f"hover equilibrium not found (residual {res:.3g}, thrusts {u[:2]})")
-    return Equilibrium(q=np.array(q, float), u=np.array(u, float), residual=res)
+    return Equilibrium(q=q, u=np.asarray(u, float), residual=res)

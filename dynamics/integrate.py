@@ -171,14 +171,11 @@ class Plant:
     # ------------------------------------------------------------------ one period
     def update(self, u: np.ndarray, dt: float, d: np.ndarray | None = None) -> State:
         """Apply ``u`` (saturated) and the generalized disturbance ``d`` for ``dt`` seconds."""
-        if dt <= 0:
-            raise ValueError(f"dt must be positive, got {dt}")
+        n, h = self._substeps(dt)
         u_applied = compiled.saturate(np.asarray(u, dtype=float), self._u_min, self._u_max)
         self.last_input = u_applied
         self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
         d_kernel = _NO_FORCE if d is None else self._d
-        n = max(1, math.ceil(dt / self.substep - 1e-9))
-        h = dt / n
         if not self.cable and self.contact is None and self.actuators is None:
             self.state = State.adopt(compiled.rk4(self._kernel_params, self.state.x, u_applied, d_kernel, h, n))
         else:
@@ -201,10 +198,7 @@ class Plant:
         On the rod (taut, no actuator dynamics) away from the ground, in one compiled call
         (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls.
         """
-        if dt <= 0:
-            raise ValueError(f"dt must be positive, got {dt}")
-        n = max(1, math.ceil(dt / self.substep - 1e-9))
-        h = dt / n
+        n, h = self._substeps(dt)
         x = self.state.x
         if not (self.taut and not self.cable and self.actuators is None
                 and (self.contact is None or (n == 1 and not self._contact_possible(x, h)))):
@@ -220,6 +214,13 @@ class Plant:
         self._steps += 1
         self.time += dt
         return t, np.array([x[0] + rx, x[1] + ry, x[2] + rz])
+
+    def _substeps(self, dt: float) -> tuple[int, float]:
+        """(n, h): the period ``dt`` in n equal RK4 substeps of at most ``substep``."""
+        if dt <= 0:
+            raise ValueError(f"dt must be positive, got {dt}")
+        n = max(1, math.ceil(dt / self.substep - 1e-9))
+        return n, dt / n
 
     def _contact_possible(self, x: np.ndarray, h: float) -> bool:
         if self.contact is None:

@@ -120,9 +120,8 @@ class _Spec:
         for name in cls.fieldnames:
             p, kind = tuple_pos[name]
             if kind == "str":      # decode rstrips NULs, then __init__ keeps the raw bytes and the text up to a NUL
-                strs += f"    r_{name} = t[{p}].rstrip(b'\\x00')\n"
-                items.append(f"'_{name}_raw': r_{name}, "
-                             f"'{name}': r_{name}.split(b'\\x00', 1)[0].decode('ascii', errors='replace')")
+                strs += f"    r_{name}, s_{name} = _TEXTS.get(t[{p}]) or _text(t[{p}])\n"
+                items.append(f"'_{name}_raw': r_{name}, '{name}': s_{name}")
             elif kind:
                 items.append(f"'{name}': list(t[{p}:{p + kind}])")
             else:

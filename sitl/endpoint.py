@@ -88,8 +88,12 @@ class SitlEndpoint:
             return None
         v = self.v
         u = v.params.saturate(np.asarray(u, float)) if u is not None else v.u
-        d = v.disturbance(v.t)[:3] if v.disturbance is not None else np.zeros(3)
-        return v.t, v.state.x.copy(), u, self.ref_pos, self.ref_psi, d, self.est_pos, v.tether_row(u)
+        return v.t, v.state.x.copy(), u, self.ref_pos, self.ref_psi, self._force_now(), self.est_pos, v.tether_row(u)
+
+    def _force_now(self) -> np.ndarray:
+        """The log's disturbance columns at the vehicle's time: the profile's force (3)."""
+        v = self.v
+        return v.disturbance(v.t)[:3] if v.disturbance is not None else _NO_DISTURBANCE
 
     def write_row(self, row: tuple | None) -> None:
         """Write a row of :meth:`row` to the log."""
@@ -104,11 +108,10 @@ class SitlEndpoint:
             self.v.update(u)
             return
         v = self.v
-        d = v.disturbance(v.t)[:3] if v.disturbance is not None else _NO_DISTURBANCE
-        t, x = v.t, v.state.x.copy()
+        t, x, d = v.t, v.state.x.copy(), self._force_now()
         tether = v.update(u, tether_row=True)
         # v.u: u saturated as the plant applied it, VehicleParams.saturate's values
-        self.log.write(t, x, v.u, self.ref_pos, self.ref_psi, d, est_pos=self.est_pos, tether=tether)
+        self.write_row((t, x, v.u, self.ref_pos, self.ref_psi, d, self.est_pos, tether))
 
 
 _NO_DISTURBANCE = np.zeros(3)

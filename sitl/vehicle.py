@@ -41,6 +41,11 @@ def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
     return np.array(at, dtype=int), (np.array(sig) if sig else None)
 
 
+def _tether_columns(tension: float, p4, taut: bool, on_ground: bool) -> np.ndarray:
+    """flightlog.log.TETHER_COLUMNS: tension, taut, load x y z, on_ground."""
+    return np.array([tension, float(taut), p4[0], p4[1], p4[2], float(on_ground)])
+
+
 def _with_initial(x0: np.ndarray, spawn: np.ndarray, initial: dict[int, float] | None) -> np.ndarray:
     """``x0`` with ``initial`` values set: positions (indices 0-2) relative to ``spawn``, the rest absolute."""
     x = x0.copy()
@@ -154,9 +159,8 @@ class SitlVehicle:
         sink_before, touching_before = -float(plant.state.x[12]), self.on_ground()
         row = None
         if tether_row:
-            taut = float(plant.taut)
-            tension, p4 = plant.update_with_tension(u, dt, self.d)
-            row = np.array([tension, taut, p4[0], p4[1], p4[2], float(touching_before)])
+            taut = plant.taut
+            row = _tether_columns(*plant.update_with_tension(u, dt, self.d), taut, touching_before)
         else:
             plant.update(u, dt, self.d)
         touching = self.on_ground()
@@ -191,8 +195,7 @@ class SitlVehicle:
     def tether_row(self, u: np.ndarray) -> np.ndarray:
         """The log's cable and ground columns (flightlog.log.TETHER_COLUMNS) at t_k under the input ``u`` held next:
         tension, taut, load x y z, on_ground."""
-        t, p4 = self.plant.tension_and_load(u)
-        return np.array([t, float(self.plant.taut), p4[0], p4[1], p4[2], float(self.on_ground())])
+        return _tether_columns(*self.plant.tension_and_load(u), self.plant.taut, self.on_ground())
 
     def at_rest_on_ground(self, speed: float = 0.01) -> bool:
         """On the gear with every gear point touching and the body slower than ``speed`` (m/s)."""

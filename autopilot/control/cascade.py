@@ -685,27 +685,18 @@ def _rates_dict(rates: np.ndarray) -> dict:
     return {STATE_FIELDS[k]: float(rates[k]) for k in range(2, 8) if not math.isnan(rates[k])}
 
 
-_PACKED_STEP: dict[tuple, tuple] = {}
-_LAST_PACKED = [(None, None, 0, None, None, None, "")]
+_LAST_PACKED = [(None, None, "", 0, None, None, None)]     # (model, gains, mode, its packed inputs) of the last step
 
 
 def _packed(mode: str, model: TiltrotorModel, gains: GainSet, ref):
-    """(mode index, reference, model, gain table, options) as the kernels take them; all but the reference are
-    packed once per (mode, model, gain set), kept while they live."""
-    hit = _LAST_PACKED[0]
-    if hit[0] is model and hit[1] is gains and hit[6] == mode:       # the usual case: the last step's
-        return hit[2], reference_vector(ref), hit[3], hit[4], hit[5]
-    hit = _PACKED_STEP.get((mode, id(model), id(gains)))
-    if hit is None or hit[0] is not model or hit[1] is not gains:
+    """(mode index, reference, model, gain table, options) as the kernels take them (model and gains packed once
+    per set, :func:`model_vector`, :func:`packed_gains`; the last step's checked first)."""
+    last = _LAST_PACKED[0]
+    if not (last[0] is model and last[1] is gains and last[2] == mode):
         if mode not in gains.modes:
             gains.outer(mode)                  # ParamError: the set has no gains for it
-        table, opts = packed_gains(gains)
-        if len(_PACKED_STEP) >= 64:            # a long campaign's models and gain sets: keep the recent ones
-            _PACKED_STEP.clear()
-        hit = _PACKED_STEP[(mode, id(model), id(gains))] = (model, gains, _mode_index(mode), model_vector(model),
-                                                            table, opts, mode)
-    _LAST_PACKED[0] = hit
-    return hit[2], reference_vector(ref), hit[3], hit[4], hit[5]
+        last = _LAST_PACKED[0] = (model, gains, mode, _mode_index(mode), model_vector(model), *packed_gains(gains))
+    return last[3], reference_vector(ref), last[4], last[5], last[6]
 
 
 def level3_attitude(mode: str, terms: CascadeTerms, ref, model: TiltrotorModel, gains: GainSet,
