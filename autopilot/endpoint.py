@@ -7,6 +7,7 @@ in-process :class:`mavlink_contract.wire.PayloadLink`) call.
 
 from __future__ import annotations
 
+import math
 import time
 
 from mavlink_contract import sim_link
@@ -39,7 +40,14 @@ class AutopilotEndpoint:
 
     def feed(self, msg) -> sim_link.SensorFrame | None:
         """One message from the SITL; returns a frame once it is complete."""
-        frame = self.decoder.feed(msg)
+        return self._arrived(self.decoder.feed(msg))
+
+    def receive(self, frame: sim_link.SensorFrame) -> sim_link.SensorFrame | None:
+        """:meth:`feed` of the SITL's frame without its messages (the fixes' messages fed before):
+        :meth:`~mavlink_contract.sim_link.SensorFrameDecoder.received` (the offline runner's link)."""
+        return self._arrived(self.decoder.received(frame))
+
+    def _arrived(self, frame: sim_link.SensorFrame | None) -> sim_link.SensorFrame | None:
         if frame is not None and frame.fixes:
             self.ap.gps_raw = self.decoder.gps.last_raw_fields
         return frame
@@ -48,17 +56,31 @@ class AutopilotEndpoint:
         """Control step for ``frame``: reference and estimate first, HIL_ACTUATOR_CONTROLS last (``mav``: as
         :meth:`encode_answer`)."""
         w0 = time.perf_counter()
+        u = self.ap.control_step(frame)
+        w1 = time.perf_counter()
+        msgs = self.encode_answer(frame.t, u, mav)
+        self._record_wall(w0, w1, time.perf_counter())
+        return msgs
+
+    def answer_values(self, frame: sim_link.SensorFrame) -> sim_link.Answer:
+        """:meth:`answer` without the messages: the values they carry (the offline runner's link)."""
+        w0 = time.perf_counter()
         ap = self.ap
         u = ap.control_step(frame)
         w1 = time.perf_counter()
-        msgs = self.encode_answer(frame.t, u, mav)
-        w2 = time.perf_counter()
+        ref, x_hat = ap.ref, ap.x_hat
+        answer = sim_link.Answer(frame.t, u, None if ref is None else ref.pos, None if ref is None else ref.vel,
+                                 math.nan if ref is None else ref.psi, x_hat[:3], x_hat[10:13])
+        self._record_wall(w0, w1, time.perf_counter())
+        return answer
+
+    def _record_wall(self, w0: float, w1: float, w2: float) -> None:
+        """One answer's wall times: the step from w0, its encoding from w1, done at w2."""
         self.last_encode_s = w2 - w1
         wall = w2 - w0
         if len(self.step_wall) < 200000:
             self.step_wall.append(wall)
-        ap.load_pct = 100.0 * wall / ap.dt
-        return msgs
+        self.ap.load_pct = 100.0 * wall / self.ap.dt
 
     def encode_answer(self, t: float, u, mav=MESSAGES) -> list:
         """The answer to frame ``t`` under input ``u``: the autopilot's reference (if any), estimate and ``u``.

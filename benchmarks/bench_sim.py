@@ -40,8 +40,9 @@ def _stages():
     import sitl.vehicle as vehicle
 
     return [(vehicle.SitlVehicle, "update", "plant"), (vehicle.SitlVehicle, "sensors", "sensors"),
-            (sitl_end.SitlEndpoint, "frame_messages", "codec"), (sitl_end.SitlEndpoint, "absorb", "codec"),
-            (ap_end.AutopilotEndpoint, "feed", "codec"), (ap_end.AutopilotEndpoint, "answer", "codec"),
+            (sitl_end.SitlEndpoint, "fix_messages", "codec"), (sitl_end.SitlEndpoint, "receive", "codec"),
+            (ap_end.AutopilotEndpoint, "feed", "codec"), (ap_end.AutopilotEndpoint, "receive", "codec"),
+            (ap_end.AutopilotEndpoint, "answer_values", "codec"),
             (est.StateEstimator, "update", "estimator"), (core.Autopilot, "control_step", "core (modes, phases)"),
             (sitl_end.SitlEndpoint, "advance", "logging"), (runner.LogRecorder, "write", "logging"),
             (runner, "fly", "runner loop"), (runner, "control_period", "runner loop")]
@@ -77,8 +78,12 @@ def stage_timers(totals: dict, extra=()):
 
     saved = []
     for owner, name, stage in list(_stages()) + list(extra):
-        saved.append((owner, name, owner.__dict__[name]))
-        setattr(owner, name, wrap(owner.__dict__[name], stage))
+        fn = owner.__dict__[name]
+        saved.append((owner, name, fn))
+        if isinstance(fn, staticmethod):
+            setattr(owner, name, staticmethod(wrap(fn.__func__, stage)))
+        else:
+            setattr(owner, name, wrap(fn, stage))
     wrapped: dict[int, object] = {}
 
     def law(self, *a, _orig=core.Autopilot.law, **k):

@@ -39,6 +39,7 @@ time_usec = t_k, and re-sends frame t_k if no answer comes within
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,9 +133,7 @@ def encode_sensor_frame(mav, frame: SensorFrame) -> list:
     :func:`frames.euler_enu_to_ned` and :func:`frames.body_rates_flu_to_frd`
     map them (roll = phi, pitch = -theta, yaw = wrap(pi/2 - psi); (p, -q, -r)).
     """
-    msgs = []
-    for fix in frame.fixes:
-        msgs += encode_fix(mav, fix)
+    msgs = encode_fixes(mav, frame.fixes)
     t = frame.t
     ms, us = msec(t), usec(t)
     phi, theta, psi = frame.eta.tolist()
@@ -148,6 +147,14 @@ def encode_sensor_frame(mav, frame: SensorFrame) -> list:
     data = (frame.alpha.tolist() + frame.alpha_dot.tolist() + frame.gamma.tolist() + frame.gamma_dot.tolist()
             + [t] + _ZEROS[:_FLOAT_ARRAY_LEN - 9])
     msgs.append(mav.debug_float_array_encode(us, SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
+    return msgs
+
+
+def encode_fixes(mav, fixes) -> list:
+    """The GPS_RAW_INT and HIL_GPS messages of a frame's fixes (:func:`gps.encode_fix`), in order."""
+    msgs = []
+    for fix in fixes:
+        msgs += encode_fix(mav, fix)
     return msgs
 
 
@@ -237,6 +244,52 @@ class SensorFrameDecoder:
                            pressure_hpa=self._pressure.pop(ms, math.nan))
 
 
+    def received(self, frame: SensorFrame) -> SensorFrame | None:
+        """The frame :meth:`feed` completes from :func:`encode_sensor_frame` 's messages of ``frame``, fed in order
+        (the fixes' messages already fed: their fixes ride on it), without the messages: the values at wire
+        precision, the same bits and the same rejections.
+
+        What the offline runner hands the autopilot (``tests/test_sim_link.py`` checks it against :meth:`feed`
+        frame by frame, and the flight logs of both paths are the same). None where :meth:`feed` completes no
+        frame: a non-finite attitude or servo value (counted in ``rejected``).
+        """
+        t, us = frame.t, usec(frame.t)
+        t_rx = us * 1e-6
+        phi, theta, psi = frame.eta.tolist()
+        p, q, r = frame.omega_body.tolist()
+        # ATTITUDE's six fields and "servo_load"'s first nine, packed and read back as float32 (the same C call)
+        wire = _F32_FRAME.unpack(_F32_FRAME.pack(phi, -theta, _wrap_pi(_HALF_PI - psi), p, -q, -r,
+                                                *frame.alpha.tolist(), *frame.alpha_dot.tolist(),
+                                                *frame.gamma.tolist(), *frame.gamma_dot.tolist(), t))
+        pressure = math.nan
+        if math.isfinite(frame.pressure_hpa):
+            press = _F32_ONE.unpack(_F32_ONE.pack(frame.pressure_hpa))[0]
+            if math.isfinite(press) and 0.0 < press < 1200.0:
+                pressure = press
+            else:
+                self.rejected += 1
+        truth = None
+        if frame.truth is not None:
+            values = _F32_TRUTH.unpack(_F32_TRUTH.pack(*np.asarray(frame.truth, float).tolist()))
+            if _all_finite(values):
+                truth = np.array(values, dtype=float)
+        if not _all_finite(wire[:6]):       # ATTITUDE dropped, then "servo_load" dropped or without its attitude
+            self.rejected += 2
+            return None
+        if not _all_finite(wire[6:]) or msec(t_rx) != msec(t):
+            self.rejected += 1
+            return None
+        roll, pitch, yaw, p, q, r = wire[:6]
+        fixes = tuple(self._fixes) if self._fixes else ()
+        self._fixes = []
+        v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r] + list(wire[6:14]), dtype=float)
+        return SensorFrame(t=t_rx, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
+                           gamma_dot=v[12:14], fixes=fixes, truth=truth, pressure_hpa=pressure)
+
+
+_F32_FRAME = struct.Struct("<15f")      # wire precision of ATTITUDE (6) and "servo_load" (9) values
+_F32_TRUTH = struct.Struct("<20f")
+_F32_ONE = struct.Struct("<f")
 _KEEP = 8      # frames' parts kept waiting for their "servo_load"
 
 
@@ -280,22 +333,34 @@ _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 def encode_actuators(mav, t: float, u: np.ndarray, scale: ActuatorScale, armed: bool = True):
     """HIL_ACTUATOR_CONTROLS for input u = [f_R, f_L, tau_aR, tau_aL] (2.60) answering frame ``t``."""
+    return mav.hil_actuator_controls_encode(usec(t), _controls(u, scale) + _ZERO_CONTROLS, _ARMED if armed else 0, 0)
+
+
+def _controls(u, scale: ActuatorScale) -> list[float]:
+    """HIL_ACTUATOR_CONTROLS.controls[0..3] of u: f / thrust_n in 0..1, tau / torque_nm in -1..1."""
     f, tau = scale.thrust_n, scale.torque_nm
     u0, u1, u2, u3 = u[:4].tolist() if type(u) is np.ndarray else (float(x) for x in u[:4])
-    controls = [_clip(u0 / f, 0.0, 1.0), _clip(u1 / f, 0.0, 1.0),
-                _clip(u2 / tau, -1.0, 1.0), _clip(u3 / tau, -1.0, 1.0)] + _ZERO_CONTROLS
-    return mav.hil_actuator_controls_encode(usec(t), controls, _ARMED if armed else 0, 0)
+    return [_clip(u0 / f, 0.0, 1.0), _clip(u1 / f, 0.0, 1.0), _clip(u2 / tau, -1.0, 1.0), _clip(u3 / tau, -1.0, 1.0)]
 
 
 def decode_actuators(msg, scale: ActuatorScale) -> tuple[float, np.ndarray]:
     """(frame time, u) from HIL_ACTUATOR_CONTROLS; non-finite entries become 0."""
-    c = msg.controls[:4]
+    return msg.time_usec * 1e-6, _input_of(msg.controls[:4], scale)
+
+
+def _input_of(c, scale: ActuatorScale) -> np.ndarray:
+    """u of four received controls (non-finite ones are 0)."""
     if not _all_finite(c):
         c = [v if math.isfinite(v) else 0.0 for v in c]
     f, tau = scale.thrust_n, scale.torque_nm
-    u = np.array([_clip(c[0], 0.0, 1.0) * f, _clip(c[1], 0.0, 1.0) * f,
-                  _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
-    return msg.time_usec * 1e-6, u
+    return np.array([_clip(c[0], 0.0, 1.0) * f, _clip(c[1], 0.0, 1.0) * f,
+                     _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
+
+
+def received_command(t: float, u, scale: ActuatorScale) -> tuple[float, np.ndarray]:
+    """:func:`decode_actuators` of :func:`encode_actuators` ``(mav, t, u, scale)`` without the message: the
+    controls at wire precision (float32), the time from ``time_usec``."""
+    return usec(t) * 1e-6, _input_of(_F32_4.unpack(_F32_4.pack(*_controls(u, scale))), scale)
 
 
 # ---------------------------------------------------------------------------- reference and estimate
@@ -315,10 +380,14 @@ def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarr
 
     ``psi_near`` keeps a logged yaw continuous (the 2*pi-equivalent closest to it).
     """
-    p = _enu_or_none(msg)
+    return _target_of(msg.x, msg.y, msg.z, msg.yaw, psi_near)
+
+
+def _target_of(n: float, e: float, d: float, yaw: float, psi_near: float | None) -> tuple[np.ndarray, float] | None:
+    """:func:`decode_position_target` of the received NED position and yaw."""
+    p = _enu_of(n, e, d)
     if p is None:
         return None
-    yaw = msg.yaw
     if not math.isfinite(yaw):
         return p, float("nan")
     psi = _wrap_pi(_HALF_PI - yaw)                  # frames.yaw_ned_to_enu, inlined
@@ -327,12 +396,19 @@ def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarr
     return p, psi
 
 
-def _enu_or_none(msg) -> np.ndarray | None:
-    """The ENU position of a message's NED x, y, z fields (:func:`frames.ned_to_enu`), None if not finite."""
-    n, e, d = msg.x, msg.y, msg.z
+def _enu_of(n: float, e: float, d: float) -> np.ndarray | None:
+    """The ENU position of received NED x, y, z fields (:func:`frames.ned_to_enu`), None if not finite."""
     if not math.isfinite(n + e + d):               # float32 fields: no overflow, inf/NaN show in the sum
         return None
     return np.array([e, n, -d])
+
+
+def received_target(t: float, pos_enu, vel_enu, psi: float, psi_near: float | None = None):
+    """:func:`decode_position_target` of :func:`encode_position_target` ``(mav, t, pos_enu, vel_enu, psi)`` without
+    the message (the values at wire precision, float32)."""
+    n, e, d, *_, yaw = _F32_7.unpack(_F32_7.pack(*_ned_floats(pos_enu), *_ned_floats(vel_enu),
+                                                 _wrap_pi(_HALF_PI - psi)))
+    return _target_of(n, e, d, yaw, psi_near)
 
 
 def encode_local_position(mav, t: float, pos_enu, vel_enu):
@@ -342,7 +418,33 @@ def encode_local_position(mav, t: float, pos_enu, vel_enu):
 
 def decode_local_position(msg) -> np.ndarray | None:
     """ENU position of LOCAL_POSITION_NED; None if not finite."""
-    return _enu_or_none(msg)
+    return _enu_of(msg.x, msg.y, msg.z)
+
+
+def received_local_position(t: float, pos_enu, vel_enu) -> np.ndarray | None:
+    """:func:`decode_local_position` of :func:`encode_local_position` ``(mav, t, pos_enu, vel_enu)`` without the
+    message (the values at wire precision, float32)."""
+    return _enu_of(*_F32_6.unpack(_F32_6.pack(*_ned_floats(pos_enu), *_ned_floats(vel_enu)))[:3])
+
+
+_F32_4, _F32_6, _F32_7 = struct.Struct("<4f"), struct.Struct("<6f"), struct.Struct("<7f")
+
+
+@dataclass(slots=True)
+class Answer:
+    """The values of one answer's messages as the autopilot sends them (ENU): the input ``u`` answering frame
+    ``t`` (HIL_ACTUATOR_CONTROLS), the reference (POSITION_TARGET_LOCAL_NED; ``ref_pos`` None before there is
+    one) and the estimate (LOCAL_POSITION_NED). The offline runner passes it in place of the messages; the
+    SITL's end reads it with :func:`received_target`, :func:`received_local_position` and
+    :func:`received_command`, the values its decoders would give."""
+
+    t: float
+    u: np.ndarray
+    ref_pos: np.ndarray | None
+    ref_vel: np.ndarray | None
+    ref_psi: float
+    est_pos: np.ndarray
+    est_vel: np.ndarray
 
 
 # ---------------------------------------------------------------------------- bytes

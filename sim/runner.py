@@ -155,13 +155,38 @@ class Flight:
     autopilot_link: PayloadLink
     est_dist: list = field(default_factory=list)
     est_dist_mean: list = field(default_factory=list)
+    #: every message of the link as an object, as the pair's ends decode them; else (the default) the frame's and
+    #: the answer's values as received (:meth:`SensorFrameDecoder.received`, ``sim_link.received_*``), the same bits
+    through_messages: bool = False
 
 
 _NO_ESTIMATE = np.full(3, np.nan)       # the disturbance estimate of a period without a filter (never written to)
 
 
 def control_period(flight: Flight) -> np.ndarray | None:
-    """Frame k out, answer in, as the lockstep pair: returns the command for [t_k, t_k+1) (None: no answer)."""
+    """Frame k out, answer in, as the lockstep pair: returns the command for [t_k, t_k+1) (None: no answer).
+
+    The DGPS fixes go as messages; the rest of the frame and the answer as their values at wire precision
+    (``flight.through_messages``: every message, the same bits).
+    """
+    if flight.through_messages:
+        return _period_through_messages(flight)
+    ap_end, sitl_end = flight.autopilot, flight.sitl
+    frame = sitl_end.sensor_frame()
+    if frame.fixes:
+        for msg in sitl_end.fix_messages(frame, flight.sitl_link.messages):
+            ap_end.feed(msg)
+    frame = ap_end.receive(frame)
+    if frame is None:
+        return None
+    answer = ap_end.answer_values(frame)
+    _record_estimate(flight)
+    t, u = sitl_end.receive(answer)
+    return u if abs(t - sitl_end.v.t) < 0.5e-6 else None
+
+
+def _period_through_messages(flight: Flight) -> np.ndarray | None:
+    """:func:`control_period` with every message of the frame and the answer delivered as an object."""
     ap_end, sitl_end = flight.autopilot, flight.sitl
     answer = None
     for msg in sitl_end.frame_messages(flight.sitl_link.messages):      # = sitl_link.deliver(frame_messages())
@@ -170,15 +195,20 @@ def control_period(flight: Flight) -> np.ndarray | None:
             answer = ap_end.answer(frame, flight.autopilot_link.messages)
     if answer is None:
         return None
-    est = ap_end.ap.estimator.last
-    flight.est_dist.append(est.disturbance if est is not None else _NO_ESTIMATE)
-    flight.est_dist_mean.append(est.disturbance_mean if est is not None else _NO_ESTIMATE)
+    _record_estimate(flight)
     u = None
     for msg in answer:
         r = sitl_end.absorb(msg)
         if r is not None and abs(r[0] - sitl_end.v.t) < 0.5e-6:
             u = r[1]
     return u
+
+
+def _record_estimate(flight: Flight) -> None:
+    """The runner's columns beside the log: the filter's disturbance estimate and its mean (NaN without one)."""
+    est = flight.autopilot.ap.estimator.last
+    flight.est_dist.append(est.disturbance if est is not None else _NO_ESTIMATE)
+    flight.est_dist_mean.append(est.disturbance_mean if est is not None else _NO_ESTIMATE)
 
 
 def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:

@@ -42,6 +42,12 @@ class SitlEndpoint:
         """The sensor frame at the vehicle's current time t_k, encoded (:meth:`sensor_frame`, :meth:`encode_frame`)."""
         return self.encode_frame(self.sensor_frame(), mav)
 
+    @staticmethod
+    def fix_messages(frame: sim_link.SensorFrame, mav=MESSAGES) -> list:
+        """The messages of the frame's DGPS fixes alone (``mav`` as :meth:`encode_frame`): what the offline runner's
+        link sends as messages beside the frame's values."""
+        return sim_link.encode_fixes(mav, frame.fixes)
+
     def sensor_frame(self) -> sim_link.SensorFrame:
         """The sensor frame at the vehicle's current time t_k.
 
@@ -74,6 +80,19 @@ class SitlEndpoint:
         except (AttributeError, TypeError, ValueError):
             self.bad_fields += 1
         return None
+
+    def receive(self, answer: sim_link.Answer) -> tuple[float, np.ndarray]:
+        """:meth:`absorb` of the answer's messages without them (the offline runner's link): record the reference
+        and the estimate as received, return (t, u) (``sim_link.received_*``)."""
+        if answer.ref_pos is not None:
+            target = sim_link.received_target(answer.t, answer.ref_pos, answer.ref_vel, answer.ref_psi,
+                                              psi_near=self.ref_psi)
+            if target is not None:
+                self.ref_pos, self.ref_psi = target
+        p = sim_link.received_local_position(answer.t, answer.est_pos, answer.est_vel)
+        if p is not None:
+            self.est_pos = p
+        return sim_link.received_command(answer.t, answer.u, self.scale)
 
     def log_row(self, u: np.ndarray | None = None) -> None:
         """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""

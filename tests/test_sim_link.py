@@ -186,3 +186,130 @@ def test_fix_integers_are_the_geodesy_encodings():
     for bad in (math.nan, math.inf, 2147483.6485, -3e6):
         with pytest.raises(ValueError):
             gps_module._wire_int(bad, MM_PER_M, m_to_mm)
+
+
+# ---------------------------------------------------------------------------- values as received (offline runner)
+
+def _frame_as_messages_give(frame, dec):
+    """The frame (or None) and the rejections the message path gives for ``frame`` through real bytes."""
+    out = [f for m in _through(sim_link.encode_sensor_frame(sim_link.WireCodec(1, 25).mav, frame))
+           if (f := dec.feed(m)) is not None]
+    assert len(out) <= 1
+    return out[0] if out else None
+
+
+def _same_frame(a, b) -> bool:
+    if a is None or b is None:
+        return a is b
+    arrays = ("eta", "omega_body", "alpha", "alpha_dot", "gamma", "gamma_dot")
+    return (a.t == b.t and all(getattr(a, n).tobytes() == getattr(b, n).tobytes() for n in arrays)
+            and (a.truth is None) == (b.truth is None) and (a.truth is None or a.truth.tobytes() == b.truth.tobytes())
+            and np.array([a.pressure_hpa]).tobytes() == np.array([b.pressure_hpa]).tobytes() and a.fixes == b.fixes)
+
+
+EDGE_FRAMES = {
+    "plain": {},
+    "with truth": {"truth": np.linspace(-3.3, 3.1, 20)},
+    "truth with a NaN": {"truth": np.r_[np.zeros(19), np.nan]},
+    "NaN attitude": {"eta": np.array([math.nan, 0.0, 0.0])},
+    "infinite rate": {"omega_body": np.array([0.0, math.inf, 0.0])},
+    "NaN servo": {"alpha": np.array([0.1, math.nan])},
+    "NaN attitude and servo": {"eta": np.array([0.0, math.nan, 0.0]), "gamma_dot": np.array([math.inf, 0.0])},
+    "no pressure": {"pressure_hpa": math.nan},
+    "pressure out of range": {"pressure_hpa": 1500.0},
+    "pressure": {"pressure_hpa": 1001.234567},
+    "yaw across the wrap": {"eta": np.array([0.1, -0.2, math.pi / 2 + math.pi - 1e-9])},
+    "subnormal float32": {"alpha_dot": np.array([1e-40, -3e-45])},
+    "t off the 10 ms grid": {"t": 7.0000004},
+}
+
+
+@pytest.mark.parametrize("name", EDGE_FRAMES)
+def test_a_frame_received_as_values_is_the_frame_its_messages_give(name):
+    frame = replace(_frame(t=3.21, truth=None), **EDGE_FRAMES[name])
+    by_messages, by_values = sim_link.SensorFrameDecoder(HOME), sim_link.SensorFrameDecoder(HOME)
+    expected = _frame_as_messages_give(frame, by_messages)
+    got = by_values.received(frame)
+    assert _same_frame(got, expected), name
+    assert by_values.rejected == by_messages.rejected
+
+
+def test_a_value_too_large_for_float32_fails_the_same_way_on_both_paths():
+    frame = replace(_frame(), omega_body=np.array([0.0, 1e39, 0.0]))
+    with pytest.raises(OverflowError) as by_messages:
+        _frame_as_messages_give(frame, sim_link.SensorFrameDecoder(HOME))
+    with pytest.raises(OverflowError) as by_values:
+        sim_link.SensorFrameDecoder(HOME).received(frame)
+    assert str(by_values.value) == str(by_messages.value)
+
+
+def test_fixes_fed_as_messages_ride_on_the_frame_received_as_values():
+    gps = DgpsEmulator(load_sensors(), seed=2)
+    fixes = gps.sample(0.0, [1.0, 2.0, 10.0], [0.5, -0.2, 0.1])
+    frame = _frame(t=0.0, fixes=fixes)
+    by_messages, by_values = sim_link.SensorFrameDecoder(HOME), sim_link.SensorFrameDecoder(HOME)
+    expected = _frame_as_messages_give(frame, by_messages)
+    for m in _through(sim_link.encode_fixes(MESSAGES, frame.fixes)):
+        assert by_values.feed(m) is None
+    got = by_values.received(frame)
+    assert len(got.fixes) == 1 and _same_frame(got, expected)
+    assert by_values.received(replace(frame, t=0.01, fixes=())).fixes == ()      # taken once
+
+
+def _answer_values(rng, n=400):
+    """Random answers, then the awkward ones: clipped, NaN and infinite inputs, NaN and huge positions and yaws."""
+    cases = [(rng.uniform(-30, 30, 4), rng.uniform(-50, 50, 3), rng.uniform(-5, 5, 3), rng.uniform(-10, 10))
+             for _ in range(n)]
+    z3 = np.zeros(3)
+    cases += [(np.array([math.nan, 1.0, -math.inf, math.inf]), z3, z3, 0.0),
+              (np.array([17.0, 0.0, 1.0, -1.0]), np.array([math.nan, 0, 0]), z3, 1.0),
+              (np.array([-0.0, 0.0, -0.0, 0.0]), np.array([1e30, -1e30, 3e38]), z3, math.nan),
+              (np.zeros(4), np.array([0.0, math.inf, 0.0]), z3, math.inf),
+              (np.zeros(4), np.array([1e-40, 2.0, 3.0]), np.array([1e-45, 0, 0]), 1e-9)]
+    return cases
+
+
+def test_an_answer_received_as_values_is_what_its_messages_give():
+    scale = sim_link.ActuatorScale(17.0, 1.0)
+    rng = np.random.default_rng(7)
+    psi_near = 0.3
+    for u, pos, vel, psi in _answer_values(rng):
+        t = float(rng.integers(0, 100000)) * 0.01
+        sent = [sim_link.encode_position_target(MESSAGES, t, pos, vel, psi),
+                sim_link.encode_local_position(MESSAGES, t, pos + 1.0, vel), sim_link.encode_actuators(MESSAGES, t, u, scale)]
+        target_msg, position_msg, command_msg = _through(sent, sender=(1, 1), receiver=(1, 25))
+        expected_target = sim_link.decode_position_target(target_msg, psi_near=psi_near)
+        got_target = sim_link.received_target(t, pos, vel, psi, psi_near=psi_near)
+        assert (got_target is None) == (expected_target is None)
+        if got_target is not None:
+            assert got_target[0].tobytes() == expected_target[0].tobytes()
+            assert np.array([got_target[1]]).tobytes() == np.array([expected_target[1]]).tobytes()
+        expected_position = sim_link.decode_local_position(position_msg)
+        got_position = sim_link.received_local_position(t, pos + 1.0, vel)
+        assert (got_position is None) == (expected_position is None)
+        assert got_position is None or got_position.tobytes() == expected_position.tobytes()
+        (t_msg, u_msg), (t_val, u_val) = sim_link.decode_actuators(command_msg, scale), sim_link.received_command(t, u, scale)
+        assert t_val == t_msg and u_val.tobytes() == u_msg.tobytes()
+
+
+@pytest.mark.parametrize("kwargs", [{"scenario": "square-lkfui"}, {"scenario": "square", "estimator": "truth"},
+                                    {"scenario": "gps"}, {"mission": "missions/square.plan", "duration": 30.0}],
+                         ids=["lkfui", "truth", "gps-outage", "mission-cycle"])
+def test_the_offline_runner_flies_the_same_log_by_values_as_by_messages(kwargs, monkeypatch):
+    """The runner's default link (the frame's and the answer's values) against every message as an object."""
+    import sim.runner as runner
+    from benchmarks.regression_logs import arrays, fly
+
+    by_values = arrays(fly(kwargs))
+    build = runner.build_flight
+
+    def through_messages(plan):
+        flight = build(plan)
+        flight.through_messages = True
+        return flight
+
+    monkeypatch.setattr(runner, "build_flight", through_messages)
+    by_messages = arrays(fly(kwargs))
+    assert by_values.keys() == by_messages.keys() and len(by_values["t"]) > 2000
+    for key, a in by_values.items():
+        assert a.tobytes() == by_messages[key].tobytes(), key
