@@ -357,12 +357,6 @@ def _input_of(c, scale: ActuatorScale) -> np.ndarray:
                      _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
 
 
-def received_command(t: float, u, scale: ActuatorScale) -> tuple[float, np.ndarray]:
-    """:func:`decode_actuators` of :func:`encode_actuators` ``(mav, t, u, scale)`` without the message: the
-    controls at wire precision (float32), the time from ``time_usec``."""
-    return usec(t) * 1e-6, _input_of(_F32_4.unpack(_F32_4.pack(*_controls(u, scale))), scale)
-
-
 # ---------------------------------------------------------------------------- reference and estimate
 
 def encode_position_target(mav, t: float, pos_enu, vel_enu, psi: float):
@@ -403,14 +397,6 @@ def _enu_of(n: float, e: float, d: float) -> np.ndarray | None:
     return np.array([e, n, -d])
 
 
-def received_target(t: float, pos_enu, vel_enu, psi: float, psi_near: float | None = None):
-    """:func:`decode_position_target` of :func:`encode_position_target` ``(mav, t, pos_enu, vel_enu, psi)`` without
-    the message (the values at wire precision, float32)."""
-    n, e, d, *_, yaw = _F32_7.unpack(_F32_7.pack(*_ned_floats(pos_enu), *_ned_floats(vel_enu),
-                                                 _wrap_pi(_HALF_PI - psi)))
-    return _target_of(n, e, d, yaw, psi_near)
-
-
 def encode_local_position(mav, t: float, pos_enu, vel_enu):
     """LOCAL_POSITION_NED of an estimate (ENU position and velocity)."""
     return mav.local_position_ned_encode(msec(t), *_ned_floats(pos_enu), *_ned_floats(vel_enu))
@@ -421,22 +407,12 @@ def decode_local_position(msg) -> np.ndarray | None:
     return _enu_of(msg.x, msg.y, msg.z)
 
 
-def received_local_position(t: float, pos_enu, vel_enu) -> np.ndarray | None:
-    """:func:`decode_local_position` of :func:`encode_local_position` ``(mav, t, pos_enu, vel_enu)`` without the
-    message (the values at wire precision, float32)."""
-    return _enu_of(*_F32_6.unpack(_F32_6.pack(*_ned_floats(pos_enu), *_ned_floats(vel_enu)))[:3])
-
-
-_F32_4, _F32_6, _F32_7 = struct.Struct("<4f"), struct.Struct("<6f"), struct.Struct("<7f")
-
-
 @dataclass(slots=True)
 class Answer:
     """The values of one answer's messages as the autopilot sends them (ENU): the input ``u`` answering frame
     ``t`` (HIL_ACTUATOR_CONTROLS), the reference (POSITION_TARGET_LOCAL_NED; ``ref_pos`` None before there is
     one) and the estimate (LOCAL_POSITION_NED). The offline runner passes it in place of the messages; the
-    SITL's end reads it with :func:`received_target`, :func:`received_local_position` and
-    :func:`received_command`, the values its decoders would give."""
+    SITL's end reads it with :func:`received_answer`, the values its decoders would give."""
 
     t: float
     u: np.ndarray
@@ -445,6 +421,28 @@ class Answer:
     ref_psi: float
     est_pos: np.ndarray
     est_vel: np.ndarray
+
+
+def received_answer(a: Answer, scale: ActuatorScale, psi_near: float | None = None):
+    """(target, estimate, t, u) as the SITL decodes the answer's messages without them: :func:`decode_position_target`
+    (None without a reference), :func:`decode_local_position` and :func:`decode_actuators` of the messages
+    :func:`encode_position_target`, :func:`encode_local_position` and :func:`encode_actuators` make of ``a``.
+
+    Their float fields packed and read back as float32 (the same C call, the same overflow error), the time
+    from ``time_usec``.
+    """
+    estimate = _ned_floats(a.est_pos) + _ned_floats(a.est_vel)
+    controls = _controls(a.u, scale)
+    if a.ref_pos is None:
+        w, target = _F32_10.unpack(_F32_10.pack(*estimate, *controls)), None
+    else:
+        w = _F32_17.unpack(_F32_17.pack(*_ned_floats(a.ref_pos), *_ned_floats(a.ref_vel),
+                                        _wrap_pi(_HALF_PI - a.ref_psi), *estimate, *controls))
+        target, w = _target_of(w[0], w[1], w[2], w[6], psi_near), w[7:]
+    return target, _enu_of(w[0], w[1], w[2]), usec(a.t) * 1e-6, _input_of(w[6:10], scale)
+
+
+_F32_10, _F32_17 = struct.Struct("<10f"), struct.Struct("<17f")
 
 
 # ---------------------------------------------------------------------------- bytes

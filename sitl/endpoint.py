@@ -83,16 +83,13 @@ class SitlEndpoint:
 
     def receive(self, answer: sim_link.Answer) -> tuple[float, np.ndarray]:
         """:meth:`absorb` of the answer's messages without them (the offline runner's link): record the reference
-        and the estimate as received, return (t, u) (``sim_link.received_*``)."""
-        if answer.ref_pos is not None:
-            target = sim_link.received_target(answer.t, answer.ref_pos, answer.ref_vel, answer.ref_psi,
-                                              psi_near=self.ref_psi)
-            if target is not None:
-                self.ref_pos, self.ref_psi = target
-        p = sim_link.received_local_position(answer.t, answer.est_pos, answer.est_vel)
+        and the estimate as received, return (t, u) (:func:`~mavlink_contract.sim_link.received_answer`)."""
+        target, p, t, u = sim_link.received_answer(answer, self.scale, psi_near=self.ref_psi)
+        if target is not None:
+            self.ref_pos, self.ref_psi = target
         if p is not None:
             self.est_pos = p
-        return sim_link.received_command(answer.t, answer.u, self.scale)
+        return t, u
 
     def log_row(self, u: np.ndarray | None = None) -> None:
         """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""

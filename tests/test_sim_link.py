@@ -273,23 +273,39 @@ def test_an_answer_received_as_values_is_what_its_messages_give():
     scale = sim_link.ActuatorScale(17.0, 1.0)
     rng = np.random.default_rng(7)
     psi_near = 0.3
-    for u, pos, vel, psi in _answer_values(rng):
+    for k, (u, pos, vel, psi) in enumerate(_answer_values(rng)):
         t = float(rng.integers(0, 100000)) * 0.01
-        sent = [sim_link.encode_position_target(MESSAGES, t, pos, vel, psi),
-                sim_link.encode_local_position(MESSAGES, t, pos + 1.0, vel), sim_link.encode_actuators(MESSAGES, t, u, scale)]
-        target_msg, position_msg, command_msg = _through(sent, sender=(1, 1), receiver=(1, 25))
-        expected_target = sim_link.decode_position_target(target_msg, psi_near=psi_near)
-        got_target = sim_link.received_target(t, pos, vel, psi, psi_near=psi_near)
-        assert (got_target is None) == (expected_target is None)
-        if got_target is not None:
-            assert got_target[0].tobytes() == expected_target[0].tobytes()
-            assert np.array([got_target[1]]).tobytes() == np.array([expected_target[1]]).tobytes()
+        with_reference = k % 5 != 0
+        answer = sim_link.Answer(t, u, pos if with_reference else None, vel if with_reference else None,
+                                 psi if with_reference else math.nan, pos + 1.0, vel)
+        sent = [sim_link.encode_local_position(MESSAGES, t, pos + 1.0, vel), sim_link.encode_actuators(MESSAGES, t, u, scale)]
+        if with_reference:
+            sent.insert(0, sim_link.encode_position_target(MESSAGES, t, pos, vel, psi))
+        *target_msg, position_msg, command_msg = _through(sent, sender=(1, 1), receiver=(1, 25))
+        got_target, got_position, t_val, u_val = sim_link.received_answer(answer, scale, psi_near=psi_near)
+        if not with_reference:
+            assert got_target is None
+        else:
+            expected_target = sim_link.decode_position_target(target_msg[0], psi_near=psi_near)
+            assert (got_target is None) == (expected_target is None)
+            if got_target is not None:
+                assert got_target[0].tobytes() == expected_target[0].tobytes()
+                assert np.array([got_target[1]]).tobytes() == np.array([expected_target[1]]).tobytes()
         expected_position = sim_link.decode_local_position(position_msg)
-        got_position = sim_link.received_local_position(t, pos + 1.0, vel)
         assert (got_position is None) == (expected_position is None)
         assert got_position is None or got_position.tobytes() == expected_position.tobytes()
-        (t_msg, u_msg), (t_val, u_val) = sim_link.decode_actuators(command_msg, scale), sim_link.received_command(t, u, scale)
+        t_msg, u_msg = sim_link.decode_actuators(command_msg, scale)
         assert t_val == t_msg and u_val.tobytes() == u_msg.tobytes()
+
+
+def test_an_answer_too_large_for_float32_fails_the_same_way_on_both_paths():
+    scale = sim_link.ActuatorScale(17.0, 1.0)
+    big = np.array([0.0, 0.0, 1e39])
+    with pytest.raises(OverflowError) as by_messages:
+        _through([sim_link.encode_local_position(MESSAGES, 1.0, big, np.zeros(3))])
+    with pytest.raises(OverflowError) as by_values:
+        sim_link.received_answer(sim_link.Answer(1.0, np.zeros(4), None, None, math.nan, big, np.zeros(3)), scale)
+    assert str(by_values.value) == str(by_messages.value)
 
 
 @pytest.mark.parametrize("kwargs", [{"scenario": "square-lkfui"}, {"scenario": "square", "estimator": "truth"},
