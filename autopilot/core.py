@@ -336,14 +336,16 @@ class Autopilot:
         if frame.fixes:
             self.last_fix_t = t
         self._baro_seen = math.isfinite(frame.pressure_hpa)
-        self.x_hat = self.estimator.update(frame, self.u[:2], force_noise=self.force_noise,
+        thrust = self.u[:2]
+        self.x_hat = self.estimator.update(frame, thrust, force_noise=self.force_noise,
                                            baro_home=self.home if self.failsafe.startswith("gps") else None)
         if not self._have_frame:
             self._first_frame(t, frame)
         self._gps_failsafe(t)
         self._gcs_failsafe(t)
         self._apply_pending(t)
-        ref = self.phase.reference(t, self.x_hat, float(self.u[0] + self.u[1]))
+        f_r, f_l = thrust.tolist()
+        ref = self.phase.reference(t, self.x_hat, f_r + f_l)
         if isinstance(self.phase, _FollowerPhase) and self.phase.core_events is not None:
             events, self.phase.core_events = self.phase.core_events, None
             self._handle_follower_events(t, events)

@@ -129,6 +129,7 @@ class Plant:
         self._u_max = np.array(p.u_max, dtype=float)
         self.state = state.copy()
         self.substep = float(substep)
+        self._last_substeps: tuple = (None, None, None)      # (dt, substep, (n, h)) of the last split
         self.time = 0.0
         self._steps = 0
         self.last_input = np.zeros(4)
@@ -213,19 +214,24 @@ class Plant:
         self.state = State.adopt(y)
         self._steps += 1
         self.time += dt
-        return t, np.array([x[0] + rx, x[1] + ry, x[2] + rz])
+        x0, x1, x2 = x[:3].tolist()
+        return t, np.array([x0 + rx, x1 + ry, x2 + rz])
 
     def _substeps(self, dt: float) -> tuple[int, float]:
         """(n, h): the period ``dt`` in n equal RK4 substeps of at most ``substep``."""
+        last = self._last_substeps
+        if last[0] == dt and last[1] == self.substep:
+            return last[2]
         if dt <= 0:
             raise ValueError(f"dt must be positive, got {dt}")
         n = max(1, math.ceil(dt / self.substep - 1e-9))
+        self._last_substeps = (dt, self.substep, (n, dt / n))
         return n, dt / n
 
     def _contact_possible(self, x: np.ndarray, h: float) -> bool:
         if self.contact is None:
             return False
-        return x[2] - self._reach - abs(x[12]) * h - 0.05 <= GROUND_Z
+        return x.item(2) - self._reach - abs(x.item(12)) * h - 0.05 <= GROUND_Z
 
     # ------------------------------------------------------------------ the models
     def _taut_forces(self, x: np.ndarray):

@@ -43,7 +43,8 @@ def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
 
 def _tether_columns(tension: float, p4, taut: bool, on_ground: bool) -> np.ndarray:
     """flightlog.log.TETHER_COLUMNS: tension, taut, load x y z, on_ground."""
-    return np.array([tension, float(taut), p4[0], p4[1], p4[2], float(on_ground)])
+    px, py, pz = p4.tolist() if type(p4) is np.ndarray else p4
+    return np.array([tension, float(taut), px, py, pz, float(on_ground)])
 
 
 def _with_initial(x0: np.ndarray, spawn: np.ndarray, initial: dict[int, float] | None) -> np.ndarray:

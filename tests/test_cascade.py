@@ -318,3 +318,15 @@ def test_reference_packed_is_the_reference_in_the_kernels_layout():
         generic = reference_vector(point)
         assert np.array_equal(generic[:9], p[:9]) and np.array_equal(generic[15:], p[15:])
         assert not generic[9:15].any()            # no jerk, no snap: zeros
+
+
+def test_the_state_vector_holds_the_fields_in_the_kernels_layout_and_refuses_a_wrong_thrust():
+    from autopilot.control.cascade import S_LEN, S_THRUST, state_vector
+
+    cs = CascadeState(mode="nlls", z=0.1, psi=-0.2, x=0.3, y=-0.4, load_x=0.5, load_y=-0.6, d_x=0.7, d_y=-0.8,
+                      thrust=np.array([8.5, 8.25]))
+    s = state_vector(cs)
+    assert s.shape == (S_LEN,) and s.flags.writeable
+    assert s.tolist() == [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7, -0.8, 8.5, 8.25] and S_THRUST == 8
+    with pytest.raises(ValueError, match="2 thrusts"):
+        state_vector(dataclasses.replace(cs, thrust=np.zeros(3)))

@@ -153,10 +153,10 @@ def reference_vector(ref) -> np.ndarray:
 
 def state_vector(cs: CascadeState) -> np.ndarray:
     """The controller state as the kernels take it (S_* layout)."""
-    s = np.empty(S_LEN)
-    s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7] = cs.z, cs.psi, cs.x, cs.y, cs.load_x, cs.load_y, cs.d_x, cs.d_y
-    s[S_THRUST:] = cs.thrust
-    return s
+    thrust = cs.thrust.tolist() if type(cs.thrust) is np.ndarray else list(cs.thrust)
+    if len(thrust) != S_LEN - S_THRUST:
+        raise ValueError(f"CascadeState.thrust must hold 2 thrusts, got {len(thrust)}")
+    return np.array([cs.z, cs.psi, cs.x, cs.y, cs.load_x, cs.load_y, cs.d_x, cs.d_y, *thrust], dtype=float)
 
 
 def state_from_vector(mode: str, s: np.ndarray) -> CascadeState:
