@@ -87,6 +87,9 @@ def _wrap_pi(a: float) -> float:
 
 def _ned_floats(v) -> tuple[float, float, float]:
     """:func:`frames.enu_to_ned_floats`: ``(y, x, -z)`` of an ENU 3-vector (array or sequence) as floats."""
+    if type(v) is np.ndarray and v.dtype == np.float64:
+        x, y, z = v.tolist()
+        return y, x, -z
     x, y, z = v.tolist() if type(v) is np.ndarray else v
     return float(y), float(x), -float(z)
 
@@ -253,43 +256,43 @@ class SensorFrameDecoder:
         frame by frame, and the flight logs of both paths are the same). None where :meth:`feed` completes no
         frame: a non-finite attitude or servo value (counted in ``rejected``).
         """
-        t, us = frame.t, usec(frame.t)
-        t_rx = us * 1e-6
+        t = frame.t
+        t_rx = usec(t) * 1e-6
         phi, theta, psi = frame.eta.tolist()
         p, q, r = frame.omega_body.tolist()
-        # ATTITUDE's six fields and "servo_load"'s first nine, packed and read back as float32 (the same C call)
-        wire = _F32_FRAME.unpack(_F32_FRAME.pack(phi, -theta, _wrap_pi(_HALF_PI - psi), p, -q, -r,
-                                                *frame.alpha.tolist(), *frame.alpha_dot.tolist(),
-                                                *frame.gamma.tolist(), *frame.gamma_dot.tolist(), t))
+        # ATTITUDE's six fields, "servo_load"'s first nine, SCALED_PRESSURE's press_abs and the "truth" array,
+        # packed and read back as float32 (the same C call as the messages' fields: the same bits and overflow)
+        sent = (phi, -theta, _wrap_pi(_HALF_PI - psi), p, -q, -r, *frame.alpha.tolist(), *frame.alpha_dot.tolist(),
+                *frame.gamma.tolist(), *frame.gamma_dot.tolist(), t, frame.pressure_hpa)
+        truth = frame.truth
+        if truth is None:
+            wire = _F32_FRAME.unpack(_F32_FRAME.pack(*sent))
+        else:
+            wire = _F32_FRAME_TRUTH.unpack(_F32_FRAME_TRUTH.pack(*sent, *np.asarray(truth, float).tolist()))
+            truth = np.array(wire[16:36], dtype=float) if _all_finite(wire[16:36]) else None
         pressure = math.nan
-        if math.isfinite(frame.pressure_hpa):
-            press = _F32_ONE.unpack(_F32_ONE.pack(frame.pressure_hpa))[0]
+        if math.isfinite(frame.pressure_hpa):      # else no SCALED_PRESSURE is sent
+            press = wire[15]
             if math.isfinite(press) and 0.0 < press < 1200.0:
                 pressure = press
             else:
                 self.rejected += 1
-        truth = None
-        if frame.truth is not None:
-            values = _F32_TRUTH.unpack(_F32_TRUTH.pack(*np.asarray(frame.truth, float).tolist()))
-            if _all_finite(values):
-                truth = np.array(values, dtype=float)
         if not _all_finite(wire[:6]):       # ATTITUDE dropped, then "servo_load" dropped or without its attitude
             self.rejected += 2
             return None
-        if not _all_finite(wire[6:]) or msec(t_rx) != msec(t):
+        if not _all_finite(wire[6:15]) or msec(t_rx) != msec(t):
             self.rejected += 1
             return None
         roll, pitch, yaw, p, q, r = wire[:6]
         fixes = tuple(self._fixes) if self._fixes else ()
         self._fixes = []
-        v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r] + list(wire[6:14]), dtype=float)
+        v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r, *wire[6:14]], dtype=float)
         return SensorFrame(t=t_rx, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
                            gamma_dot=v[12:14], fixes=fixes, truth=truth, pressure_hpa=pressure)
 
 
-_F32_FRAME = struct.Struct("<15f")      # wire precision of ATTITUDE (6) and "servo_load" (9) values
-_F32_TRUTH = struct.Struct("<20f")
-_F32_ONE = struct.Struct("<f")
+_F32_FRAME = struct.Struct("<16f")          # wire precision of ATTITUDE (6), "servo_load" (9), press_abs (1)
+_F32_FRAME_TRUTH = struct.Struct("<36f")    # the same and "truth" (20)
 _KEEP = 8      # frames' parts kept waiting for their "servo_load"
 
 
