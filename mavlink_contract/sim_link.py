@@ -39,15 +39,16 @@ time_usec = t_k, and re-sends frame t_k if no answer comes within
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from . import wire_values
 from .geodesy import Home, isa_altitude_m
 from .gps import GpsFix, GpsFixDecoder, encode_fix
 from .wire import FastEncoder, LightDecoder
+from .wire_values import wrap_pi as _wrap_pi
 
 SITL_PORT = 14560                 # default UDP port the SITL listens on (127.0.0.1)
 SITL_SYSID = 1
@@ -77,19 +78,13 @@ def msec(t: float) -> int:
     return int(round(t * 1e3)) & 0xFFFFFFFF
 
 
-_PI, _TWO_PI, _HALF_PI = math.pi, 2.0 * math.pi, math.pi / 2.0
+_HALF_PI = math.pi / 2.0
 
 
-def _wrap_pi(a: float) -> float:
-    """:func:`frames.wrap_pi` of a float, the same expression (same bits) without the type dispatch."""
-    return float(_PI - (_PI - a) % _TWO_PI)
 
 
 def _ned_floats(v) -> tuple[float, float, float]:
     """:func:`frames.enu_to_ned_floats`: ``(y, x, -z)`` of an ENU 3-vector (array or sequence) as floats."""
-    if type(v) is np.ndarray and v.dtype == np.float64:
-        x, y, z = v.tolist()
-        return y, x, -z
     x, y, z = v.tolist() if type(v) is np.ndarray else v
     return float(y), float(x), -float(z)
 
@@ -246,7 +241,6 @@ class SensorFrameDecoder:
                            gamma_dot=v[12:14], fixes=fixes, truth=self._truth.pop(time_usec, None),
                            pressure_hpa=self._pressure.pop(ms, math.nan))
 
-
     def received(self, frame: SensorFrame) -> SensorFrame | None:
         """The frame :meth:`feed` completes from :func:`encode_sensor_frame` 's messages of ``frame``, fed in order
         (the fixes' messages already fed: their fixes ride on it), without the messages: the values at wire
@@ -256,43 +250,46 @@ class SensorFrameDecoder:
         frame by frame, and the flight logs of both paths are the same). None where :meth:`feed` completes no
         frame: a non-finite attitude or servo value (counted in ``rejected``).
         """
-        t = frame.t
-        t_rx = usec(t) * 1e-6
-        phi, theta, psi = frame.eta.tolist()
-        p, q, r = frame.omega_body.tolist()
-        # ATTITUDE's six fields, "servo_load"'s first nine, SCALED_PRESSURE's press_abs and the "truth" array,
-        # packed and read back as float32 (the same C call as the messages' fields: the same bits and overflow)
-        sent = (phi, -theta, _wrap_pi(_HALF_PI - psi), p, -q, -r, *frame.alpha.tolist(), *frame.alpha_dot.tolist(),
-                *frame.gamma.tolist(), *frame.gamma_dot.tolist(), t, frame.pressure_hpa)
         truth = frame.truth
-        if truth is None:
-            wire = _F32_FRAME.unpack(_F32_FRAME.pack(*sent))
-        else:
-            wire = _F32_FRAME_TRUTH.unpack(_F32_FRAME_TRUTH.pack(*sent, *np.asarray(truth, float).tolist()))
-            truth = np.array(wire[16:36], dtype=float) if _all_finite(wire[16:36]) else None
+        if truth is not None and len(truth) != 20:
+            raise ValueError(f"a frame's truth holds the 20-state, got {len(truth)} values")
+        t = float(frame.t)
+        v = np.empty(wire_values.F_LEN)
+        status = wire_values.frame_as_received(
+            _f64(frame.eta), _f64(frame.omega_body), _f64(frame.alpha), _f64(frame.alpha_dot), _f64(frame.gamma),
+            _f64(frame.gamma_dot), t, float(frame.pressure_hpa), _NO_TRUTH if truth is None else _f64(truth), v)
+        if status & wire_values.OVERFLOW:
+            raise OverflowError(_FLOAT32_OVERFLOW)
         pressure = math.nan
         if math.isfinite(frame.pressure_hpa):      # else no SCALED_PRESSURE is sent
-            press = wire[15]
+            press = v.item(wire_values.F_PRESSURE)
             if math.isfinite(press) and 0.0 < press < 1200.0:
                 pressure = press
             else:
                 self.rejected += 1
-        if not _all_finite(wire[:6]):       # ATTITUDE dropped, then "servo_load" dropped or without its attitude
+        if status & wire_values.ATTITUDE_NONFINITE:   # ATTITUDE dropped, then "servo_load" dropped or without it
             self.rejected += 2
             return None
-        if not _all_finite(wire[6:15]) or msec(t_rx) != msec(t):
+        t_rx = usec(t) * 1e-6
+        if status & wire_values.SERVO_NONFINITE or msec(t_rx) != msec(t):
             self.rejected += 1
             return None
-        roll, pitch, yaw, p, q, r = wire[:6]
         fixes = tuple(self._fixes) if self._fixes else ()
         self._fixes = []
-        v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r, *wire[6:14]], dtype=float)
-        return SensorFrame(t=t_rx, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
-                           gamma_dot=v[12:14], fixes=fixes, truth=truth, pressure_hpa=pressure)
+        if truth is not None:
+            truth = None if status & wire_values.TRUTH_NONFINITE else v[wire_values.F_TRUTH:wire_values.F_LEN]
+        return SensorFrame(t_rx, v[0:3], v[3:6], v[6:8], v[8:10], v[10:12], v[12:14], fixes, truth, pressure)
 
 
-_F32_FRAME = struct.Struct("<16f")          # wire precision of ATTITUDE (6), "servo_load" (9), press_abs (1)
-_F32_FRAME_TRUTH = struct.Struct("<36f")    # the same and "truth" (20)
+_NO_TRUTH = np.empty(0)
+_FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's error, as the messages' packing raises it
+
+
+def _f64(a) -> np.ndarray:
+    """``a`` as a float64 array (no copy when it already is one)."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
+
+
 _KEEP = 8      # frames' parts kept waiting for their "servo_load"
 
 
@@ -336,28 +333,22 @@ _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 def encode_actuators(mav, t: float, u: np.ndarray, scale: ActuatorScale, armed: bool = True):
     """HIL_ACTUATOR_CONTROLS for input u = [f_R, f_L, tau_aR, tau_aL] (2.60) answering frame ``t``."""
-    return mav.hil_actuator_controls_encode(usec(t), _controls(u, scale) + _ZERO_CONTROLS, _ARMED if armed else 0, 0)
-
-
-def _controls(u, scale: ActuatorScale) -> list[float]:
-    """HIL_ACTUATOR_CONTROLS.controls[0..3] of u: f / thrust_n in 0..1, tau / torque_nm in -1..1."""
     f, tau = scale.thrust_n, scale.torque_nm
     u0, u1, u2, u3 = u[:4].tolist() if type(u) is np.ndarray else (float(x) for x in u[:4])
-    return [_clip(u0 / f, 0.0, 1.0), _clip(u1 / f, 0.0, 1.0), _clip(u2 / tau, -1.0, 1.0), _clip(u3 / tau, -1.0, 1.0)]
+    controls = [_clip(u0 / f, 0.0, 1.0), _clip(u1 / f, 0.0, 1.0),
+                _clip(u2 / tau, -1.0, 1.0), _clip(u3 / tau, -1.0, 1.0)] + _ZERO_CONTROLS
+    return mav.hil_actuator_controls_encode(usec(t), controls, _ARMED if armed else 0, 0)
 
 
 def decode_actuators(msg, scale: ActuatorScale) -> tuple[float, np.ndarray]:
     """(frame time, u) from HIL_ACTUATOR_CONTROLS; non-finite entries become 0."""
-    return msg.time_usec * 1e-6, _input_of(msg.controls[:4], scale)
-
-
-def _input_of(c, scale: ActuatorScale) -> np.ndarray:
-    """u of four received controls (non-finite ones are 0)."""
+    c = msg.controls[:4]
     if not _all_finite(c):
         c = [v if math.isfinite(v) else 0.0 for v in c]
     f, tau = scale.thrust_n, scale.torque_nm
-    return np.array([_clip(c[0], 0.0, 1.0) * f, _clip(c[1], 0.0, 1.0) * f,
-                     _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
+    u = np.array([_clip(c[0], 0.0, 1.0) * f, _clip(c[1], 0.0, 1.0) * f,
+                  _clip(c[2], -1.0, 1.0) * tau, _clip(c[3], -1.0, 1.0) * tau])
+    return msg.time_usec * 1e-6, u
 
 
 # ---------------------------------------------------------------------------- reference and estimate
@@ -377,14 +368,10 @@ def decode_position_target(msg, psi_near: float | None = None) -> tuple[np.ndarr
 
     ``psi_near`` keeps a logged yaw continuous (the 2*pi-equivalent closest to it).
     """
-    return _target_of(msg.x, msg.y, msg.z, msg.yaw, psi_near)
-
-
-def _target_of(n: float, e: float, d: float, yaw: float, psi_near: float | None) -> tuple[np.ndarray, float] | None:
-    """:func:`decode_position_target` of the received NED position and yaw."""
-    p = _enu_of(n, e, d)
+    p = _enu_or_none(msg)
     if p is None:
         return None
+    yaw = msg.yaw
     if not math.isfinite(yaw):
         return p, float("nan")
     psi = _wrap_pi(_HALF_PI - yaw)                  # frames.yaw_ned_to_enu, inlined
@@ -393,8 +380,9 @@ def _target_of(n: float, e: float, d: float, yaw: float, psi_near: float | None)
     return p, psi
 
 
-def _enu_of(n: float, e: float, d: float) -> np.ndarray | None:
-    """The ENU position of received NED x, y, z fields (:func:`frames.ned_to_enu`), None if not finite."""
+def _enu_or_none(msg) -> np.ndarray | None:
+    """The ENU position of a message's NED x, y, z fields (:func:`frames.ned_to_enu`), None if not finite."""
+    n, e, d = msg.x, msg.y, msg.z
     if not math.isfinite(n + e + d):               # float32 fields: no overflow, inf/NaN show in the sum
         return None
     return np.array([e, n, -d])
@@ -407,7 +395,7 @@ def encode_local_position(mav, t: float, pos_enu, vel_enu):
 
 def decode_local_position(msg) -> np.ndarray | None:
     """ENU position of LOCAL_POSITION_NED; None if not finite."""
-    return _enu_of(msg.x, msg.y, msg.z)
+    return _enu_or_none(msg)
 
 
 @dataclass(slots=True)
@@ -431,21 +419,26 @@ def received_answer(a: Answer, scale: ActuatorScale, psi_near: float | None = No
     (None without a reference), :func:`decode_local_position` and :func:`decode_actuators` of the messages
     :func:`encode_position_target`, :func:`encode_local_position` and :func:`encode_actuators` make of ``a``.
 
-    Their float fields packed and read back as float32 (the same C call, the same overflow error), the time
-    from ``time_usec``.
+    The float fields at float32 as their packing delivers them, the same overflow error
+    (:func:`wire_values.answer_as_received`), the time from ``time_usec``.
     """
-    estimate = _ned_floats(a.est_pos) + _ned_floats(a.est_vel)
-    controls = _controls(a.u, scale)
-    if a.ref_pos is None:
-        w, target = _F32_10.unpack(_F32_10.pack(*estimate, *controls)), None
-    else:
-        w = _F32_17.unpack(_F32_17.pack(*_ned_floats(a.ref_pos), *_ned_floats(a.ref_vel),
-                                        _wrap_pi(_HALF_PI - a.ref_psi), *estimate, *controls))
-        target, w = _target_of(w[0], w[1], w[2], w[6], psi_near), w[7:]
-    return target, _enu_of(w[0], w[1], w[2]), usec(a.t) * 1e-6, _input_of(w[6:10], scale)
+    has_ref = a.ref_pos is not None
+    out = np.empty(wire_values.A_LEN)
+    status = wire_values.answer_as_received(
+        _f64(a.ref_pos) if has_ref else _NO_VECTOR, _f64(a.ref_vel) if has_ref else _NO_VECTOR,
+        float(a.ref_psi) if has_ref else math.nan, has_ref, _f64(a.est_pos), _f64(a.est_vel), _f64(a.u),
+        scale.thrust_n, scale.torque_nm, math.nan if psi_near is None else float(psi_near), out)
+    if status & wire_values.OVERFLOW:
+        raise OverflowError(_FLOAT32_OVERFLOW)
+    target = None
+    if has_ref and not status & wire_values.TARGET_NONFINITE:
+        target = out[wire_values.A_TARGET:wire_values.A_PSI], out.item(wire_values.A_PSI)
+    estimate = None if status & wire_values.ESTIMATE_NONFINITE else out[wire_values.A_ESTIMATE:wire_values.A_U]
+    return target, estimate, usec(a.t) * 1e-6, out[wire_values.A_U:wire_values.A_LEN]
 
 
-_F32_10, _F32_17 = struct.Struct("<10f"), struct.Struct("<17f")
+_NO_VECTOR = np.zeros(3)
+_NO_VECTOR.flags.writeable = False      # as a Reference's vectors: one compiled signature either way
 
 
 # ---------------------------------------------------------------------------- bytes

@@ -329,3 +329,49 @@ def test_the_offline_runner_flies_the_same_log_by_values_as_by_messages(kwargs, 
     assert by_values.keys() == by_messages.keys() and len(by_values["t"]) > 2000
     for key, a in by_values.items():
         assert a.tobytes() == by_messages[key].tobytes(), key
+
+
+def _awkward_doubles(rng) -> np.ndarray:
+    """Doubles around everything float32 rounding and the pi wrap can get wrong: zeros, subnormals, ties, the
+    range's edge, infinities, NaNs, multiples of pi and their neighbours."""
+    k = np.arange(-40, 41, dtype=float)
+    edges = [0.0, -0.0, math.inf, -math.inf, math.nan, -math.nan, 3.4028234663852886e38, 3.4028235677973362e38,
+             3.4028235677973366e38, -3.4028235677973366e38, 1.401298464324817e-45, 7.006492321624085e-46,
+             7.1e-46, 1e-40, 5e-324, 1e300, -1e300, 1.0 + 2.0 ** -24, 1.0 + 3 * 2.0 ** -24]
+    return np.concatenate([rng.normal(0, 1, 20000), rng.uniform(-20, 20, 20000), rng.normal(0, 1e30, 5000),
+                           rng.normal(0, 1e-40, 5000), np.array(edges), k * math.pi, k * math.pi / 2,
+                           np.nextafter(k * math.pi, math.inf), np.nextafter(k * math.pi, -math.inf)])
+
+
+def test_the_compiled_wire_rounds_and_wraps_as_the_messages_packing_and_python_do():
+    """wire_values' float32 rounding against struct's "f" (the messages' packing), overflow included, and its
+    compiled pi wrap against the Python one, bit for bit, one value at a time through the frame kernel."""
+    import struct
+    from mavlink_contract import wire_values as wv
+
+    f32 = struct.Struct("<f")
+    values = _awkward_doubles(np.random.default_rng(11))
+    zero2, none = np.zeros(2), np.empty(0)
+    out = np.empty(wv.F_LEN)
+    for x in values.tolist():
+        a = np.array([x, 0.0, 0.0])
+        status = wv.frame_as_received(a, np.zeros(3), zero2, zero2, zero2, zero2, 0.0, math.nan, none, out)
+        try:
+            expected = f32.unpack(f32.pack(x))[0]
+        except OverflowError:
+            assert status & wv.OVERFLOW, x
+            continue
+        assert not status & wv.OVERFLOW, x
+        assert struct.pack("<d", out[0]) == struct.pack("<d", expected), x
+        assert bool(status & wv.ATTITUDE_NONFINITE) == (not math.isfinite(expected)), x
+    out_wrap = np.empty(wv.F_LEN)
+    for x in values.tolist():
+        wv.frame_as_received(np.array([0.0, 0.0, x]), np.zeros(3), zero2, zero2, zero2, zero2, 0.0, math.nan, none,
+                             out_wrap)
+        sent = wv.wrap_pi(math.pi / 2 - x)
+        try:
+            received = f32.unpack(f32.pack(sent))[0]
+        except OverflowError:
+            continue
+        expected = wv.wrap_pi(math.pi / 2 - received)
+        assert struct.pack("<d", out_wrap[2]) == struct.pack("<d", expected), x
