@@ -224,6 +224,6 @@ class SitlVehicle:
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
         alt = self._home_alt + x[2] + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
-        return SensorFrame(t=self.t, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
-                           gamma_dot=v[12:14], fixes=tuple(fixes), truth=x.copy() if truth else None,
-                           pressure_hpa=isa_pressure_hpa(alt))
+        # SensorFrame(t, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes, truth, pressure_hpa)
+        return SensorFrame(self.t, v[0:3], v[3:6], v[6:8], v[8:10], v[10:12], v[12:14], tuple(fixes),
+                           x.copy() if truth else None, isa_pressure_hpa(alt))
