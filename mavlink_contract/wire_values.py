@@ -6,8 +6,8 @@ float32's range (``OverflowError``). These kernels round with the same conversio
 overflow, then decode as :class:`~mavlink_contract.sim_link.SensorFrameDecoder` and the SITL's
 decoders do (NED/FRD back to ENU/FLU, the yaw wrapped, the controls clipped), so the offline runner
 gets the values of the messages without building them (``tests/test_sim_link.py``: bit for bit over
-edge cases, random answers and whole flights, and the rounding and the wrap against Python over
-400 000 values).
+edge frames, random and awkward answers and whole flights, and the rounding and the wrap against
+struct and Python over 50 343 awkward doubles).
 
 :func:`frame_as_received` and :func:`answer_as_received` are called by
 :meth:`~mavlink_contract.sim_link.SensorFrameDecoder.received` and
