@@ -2,7 +2,9 @@
 
 :class:`AutopilotEndpoint` is what both the autopilot process (around a UDP
 socket, beside the ground-station services) and the offline runner (around an
-in-process :class:`mavlink_contract.wire.PayloadLink`) call.
+in-process :class:`mavlink_contract.wire.PayloadLink` for the DGPS fixes, the
+frame and the answer as their values: :meth:`~AutopilotEndpoint.receive`,
+:meth:`~AutopilotEndpoint.answer_values`) call.
 """
 
 from __future__ import annotations

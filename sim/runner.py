@@ -156,7 +156,7 @@ class Flight:
     est_dist: list = field(default_factory=list)
     est_dist_mean: list = field(default_factory=list)
     #: every message of the link as an object, as the pair's ends decode them; else (the default) the frame's and
-    #: the answer's values as received (:meth:`SensorFrameDecoder.received`, ``sim_link.received_*``), the same bits
+    #: the answer's values as received (``SensorFrameDecoder.received``, ``sim_link.received_answer``), the same bits
     through_messages: bool = False
 
 

@@ -1,8 +1,9 @@
 """The SITL's half of the link, without sockets: sensor frames out, commands in, one log row per period.
 
 :class:`SitlEndpoint` is what both the SITL process (around a UDP socket) and
-the offline runner (around an in-process :class:`mavlink_contract.wire.PayloadLink`)
-call, so the two compute the same flight from the same messages.
+the offline runner (around an in-process :class:`mavlink_contract.wire.PayloadLink`
+for the DGPS fixes, the frame and the answer as their values: :meth:`~SitlEndpoint.fix_messages`,
+:meth:`~SitlEndpoint.receive`) call, so the two compute the same flight from the same values.
 """
 
 from __future__ import annotations
