@@ -18,6 +18,7 @@ import shutil
 from pathlib import Path
 
 import numba
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Every file whose functions are compiled with :func:`kernel` (relative to the project root).
@@ -63,6 +64,11 @@ def _use_cache(path: Path) -> None:
 
 
 _use_cache(cache_dir())
+
+
+def float_array(a):
+    """``a`` as a float64 numpy array, as the kernels take it (``a`` itself when it already is one)."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
 
 
 def kernel(fn=None, **options):

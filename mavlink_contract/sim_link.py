@@ -44,10 +44,13 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from dynamics.jit import float_array as _f64
+
 from . import wire_values
 from .geodesy import Home, isa_altitude_m
 from .gps import GpsFix, GpsFixDecoder, encode_fix
 from .wire import FastEncoder, LightDecoder
+from .wire_values import clip as _clip
 from .wire_values import wrap_pi as _wrap_pi
 
 SITL_PORT = 14560                 # default UDP port the SITL listens on (127.0.0.1)
@@ -79,8 +82,6 @@ def msec(t: float) -> int:
 
 
 _HALF_PI = math.pi / 2.0
-
-
 
 
 def _ned_floats(v) -> tuple[float, float, float]:
@@ -285,11 +286,6 @@ _NO_TRUTH = np.empty(0)
 _FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's error, as the messages' packing raises it
 
 
-def _f64(a) -> np.ndarray:
-    """``a`` as a float64 array (no copy when it already is one)."""
-    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
-
-
 _KEEP = 8      # frames' parts kept waiting for their "servo_load"
 
 
@@ -321,10 +317,6 @@ class ActuatorScale:
     def of(cls, params) -> "ActuatorScale":
         """The scale of a :class:`dynamics.params.VehicleParams`."""
         return cls(float(params.thrust_max), float(params.servo_torque_max))
-
-
-def _clip(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
 
 
 _ZERO_CONTROLS = [0.0] * 12      # HIL_ACTUATOR_CONTROLS.controls[4..15], unused

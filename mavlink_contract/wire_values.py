@@ -51,6 +51,18 @@ def _overflow(x, y):
     return OVERFLOW if math.isinf(y) and not math.isinf(x) else 0
 
 
+@kernel(inline="always")
+def _through_float32(values):
+    """``values`` rounded in place as float32 fields deliver them: (OVERFLOW or 0, whether all came out finite)."""
+    status, finite = 0, True
+    for i in range(values.shape[0]):
+        y = _wire(values[i])
+        status |= _overflow(values[i], y)
+        finite = finite and math.isfinite(y)
+        values[i] = y
+    return status, finite
+
+
 def wrap_pi(a: float) -> float:
     """:func:`frames.wrap_pi` of a float, the same expression (same bits) without the type dispatch; compiled as
     ``_wrap_pi`` (numba's float modulo is Python's, tested)."""
@@ -60,9 +72,12 @@ def wrap_pi(a: float) -> float:
 _wrap_pi = kernel(inline="always")(wrap_pi)
 
 
-@kernel(inline="always")
-def _clip(v, lo, hi):
+def clip(v: float, lo: float, hi: float) -> float:
+    """v within [lo, hi] (NaN passes); compiled as ``_clip``."""
     return lo if v < lo else hi if v > hi else v
+
+
+_clip = kernel(inline="always")(clip)
 
 
 @kernel
@@ -73,16 +88,10 @@ def frame_as_received(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, t, pr
     yaw = wrap(pi/2 - psi), rates (p, -q, -r); the servo and load values and t; press_abs only when finite;
     ``truth`` (empty: none)), received as the decoder reads it back. Returns the status bits.
     """
-    status = 0
     att = np.empty(6)
     att[0], att[1], att[2] = eta[0], -eta[1], _wrap_pi(_HALF_PI - eta[2])
     att[3], att[4], att[5] = omega_body[0], -omega_body[1], -omega_body[2]
-    finite = True
-    for i in range(6):
-        y = _wire(att[i])
-        status |= _overflow(att[i], y)
-        finite = finite and math.isfinite(y)
-        att[i] = y
+    status, finite = _through_float32(att)
     if not finite:
         status |= ATTITUDE_NONFINITE
     out[0], out[1], out[2] = att[0], -att[1], _wrap_pi(_HALF_PI - att[2])
@@ -90,26 +99,20 @@ def frame_as_received(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, t, pr
     servo = np.empty(9)
     servo[0], servo[1], servo[2], servo[3] = alpha[0], alpha[1], alpha_dot[0], alpha_dot[1]
     servo[4], servo[5], servo[6], servo[7], servo[8] = gamma[0], gamma[1], gamma_dot[0], gamma_dot[1], t
-    finite = True
-    for i in range(9):
-        y = _wire(servo[i])
-        status |= _overflow(servo[i], y)
-        finite = finite and math.isfinite(y)
-        if i < 8:
-            out[6 + i] = y
+    overflow, finite = _through_float32(servo)
+    status |= overflow
     if not finite:
         status |= SERVO_NONFINITE
+    out[6:14] = servo[:8]
     out[F_PRESSURE] = np.nan
     if math.isfinite(pressure):
         y = _wire(pressure)
         status |= _overflow(pressure, y)
         out[F_PRESSURE] = y
-    finite = True
-    for i in range(truth.shape[0]):
-        y = _wire(truth[i])
-        status |= _overflow(truth[i], y)
-        finite = finite and math.isfinite(y)
-        out[F_TRUTH + i] = y
+    received_truth = out[F_TRUTH:F_TRUTH + truth.shape[0]]
+    received_truth[:] = truth
+    overflow, finite = _through_float32(received_truth)
+    status |= overflow
     if not finite:
         status |= TRUTH_NONFINITE
     return status
@@ -131,10 +134,7 @@ def answer_as_received(ref_pos, ref_vel, ref_psi, has_ref, est_pos, est_vel, u, 
         sent[0], sent[1], sent[2] = ref_pos[1], ref_pos[0], -ref_pos[2]
         sent[3], sent[4], sent[5] = ref_vel[1], ref_vel[0], -ref_vel[2]
         sent[6] = _wrap_pi(_HALF_PI - ref_psi)
-        for i in range(7):
-            y = _wire(sent[i])
-            status |= _overflow(sent[i], y)
-            sent[i] = y
+        status |= _through_float32(sent)[0]
         n, e, d, yaw = sent[0], sent[1], sent[2], sent[6]
         if not math.isfinite(n + e + d):
             status |= TARGET_NONFINITE
@@ -148,10 +148,7 @@ def answer_as_received(ref_pos, ref_vel, ref_psi, has_ref, est_pos, est_vel, u, 
     sent = np.empty(6)
     sent[0], sent[1], sent[2] = est_pos[1], est_pos[0], -est_pos[2]
     sent[3], sent[4], sent[5] = est_vel[1], est_vel[0], -est_vel[2]
-    for i in range(6):
-        y = _wire(sent[i])
-        status |= _overflow(sent[i], y)
-        sent[i] = y
+    status |= _through_float32(sent)[0]
     if not math.isfinite(sent[0] + sent[1] + sent[2]):
         status |= ESTIMATE_NONFINITE
     out[A_ESTIMATE], out[A_ESTIMATE + 1], out[A_ESTIMATE + 2] = sent[1], sent[0], -sent[2]

@@ -43,7 +43,7 @@ def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
 
 def _tether_columns(tension: float, p4, taut: bool, on_ground: bool) -> np.ndarray:
     """flightlog.log.TETHER_COLUMNS: tension, taut, load x y z, on_ground."""
-    px, py, pz = p4.tolist() if type(p4) is np.ndarray else p4
+    px, py, pz = p4.tolist()
     return np.array([tension, float(taut), px, py, pz, float(on_ground)])
 
 

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from dynamics.jit import float_array as _f64
+
 from .baro import BaroHeight
 from .filter_kernels import truth_state
 from .lkfui import Estimate, LkfuiParams, load_estimator, make_estimator, steady_covariance
@@ -123,7 +125,3 @@ class StateEstimator:
 
 _NO_NOISE = np.empty(0)
 
-
-def _f64(a) -> np.ndarray:
-    """``a`` as a float64 array (no copy when it already is one)."""
-    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
