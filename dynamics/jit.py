@@ -23,7 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 #: Every file whose functions are compiled with :func:`kernel` (relative to the project root).
 KERNEL_FILES = ("dynamics/kinematics.py", "dynamics/linalg.py", "dynamics/compiled.py", "autopilot/control/cascade.py",
-                "autopilot/estimation/filter_kernels.py", "mavlink_contract/wire_values.py")
+                "autopilot/estimation/filter_kernels.py", "mavlink_contract/wire_values.py",
+                "autopilot/control/reference.py")
 
 
 def cache_dir() -> Path:
@@ -66,9 +67,16 @@ def _use_cache(path: Path) -> None:
 _use_cache(cache_dir())
 
 
-def float_array(a):
-    """``a`` as a float64 numpy array, as the kernels take it (``a`` itself when it already is one)."""
-    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
+_FLOAT64 = np.dtype(np.float64)       # native byte order: the one dtype object of every float64 array numpy makes
+
+
+def float_array(a, _ndarray=np.ndarray, _float64=_FLOAT64):
+    """``a`` as a float64 numpy array, as the kernels take it (``a`` itself when it already is one).
+
+    The dtype is compared by identity (numpy's native float64 dtype is one object; a byte-swapped one is not,
+    and is converted), twice as fast as ``==`` on every call of the control period.
+    """
+    return a if type(a) is _ndarray and a.dtype is _float64 else np.asarray(a, dtype=float)
 
 
 def kernel(fn=None, **options):

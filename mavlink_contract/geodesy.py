@@ -115,9 +115,13 @@ class Home:
 DEFAULT_HOME = Home()
 
 
-def _scalars(*values) -> bool:
-    """Every value a plain number (float, int or a numpy scalar of one): the math-module paths apply."""
-    return all(isinstance(v, (float, int)) and not isinstance(v, bool) for v in values)
+_NUMBER = (float, int)
+
+
+def _scalars(a, b, c) -> bool:
+    """All three plain numbers (float, int or a numpy float, not a bool): the math-module paths apply."""
+    return (isinstance(a, _NUMBER) and isinstance(b, _NUMBER) and isinstance(c, _NUMBER)
+            and bool not in (type(a), type(b), type(c)))
 
 
 def _geodetic_to_ecef_scalar(lat_deg: float, lon_deg: float, h: float) -> tuple[float, float, float]:
@@ -255,9 +259,10 @@ def ecef_to_enu(x, y, z, home: Home = DEFAULT_HOME):
         East, north, up of the point relative to home, metres.
     """
     if _scalars(x, y, z):
-        R, o = home.r_enu_ecef_rows, home.ecef_tuple
-        d = (float(x) - o[0], float(y) - o[1], float(z) - o[2])
-        return tuple(r[0] * d[0] + r[1] * d[1] + r[2] * d[2] for r in R)
+        (r0, r1, r2), o = home.r_enu_ecef_rows, home.ecef_tuple
+        d0, d1, d2 = float(x) - o[0], float(y) - o[1], float(z) - o[2]
+        return (r0[0] * d0 + r0[1] * d1 + r0[2] * d2, r1[0] * d0 + r1[1] * d1 + r1[2] * d2,
+                r2[0] * d0 + r2[1] * d1 + r2[2] * d2)
     d = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float),
                                      np.asarray(z, float)), axis=-1) - home.ecef
     enu = d @ home.r_enu_ecef.T
@@ -267,9 +272,10 @@ def ecef_to_enu(x, y, z, home: Home = DEFAULT_HOME):
 def enu_to_ecef(e, n, u, home: Home = DEFAULT_HOME):
     """Local ENU around ``home`` to ECEF position, metres."""
     if _scalars(e, n, u):
-        R, o = home.r_enu_ecef_rows, home.ecef_tuple
-        v = (float(e), float(n), float(u))
-        return tuple(v[0] * R[0][j] + v[1] * R[1][j] + v[2] * R[2][j] + o[j] for j in range(3))
+        (r0, r1, r2), o = home.r_enu_ecef_rows, home.ecef_tuple
+        e, n, u = float(e), float(n), float(u)
+        return (e * r0[0] + n * r1[0] + u * r2[0] + o[0], e * r0[1] + n * r1[1] + u * r2[1] + o[1],
+                e * r0[2] + n * r1[2] + u * r2[2] + o[2])
     enu = np.stack(np.broadcast_arrays(np.asarray(e, float), np.asarray(n, float),
                                        np.asarray(u, float)), axis=-1)
     xyz = enu @ home.r_enu_ecef + home.ecef  # R is orthonormal: R^-1 = R^T

@@ -24,9 +24,12 @@ UINT16_MAX = 65535      # MAVLink "unknown" for eph, epv, vel, cog
 MAX_FIX_RANGE_M = 100_000.0   # a decoded fix farther than this from home is implausible
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class GpsFix:
     """One DGPS fix, as the receiver reports it.
+
+    A value: nothing changes a fix once it is made (not frozen, as :class:`~mavlink_contract.sim_link.SensorFrame`:
+    a frozen dataclass of these fields costs four times as much to build, twice per fix).
 
     Attributes
     ----------
@@ -180,7 +183,8 @@ class GpsFixDecoder:
             self.rejected += 1
             return None
         lat, lon, alt = raw.lat * 1e-7, raw.lon * 1e-7, raw.alt * 1e-3
-        e, n, u = (float(c) for c in geodetic_to_enu(lat, lon, alt, self.home))
+        e, n, u = geodetic_to_enu(lat, lon, alt, self.home)
+        e, n, u = float(e), float(n), float(u)
         if math.hypot(e, n) > MAX_FIX_RANGE_M:
             self.rejected += 1
             return None

@@ -157,6 +157,8 @@ class DgpsEmulator:
         """Restart the receiver: same random streams as a fresh instance, no pending fixes."""
         self._noise_rng = seeded_stream(self.seed, _STREAM_GPS_NOISE)
         self._drop_rng = seeded_stream(self.seed, _STREAM_GPS_DROP)
+        self._noise_rows: list[list[float]] = []       # drawn ahead, next last (see _draws)
+        self._drop_draws: list[float] = []
         self._next_k: int | None = None
         self._last_t = -math.inf
         self._pending: deque[GpsFix] = deque()
@@ -221,20 +223,32 @@ class DgpsEmulator:
             out.append(pending.popleft())
         return out
 
+    _DRAW_BLOCK = 256     # fixes whose draws are taken from the streams at once
+
+    def _draws(self, m: int) -> tuple[list[list[float]], list[float]]:
+        """The next ``m`` fixes' draws: 6 standard normals (position, velocity noise) and one uniform (dropout)
+        each, taken from the streams in blocks: the same values as ``standard_normal((m, 6))`` and ``random(m)``
+        per call, since a stream's draws do not depend on how many are asked for at once."""
+        rows, drops = self._noise_rows, self._drop_draws
+        while len(rows) < m:
+            block = self._noise_rng.standard_normal((self._DRAW_BLOCK, 6)).tolist()
+            rows[:0] = block[::-1]
+            drops[:0] = self._drop_rng.random(self._DRAW_BLOCK).tolist()[::-1]
+        return [rows.pop() for _ in range(m)], [drops.pop() for _ in range(m)]
+
     def _take(self, ks: np.ndarray, t: float, p: np.ndarray, v: np.ndarray) -> None:
         """Measure fixes ks (batched; same draws as one at a time) and queue the kept ones."""
         prm = self.params
         m = len(ks)
         # Noise first, for every fix, so dropouts never shift the noise stream.
-        z = self._noise_rng.standard_normal((m, 6)).tolist()
-        lost = (self._drop_rng.random(m) < prm.dropout_prob).tolist()
+        z, uniform = self._draws(m)
         sp, sv = prm.pos_sigma_m, prm.vel_sigma_m_s
         px, py, pz = p.tolist()
         vx, vy, vz = v.tolist()
         self.fixes_taken += m
         for i, k in enumerate(ks.tolist()):
             tk = self.fix_time(k)
-            if lost[i] or self._in_outage(tk):
+            if uniform[i] < prm.dropout_prob or self._in_outage(tk):
                 self.fixes_dropped += 1
                 continue
             # p + (t_k - t) v + noise, v + noise: float by float, the order numpy's arrays summed in

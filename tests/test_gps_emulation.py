@@ -87,6 +87,28 @@ def test_cadence_independent_of_step_and_call_pattern():
     assert a == b == c and 100 < len(a) < 201
 
 
+def test_draws_taken_in_blocks_are_the_streams_drawn_fix_by_fix():
+    # 601 fixes, past two blocks of DgpsEmulator._DRAW_BLOCK: each fix's 6 normals and its dropout uniform are
+    # the streams' next values, as drawing standard_normal((1, 6)) and random(1) per fix gives them
+    from runtime.seeding import seeded_stream
+    from sitl.gps import _STREAM_GPS_DROP, _STREAM_GPS_NOISE
+
+    prm = _params(dropout_prob=0.3)
+    emu = DgpsEmulator(prm, seed=7)
+    fixes = emu.sample(0.0, P0, V0) + emu.sample(29.95, P0, V0)      # 300 fixes in one call
+    for i in range(3000, 6001):
+        fixes += emu.sample(i / 100, P0, V0)
+    noise, drop = seeded_stream(7, _STREAM_GPS_NOISE), seeded_stream(7, _STREAM_GPS_DROP)
+    expected = []
+    for k in range(601):
+        z, kept = noise.standard_normal((1, 6))[0], drop.random(1)[0] >= 0.3
+        if kept:
+            expected.append((k, tuple((P0 + z[:3] * prm.pos_sigma_m).tolist()),
+                             tuple((V0 + z[3:] * prm.vel_sigma_m_s).tolist())))
+    assert 360 < len(expected) < 480 and emu.fixes_taken == 601
+    assert [(f.seq, f.p_enu, f.v_enu) for f in fixes] == expected
+
+
 def test_fix_uses_state_extrapolated_to_time_of_validity():
     emu = DgpsEmulator(_params(pos_sigma3_m=0.0, vel_sigma3_m_s=0.0), seed=0)
     v = np.array([1.0, 2.0, -0.5])

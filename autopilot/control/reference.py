@@ -45,6 +45,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
+from dynamics.jit import kernel
 from dynamics.kinematics import wrap_angle
 
 __all__ = [
@@ -324,6 +325,24 @@ def _septic_profile(s: float) -> tuple[float, float, float]:
     return value, first, second
 
 
+@kernel
+def _leg_point(D, starts, inv, exps, t, psi, psi_dot, psi_ddot, out):
+    """The leg of time ``t`` (``starts[i] <= t``, the last such; ``t`` inside the trajectory) and its point, into
+    ``out`` (``PACKED_*`` layout, the yaw given): position and its derivatives ``D[i] @ s**exps`` at the leg's
+    normalised time s, each derivative's 3 rows one ``np.dot`` (BLAS, as numpy's stacked matmul). Returns i."""
+    i = np.searchsorted(starts, t, side="right") - 1
+    s = (t - starts[i]) * inv[i]
+    powers = np.empty(exps.size)
+    for k in range(exps.size):
+        powers[k] = s ** exps[k]
+    for d in range(D.shape[1]):
+        out[3 * d:3 * d + 3] = np.dot(D[i, d], powers)
+    out[PACKED_PSI] = psi
+    out[PACKED_PSI_DOT] = psi_dot
+    out[PACKED_PSI_DDOT] = psi_ddot
+    return i
+
+
 # ----------------------------------------------------------------------------
 # Trajectory
 # ----------------------------------------------------------------------------
@@ -490,9 +509,9 @@ class Trajectory:
         self._depart = np.asarray(depart, float)
         self._t_begin = float(t_begin)
         self._t_end = float(t_end)
-        self._starts = [float(s) for s in starts]
+        self._starts = np.array(starts, dtype=float)
         self._segs = list(segs)
-        self._inv = [1.0 / d for d in durs]
+        self._inv = np.array([1.0 / d for d in durs], dtype=float)
         if coefs:
             self._D = np.stack([_derivative_table(c, d) for c, d in zip(coefs, durs)])
         else:
@@ -613,18 +632,14 @@ class Trajectory:
         if t != t:
             raise ValueError("evaluation time t must not be NaN")
         done = t >= self._t_end
-        packed = np.empty(PACKED_LEN)
-        if done:
-            packed[:PACKED_PSI], seg = self._last.reshape(PACKED_PSI), self._last_seg
-        elif t <= self._t_begin:
-            packed[:PACKED_PSI], seg = self._first.reshape(PACKED_PSI), 0
-        else:
-            i = bisect_right(self._starts, t) - 1
-            s = (t - self._starts[i]) * self._inv[i]
-            packed[:PACKED_PSI] = (self._D[i] @ (s ** _EXPS)).reshape(PACKED_PSI)
-            seg = self._segs[i]
         psi, psi_dot, psi_ddot = self._yaw(t)
-        packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
+        packed = np.empty(PACKED_LEN)
+        if done or t <= self._t_begin:
+            held, seg = (self._last, self._last_seg) if done else (self._first, 0)
+            packed[:PACKED_PSI] = held.reshape(PACKED_PSI)
+            packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
+        else:
+            seg = self._segs[_leg_point(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot, packed)]
         packed.flags.writeable = False
         return _new_reference(t, packed[0:3], packed[3:6], packed[6:9], packed[9:12], packed[12:15],
                               psi, psi_dot, psi_ddot, seg, done, packed)
