@@ -6,7 +6,8 @@ the true state (``--estimator truth``), and a per-stage breakdown in microsecond
 control period, measured in a separate run by timing each stage's function (exclusive time: a
 stage's nested stages are not counted twice; the timers' own cost per call, measured on a no-op,
 is subtracted; wall time, so run it on a quiet machine). Goals (issue 14): >= 100x per core with the LKFUI, >= 150x with the
-true state. Last line: one JSON object.
+true state. ``host_python_loop_ms`` times a fixed pure-Python loop on the same host, to compare figures from
+different machines. Last line: one JSON object.
 
     .venv/bin/python benchmarks/bench_sim.py [--runs 3] [--scenario square-lkfui]
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from collections import defaultdict
 from contextlib import contextmanager
@@ -139,16 +141,34 @@ def breakdown(scenario: str, estimator: str | None = None) -> dict:
     return per_step
 
 
-def speed(scenario: str, runs: int, estimator: str | None = None) -> dict:
-    cpu, wall, steps = [], [], 0
+def speeds(scenario: str, runs: int) -> dict:
+    """Best of ``runs`` CPU-time runs as given and with the true state, the two taken in turn (a busy spell of
+    the host then costs both, not one)."""
+    cpu: dict = {"as_given": [], "truth": []}
+    wall: dict = {"as_given": [], "truth": []}
+    steps = 0
     for _ in range(runs):
-        c, w, steps = timed_run(scenario, estimator)
-        cpu.append(c)
-        wall.append(w)
+        for case, estimator in (("as_given", None), ("truth", "truth")):
+            c, w, steps = timed_run(scenario, estimator)
+            cpu[case].append(c)
+            wall[case].append(w)
     sim_s = steps * 0.01
-    return {"simulated_s": sim_s, "cpu_s_best": round(min(cpu), 3), "wall_s_best": round(min(wall), 3),
-            "realtime_factor_per_core": round(sim_s / min(cpu), 1), "realtime_factor_wall": round(sim_s / min(wall), 1),
-            "us_per_step_best": round(1e6 * min(cpu) / steps, 1)}
+    return {case: {"simulated_s": sim_s, "cpu_s_best": round(min(cpu[case]), 3), "wall_s_best": round(min(wall[case]), 3),
+                   "realtime_factor_per_core": round(sim_s / min(cpu[case]), 1),
+                   "realtime_factor_wall": round(sim_s / min(wall[case]), 1),
+                   "us_per_step_best": round(1e6 * min(cpu[case]) / steps, 1)} for case in cpu}
+
+
+def host_loop_ms(repeats: int = 5) -> float:
+    """CPU milliseconds of a fixed pure-Python loop (a million float additions), best of ``repeats``: how fast this
+    host runs the interpreter, to set figures taken on different machines, or on a busy one, side by side."""
+    best = math.inf
+    for _ in range(repeats):
+        c0, acc = time.process_time(), 0.0
+        for i in range(1_000_000):
+            acc += i * 0.5
+        best = min(best, time.process_time() - c0)
+    return round(1e3 * best, 1)
 
 
 def main() -> None:
@@ -157,13 +177,13 @@ def main() -> None:
     ap.add_argument("--scenario", default="square-lkfui")
     args = ap.parse_args()
     timed_run("hover")                       # imports, compiled-code caches
-    out = {"scenario": args.scenario, "runs": args.runs}
-    out["as_given"] = speed(args.scenario, args.runs)
-    out["truth"] = speed(args.scenario, args.runs, "truth")
+    out = {"scenario": args.scenario, "runs": args.runs, "host_python_loop_ms": host_loop_ms()}
+    out.update(speeds(args.scenario, args.runs))
     out["goal_per_core"] = {"as_given": GOAL_LKFUI, "truth": GOAL_TRUTH}
     out["goal_met"] = (out["as_given"]["realtime_factor_per_core"] >= GOAL_LKFUI
                        and out["truth"]["realtime_factor_per_core"] >= GOAL_TRUTH)
     out["breakdown_us_per_step"] = {"as_given": breakdown(args.scenario), "truth": breakdown(args.scenario, "truth")}
+    print(f"host: a million float additions in {out['host_python_loop_ms']} ms of CPU")
     for case in ("as_given", "truth"):
         s = out[case]
         print(f"{args.scenario} ({case}): {s['realtime_factor_per_core']}x per core, {s['realtime_factor_wall']}x wall, "

@@ -67,16 +67,16 @@ def _use_cache(path: Path) -> None:
 _use_cache(cache_dir())
 
 
-_FLOAT64 = np.dtype(np.float64)       # native byte order: the one dtype object of every float64 array numpy makes
+_FLOAT64 = np.dtype(np.float64)
 
 
 def float_array(a, _ndarray=np.ndarray, _float64=_FLOAT64):
     """``a`` as a float64 numpy array, as the kernels take it (``a`` itself when it already is one).
 
-    The dtype is compared by identity (numpy's native float64 dtype is one object; a byte-swapped one is not,
-    and is converted), twice as fast as ``==`` on every call of the control period.
+    Compared with a dtype instance, not the type ``np.float64``, which ``==`` would convert to one on every call
+    (a kernel's result carries an equal dtype that is not numpy's own object, so ``is`` would not do).
     """
-    return a if type(a) is _ndarray and a.dtype is _float64 else np.asarray(a, dtype=float)
+    return a if type(a) is _ndarray and a.dtype == _float64 else np.asarray(a, dtype=float)
 
 
 def kernel(fn=None, **options):

@@ -157,7 +157,7 @@ class SitlVehicle:
         """
         plant, dt = self.plant, self.dt
         self.d = self.disturbance(self.t) if self.disturbance is not None else np.zeros(10)
-        sink_before, touching_before = -float(plant.state.x[12]), self.on_ground()
+        sink_before, touching_before = -plant.state.x.item(12), self.on_ground()
         row = None
         if tether_row:
             taut = plant.taut
@@ -223,7 +223,7 @@ class SitlVehicle:
         fixes = self.gps.sample(self.t, x[0:3], x[10:13])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
-        alt = self._home_alt + x[2] + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
+        alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
         # SensorFrame(t, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes, truth, pressure_hpa)
         return SensorFrame(self.t, v[0:3], v[3:6], v[6:8], v[8:10], v[10:12], v[12:14], tuple(fixes),
                            x.copy() if truth else None, isa_pressure_hpa(alt))
