@@ -484,3 +484,30 @@ def test_evaluate_builds_the_reference_its_constructor_builds():
         assert again == ref and again.packed is ref.packed and repr(again) == repr(ref)
         with pytest.raises(dataclasses.FrozenInstanceError):
             ref.psi = 0.0
+
+
+@pytest.mark.parametrize("name", list(_all_trajectories()))
+def test_compiled_leg_point_is_the_tables_product_bit_for_bit(name):
+    """evaluate()'s compiled leg point: the leg by bisection, s = (t - start) / duration, each derivative's rows
+    D[i, k] @ [s**0 .. s**8] (the powers libm's, as Python's float power; the products BLAS's np.dot), the yaw
+    the Python schedule's, over 2000 times per trajectory, knots included, with the leg index it reports."""
+    from bisect import bisect_right
+
+    traj = _all_trajectories()[name]
+    starts, inv = traj._starts.tolist(), traj._inv.tolist()
+    rng = np.random.default_rng(11)
+    knots = np.unique(np.concatenate([traj.arrival_times, traj.departure_times]))
+    ts = np.concatenate([rng.uniform(traj.start_time, traj.end_time, 2000), knots]).tolist()
+    checked = 0
+    for t in ts:
+        if not traj.start_time < t < traj.end_time:
+            continue
+        ref = traj.evaluate(t)
+        i = bisect_right(starts, t) - 1
+        s = (t - starts[i]) * inv[i]
+        powers = np.array([s ** e for e in range(9)])
+        expected = np.concatenate([np.dot(traj._D[i, k], powers) for k in range(5)] + [traj._yaw(t)])
+        assert ref.packed.tobytes() == expected.tobytes(), t
+        assert ref.segment == traj._segs[i]
+        checked += 1
+    assert checked > 1900

@@ -787,9 +787,10 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     n = O_NEXT
     state = CascadeState(mode, v[n], v[n + 1], v[n + 2], v[n + 3], v[n + 4], v[n + 5], v[n + 6], v[n + 7],
                          o[n + S_THRUST:n + S_LEN].copy())
-    return CascadeOutput(u=o[O_U:O_U + 4].copy(), phi_ref=v[O_PHI_REF], theta_ref=v[O_THETA_REF],
-                         alpha_ref=(v[O_ALPHA_REF], v[O_ALPHA_REF + 1]), accel_xy=(v[O_ACCEL], v[O_ACCEL + 1]),
-                         saturated=bool(v[O_SAT3] or v[O_SAT2] or v[O_SAT_THRUST] or v[O_SAT_SERVO]), state=state)
+    # CascadeOutput(u, phi_ref, theta_ref, alpha_ref, accel_xy, saturated, state)
+    return CascadeOutput(o[O_U:O_U + 4].copy(), v[O_PHI_REF], v[O_THETA_REF], (v[O_ALPHA_REF], v[O_ALPHA_REF + 1]),
+                         (v[O_ACCEL], v[O_ACCEL + 1]), bool(v[O_SAT3] or v[O_SAT2] or v[O_SAT_THRUST] or v[O_SAT_SERVO]),
+                         state)
 
 
 def bumpless_transfer(cs: CascadeState, new_mode: str, gains: GainSet, x: np.ndarray, ref,

@@ -640,7 +640,7 @@ class Trajectory:
             packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
         else:
             seg = self._segs[_leg_point(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot, packed)]
-        packed.flags.writeable = False
+        packed.setflags(write=False)           # (cheaper than through .flags)
         return _new_reference(t, packed[0:3], packed[3:6], packed[6:9], packed[9:12], packed[12:15],
                               psi, psi_dot, psi_ddot, seg, done, packed)
 
