@@ -46,11 +46,9 @@ from sitl.endpoint import SitlEndpoint
 from sitl.vehicle import SitlVehicle
 
 from . import metrics
+from .bounds import POSITION_BOUND, RATE_BOUND, TILT_BOUND, inside_bounds
 from .scenario import Scenario, build_reference, load_scenario
 
-POSITION_BOUND = 50.0     # m from the reference: beyond it the run has diverged
-TILT_BOUND = 1.5          # rad |phi| or |theta|: the vehicle has flipped
-RATE_BOUND = 1e3          # rad/s or m/s on any velocity
 
 
 class ExitStatus(enum.Enum):
@@ -213,12 +211,14 @@ def _record_estimate(flight: Flight) -> None:
 
 def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus, str] | None:
     """Why the flight at state ``x`` (reference ``ref_pos``) must stop, or None."""
-    v = x.tolist()
+    if type(x) is np.ndarray and type(ref_pos) is np.ndarray and inside_bounds(x, ref_pos):
+        return None                        # the usual case, in one compiled call
+    v = x.tolist() if type(x) is np.ndarray else list(x)
     r = ref_pos.tolist() if type(ref_pos) is np.ndarray else ref_pos
     err = max(abs(v[0] - r[0]), abs(v[1] - r[1]), abs(v[2] - r[2]))
     if (math.isfinite(sum(v)) and -RATE_BOUND < min(v) and max(v) < RATE_BOUND and err <= POSITION_BOUND
             and -TILT_BOUND <= v[3] <= TILT_BOUND and -TILT_BOUND <= v[4] <= TILT_BOUND):
-        return None                        # the usual case, decided on floats (a NaN anywhere makes the sum NaN)
+        return None                        # a reference not yet finite, or a state that is not an array
     if not all(map(math.isfinite, v)):
         return ExitStatus.NONFINITE, f"non-finite state at t = {t:.2f} s"
     if err > POSITION_BOUND:               # NaN before the first reference: no error yet

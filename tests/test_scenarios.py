@@ -132,6 +132,25 @@ def test_divergence_names_each_bound_and_every_non_finite_entry():
     assert divergence(y, np.full(3, np.nan), 0.0) is None
 
 
+def test_divergence_compiled_fast_path_decides_as_the_named_checks():
+    """The compiled check (sim.bounds.inside_bounds, taken for arrays) against the named checks alone (taken for
+    a state given as a list), on every entry at, inside and beyond each bound and with a NaN reference."""
+    from sim.bounds import POSITION_BOUND, RATE_BOUND, TILT_BOUND
+    from sim.runner import divergence
+
+    edges = (0.0, TILT_BOUND, -TILT_BOUND, np.nextafter(TILT_BOUND, 2.0), POSITION_BOUND, -POSITION_BOUND - 1e-9,
+             RATE_BOUND, -RATE_BOUND, np.nextafter(RATE_BOUND, 0.0), np.nan, np.inf)
+    cases = 0
+    for ref in (np.zeros(3), np.array([1.0, -2.0, 3.0]), np.full(3, np.nan), np.array([0.0, np.nan, 0.0])):
+        for i in range(20):
+            for value in edges:
+                x = np.full(20, 0.01)
+                x[i] = value
+                assert divergence(x, ref, 1.0) == divergence(x.tolist(), ref, 1.0), (ref, i, value)
+                cases += 1
+    assert cases == 4 * 20 * len(edges)
+
+
 def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
     names = scenario_names()
     for n in ("hover", "square", "square-step", "recover", "disturbed", "pendulum"):
