@@ -21,7 +21,7 @@ demo: venv
 	$(BIN)/tiltrotor demo
 
 test: venv
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2
 
 clean:
 	rm -rf $(VENV) build *.egg-info

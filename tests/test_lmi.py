@@ -353,7 +353,12 @@ def g_stages(g) -> list:
 
 def test_dstable_discrete_design_end_to_end(lin24, dm, params):
     """``tiltrotor design dstable --discrete``: max-margin, then the in-region gain of least H2 cost; reproduces the
-    shipped default file (measured: every stage ``optimal``, 25 s of solver time; H2 0.687, certified 49.4)."""
+    shipped default file (measured: every stage ``optimal``, 25 s of solver time; H2 0.687, certified 49.4).
+
+    Reproduces it to the solver's reach on the host at hand: the three SDPs in a chain (each stage's margin
+    constrains the next) end where the machine's BLAS kernels lead them. On the host that wrote the file, K to
+    1e-6; on an AMD EPYC host the certified cost came out 0.15 % lower (49.36), H2 0.688 against 0.687, and K
+    within 1.1 % of its largest entry: hence 1 %, 1 % and 5 % here."""
     cost = lmi.thesis_h2_cost()
     d = lmi.design_dstable_discrete(lin24, lmi.THESIS_REGION, RATE, h2=cost)
     assert d.status == "optimal" and d.discrete and d.rate_hz == RATE
@@ -367,7 +372,10 @@ def test_dstable_discrete_design_end_to_end(lin24, dm, params):
     s = d.summary()
     assert s["discrete"] is True and s["rate_hz"] == RATE and s["s_in_region"] is True
     assert s["h2"]["h2"] == pytest.approx(h2) and s["h2"]["disturbance_columns"] == [0, 1, 2]
-    np.testing.assert_allclose(d.K, load_gains(gains_path("dstable"), params).K, rtol=1e-6, atol=1e-6)
+    shipped = load_gains(gains_path("dstable"), params)
+    assert d.h2_bound == pytest.approx(shipped.h2["h2_bound"], rel=0.01)
+    assert h2 == pytest.approx(shipped.h2["h2"], rel=0.01)
+    assert np.abs(d.K - shipped.K).max() <= 0.05 * np.abs(shipped.K).max()
 
 
 def test_dh2_lmis_are_exact_at_the_gramian(dm, params):
