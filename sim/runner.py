@@ -50,7 +50,6 @@ from .bounds import POSITION_BOUND, RATE_BOUND, TILT_BOUND, inside_bounds
 from .scenario import Scenario, build_reference, load_scenario
 
 
-
 class ExitStatus(enum.Enum):
     COMPLETED = "completed"
     DIVERGED = "diverged"
