@@ -35,6 +35,10 @@ def params_path(name: str) -> Path:
     return PARAMS_DIR / name
 
 
+#: ``yaml.safe_load`` 's loader, libyaml's parser where PyYAML has it (the same nodes and data, a tenth of the time)
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_yaml_lines(path: str | Path) -> tuple[dict[str, Any], dict[str, int]]:
     """Read a YAML file whose top level is a mapping, with the 1-based line of each key.
 
@@ -50,13 +54,16 @@ def load_yaml_lines(path: str | Path) -> tuple[dict[str, Any], dict[str, int]]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParamError(path, None, f"cannot read file ({exc.strerror or exc})") from None
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+    loader = _SAFE_LOADER(text)
+    try:                                # one parse: the node tree for the lines, the data constructed from it
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
         raise ParamError(path, None, f"invalid YAML{line}: {getattr(exc, 'problem', exc)}") from None
+    finally:
+        loader.dispose()
     if not isinstance(data, dict):
         raise ParamError(path, None, "top level must be a mapping of key: value")
     lines: dict[str, int] = {}

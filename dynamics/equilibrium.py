@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .model import TiltrotorModel
+from .solution_cache import cached_arrays, exact_key
 
 
 @dataclass(frozen=True)
@@ -35,17 +35,34 @@ def hover_equilibrium(model: TiltrotorModel, psi: float = 0.0,
     [phi, theta, alpha_R, alpha_L, gamma_1, gamma_2, f_R, f_L, tau_aR, tau_aL]
     solve the ten equations B(q) u - G(q) = 0 with f_R, f_L > 0. Solved by
     Levenberg-Marquardt from the level-hover guess, to machine precision, once per model class, parameters
-    and arguments (a flight asks four times, a study thousands); each call gets its own copy of the arrays.
+    and arguments (a flight asks four times, a study thousands), in memory and on disk
+    (:mod:`dynamics.solution_cache`: a new process reads the same bits instead of importing the solver);
+    each call gets its own copy of the arrays.
     """
     psi = float(psi)
-    key = (type(model), model.params, psi, tuple(float(c) for c in position), bool(inverted))
+    position = tuple(float(c) for c in position)
+    key = (type(model), model.params, psi, position, bool(inverted))
     eq = _SOLVED.get(key)
     if eq is None:
-        eq = _solve_hover(model, psi, position, inverted)
+        eq = _solved_on_disk(model, psi, position, bool(inverted))
         if len(_SOLVED) >= 256:
             _SOLVED.clear()
         _SOLVED[key] = eq
     return Equilibrium(q=eq.q.copy(), u=eq.u.copy(), residual=eq.residual)
+
+
+def _solved_on_disk(model: TiltrotorModel, psi: float, position: tuple[float, ...], inverted: bool) -> Equilibrium:
+    """:func:`_solve_hover` through the solution cache: q (10), u (4) and the residual in one array."""
+    cls = type(model)
+    key = (f"{cls.__module__}.{cls.__qualname__} {exact_key(model.params)} psi={psi.hex()} "
+           f"position={[c.hex() for c in position]} inverted={inverted}")
+
+    def solve() -> np.ndarray:
+        eq = _solve_hover(model, psi, position, inverted)
+        return np.concatenate([eq.q, eq.u, [eq.residual]])
+
+    z = cached_arrays("hover", key, ("dynamics/*.py",), solve)
+    return Equilibrium(q=z[:10].copy(), u=z[10:14].copy(), residual=float(z[14]))
 
 
 _SOLVED: dict[tuple, Equilibrium] = {}
@@ -53,6 +70,7 @@ _SOLVED: dict[tuple, Equilibrium] = {}
 
 def _solve_hover(model: TiltrotorModel, psi: float, position, inverted: bool) -> Equilibrium:
     """:func:`hover_equilibrium`, solved."""
+    from scipy.optimize import least_squares      # here: a cached solution needs no solver (0.5 s to import)
 
     def unpack(z):
         q = np.array([*position, z[0], z[1], psi, z[2], z[3], z[4], z[5]], dtype=float)

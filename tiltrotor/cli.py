@@ -1,8 +1,8 @@
 """The ``tiltrotor`` command: one entry point, one subcommand per job.
 
 Each subcommand lives with the code it drives and registers itself here;
-modules are imported only when their subcommand runs, so ``tiltrotor --help``
-stays fast.
+a subcommand's module is imported only when that subcommand is named, so
+``tiltrotor --help`` and every command start without the others' imports.
 """
 
 from __future__ import annotations
@@ -30,34 +30,45 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The command's parser. Given ``argv``, only the subcommand it names gets its arguments (its module
+    imported); without, every subcommand does."""
     parser = argparse.ArgumentParser(
         prog="tiltrotor",
         description="Tilt-rotor UAV with suspended load: dynamics, controllers, SITL and ground tools.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    named = None if argv is None else next((a for a in argv if not a.startswith("-")), "")
     for name, (module, help_text) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
-        importlib.import_module(module).add_arguments(p)
+        if named is None or name == named:
+            importlib.import_module(module).add_arguments(p)
     return parser
 
 
+def _user_error(exc: Exception) -> bool:
+    """A bad parameter or mission file (the message says what and where), not a bug; checked without importing
+    the modules that define them (an exception of theirs means they are loaded)."""
+    kinds = [getattr(sys.modules.get(mod), cls, None) for mod, cls in
+             (("dynamics.config", "ParamError"), ("ground.missionfile", "MissionFileError"))]
+    return isinstance(exc, tuple(k for k in kinds if k is not None))
+
+
 def main(argv: list[str] | None = None) -> int:
-    from dynamics.config import ParamError
-
-    from ground.missionfile import MissionFileError
-
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     module = importlib.import_module(args._module)
     try:
         return int(module.run(args) or 0)
-    except (ParamError, MissionFileError) as exc:
-        print(f"tiltrotor {args.command}: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"tiltrotor {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if not _user_error(exc):
+            raise
+        print(f"tiltrotor {args.command}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

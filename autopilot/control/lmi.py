@@ -69,7 +69,6 @@ from typing import Any
 import numpy as np
 
 from dynamics.kinematics import wrap_angle
-import scipy.linalg as sla
 
 __all__ = [
     "Region", "THESIS_REGION", "HinfWeights", "thesis_weights", "Design", "LMIError",
@@ -144,6 +143,13 @@ class Region:
 
 
 THESIS_REGION = Region()
+
+
+def _scipy_linalg():
+    """``scipy.linalg``, imported at first use: a flight that designs no gains does without its 0.2 s import."""
+    import scipy.linalg
+
+    return scipy.linalg
 
 
 def region_margins(poles: np.ndarray, region: Region) -> np.ndarray:
@@ -297,7 +303,7 @@ def balance(A: np.ndarray, B: np.ndarray, K: np.ndarray | None = None) -> tuple[
     Bn = B * R
     K0 = Bn.T if K is None else K / R[:, None]
     Mb = np.block([[A, Bn], [K0, np.zeros((m, m))]])
-    _, (d, _) = sla.matrix_balance(Mb, permute=False, separate=True)
+    _, (d, _) = _scipy_linalg().matrix_balance(Mb, permute=False, separate=True)
     S = d[:n] / d[n:].mean()
     R = R * d[n:] / d[n:].mean()
     return S, R
@@ -672,7 +678,7 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray | None 
     D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.asarray(D, float)
     if np.max(np.linalg.eigvals(A).real) >= 0:
         return math.inf
-    _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
+    _, (s, _) = _scipy_linalg().matrix_balance(A, permute=False, separate=True)
     A = A * (1 / s)[:, None] * s[None, :]
     B = B / s[:, None]
     C = C * s[None, :]
@@ -818,7 +824,7 @@ def discretize(lin24, rate_hz: float) -> DiscreteModel:
     m, nw = Bu0.shape[1], Bd0.shape[1]
     M = np.zeros((n0 + m + nw, n0 + m + nw))
     M[:n0, :n0], M[:n0, n0:n0 + m], M[:n0, n0 + m:] = A0, Bu0, Bd0
-    E = sla.expm(M * T)
+    E = _scipy_linalg().expm(M * T)
     k = lin24.A.shape[0] - n0
     A = np.eye(n0 + k)
     A[:n0, :n0] = E[:n0, :n0]
@@ -1203,7 +1209,7 @@ def dhinf_norm(A, B, C, D=None, rtol: float = 1e-6, max_iter: int = 200) -> floa
         Ag = A + B @ Rinv @ D.T @ C
         L = np.block([[eye_n, -B @ Rinv @ B.T], [np.zeros((n, n)), Ag.T]])
         M = np.block([[Ag, np.zeros((n, n))], [-C.T @ (eye_y + D @ Rinv @ D.T) @ C, eye_n]])
-        ev = sla.eigvals(M, L)
+        ev = _scipy_linalg().eigvals(M, L)
         ev = ev[np.isfinite(ev)]
         on = ev[np.abs(np.abs(ev) - 1) < 1e-8]
         th = np.unique(np.abs(np.angle(on)))
@@ -1310,7 +1316,7 @@ def dh2_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> float:
     """
     if np.max(np.abs(np.linalg.eigvals(A))) >= 1:
         return math.inf
-    W = sla.solve_discrete_lyapunov(A, B @ B.T)
+    W = _scipy_linalg().solve_discrete_lyapunov(A, B @ B.T)
     return math.sqrt(max(float(np.trace(C @ W @ C.T)), 0.0))
 
 
@@ -1376,15 +1382,15 @@ def _dlqr_coordinates(dm: DiscreteModel, r_decay: float, S: np.ndarray, R: np.nd
     Sb = np.diag(S)
     Ab = np.linalg.solve(Sb, dm.A @ Sb)
     Bb = np.linalg.solve(Sb, dm.B_u @ np.diag(R))
-    P = sla.solve_discrete_are(Ab / r_decay, Bb / r_decay, np.eye(len(S)), np.eye(len(R)))
+    P = _scipy_linalg().solve_discrete_are(Ab / r_decay, Bb / r_decay, np.eye(len(S)), np.eye(len(R)))
     return Sb @ recentre(np.linalg.inv(_symv(P)))
 
 
 def _balanced_coordinates(Acl, Bw, Ccl) -> np.ndarray:
     """Balanced realisation of the closed loop d -> z (equal diagonal Gramians): x = T x~."""
     n = Acl.shape[0]
-    Wc = sla.solve_discrete_lyapunov(Acl, Bw @ Bw.T + 1e-12 * np.eye(n))
-    Wo = sla.solve_discrete_lyapunov(Acl.T, Ccl.T @ Ccl + 1e-12 * np.eye(n))
+    Wc = _scipy_linalg().solve_discrete_lyapunov(Acl, Bw @ Bw.T + 1e-12 * np.eye(n))
+    Wo = _scipy_linalg().solve_discrete_lyapunov(Acl.T, Ccl.T @ Ccl + 1e-12 * np.eye(n))
     Lc, Lo = recentre(Wc), recentre(Wo)
     _, s, Vt = np.linalg.svd(Lo.T @ Lc)
     return Lc @ Vt.T @ np.diag(s ** -0.5)

@@ -129,6 +129,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from dynamics.kinematics import body_thrust
+from dynamics.solution_cache import cached_arrays, exact_key
 
 from . import filter_kernels as fk
 
@@ -334,6 +335,13 @@ def process_noise(params: "LkfuiParams", filter_name: str) -> np.ndarray:
 
 @functools.lru_cache(maxsize=32)
 def _steady(params: "LkfuiParams", filter_name: str) -> np.ndarray:
+    """:func:`_iterate_steady`, once per process and parameter set, and across processes on disk
+    (:mod:`dynamics.solution_cache`, the same bits)."""
+    return cached_arrays("steady-covariance", f"{exact_key(params)} {filter_name}", ("autopilot/estimation/*.py",),
+                         lambda: _iterate_steady(params, filter_name))
+
+
+def _iterate_steady(params: "LkfuiParams", filter_name: str) -> np.ndarray:
     T = params.gps_period_s
     A, G = transition(T), input_matrix(T, params.mass_kg)
     Q, R = process_noise(params, filter_name), np.diag(params.r_diag)
