@@ -61,8 +61,16 @@ def _solved_on_disk(model: TiltrotorModel, psi: float, position: tuple[float, ..
         eq = _solve_hover(model, psi, position, inverted)
         return np.concatenate([eq.q, eq.u, [eq.residual]])
 
-    z = cached_arrays("hover", key, ("dynamics/*.py",), solve)
+    def still_solves(z: np.ndarray) -> bool:      # this model's equations, evaluated as when it was solved
+        return z.shape == (15,) and _max_residual(model, z[:10], z[10:14]) == z[14]
+
+    z = cached_arrays("hover", key, ("dynamics/*.py",), solve, valid=still_solves)
     return Equilibrium(q=z[:10].copy(), u=z[10:14].copy(), residual=float(z[14]))
+
+
+def _max_residual(model: TiltrotorModel, q: np.ndarray, u: np.ndarray) -> float:
+    """max |B(q) u - G(q)| of (3.36)."""
+    return float(np.max(np.abs(model.generalized_input(q, u) - model.gravity(q))))
 
 
 _SOLVED: dict[tuple, Equilibrium] = {}
@@ -84,7 +92,7 @@ def _solve_hover(model: TiltrotorModel, psi: float, position, inverted: bool) ->
     z0 = np.array([0.0, 0.0, 0.0, 0.0, np.pi if inverted else 0.0, 0.0, half, half, 0.0, 0.0])
     sol = least_squares(residual, z0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
     q, u = unpack(sol.x)
-    res = float(np.max(np.abs(residual(sol.x))))
+    res = _max_residual(model, q, u)
     if u[0] <= 0 or u[1] <= 0 or res > 1e-8:
         raise RuntimeError(f"hover equilibrium not found (residual {res:.3g}, thrusts {u[:2]})")
     return Equilibrium(q=q, u=np.asarray(u, float), residual=res)

@@ -68,16 +68,20 @@ def entry_path(kind: str, key: str, sources: Iterable[str]) -> Path:
     return cache_directory() / f"{kind}-{h}.npy"
 
 
-def cached_arrays(kind: str, key: str, sources: Iterable[str], solve: Callable[[], np.ndarray]) -> np.ndarray:
+def cached_arrays(kind: str, key: str, sources: Iterable[str], solve: Callable[[], np.ndarray],
+                  valid: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
     """``solve()`` (a float array), or the bits it returned for the same ``kind``, ``key`` and sources before.
 
-    ``solve`` may raise; nothing is stored then. An entry that cannot be read is solved and written again; one
-    that cannot be written (a read-only home) leaves the solution uncached.
+    ``valid(entry)`` checks an entry read back (e.g. that it still solves the equations); ``solve`` may raise,
+    nothing is stored then. An entry that cannot be read or is not valid is solved and written again; one that
+    cannot be written (a read-only home) leaves the solution uncached.
     """
     path = entry_path(kind, key, sources)
     try:
         with open(path, "rb") as f:
-            return np.load(f, allow_pickle=False)
+            entry = np.load(f, allow_pickle=False)
+        if entry.dtype == np.float64 and (valid is None or valid(entry)):
+            return entry
     except (OSError, ValueError, EOFError):
         pass
     value = np.asarray(solve(), dtype=float)

@@ -157,10 +157,13 @@ def test_an_exception_in_launch_stops_both_children(tmp_path, monkeypatch):
 
 def test_children_report_in_json_and_launch_keeps_its_numbers(tmp_path):
     """``launch --json`` prints the figures it printed when it scraped log lines, now from the children's JSON."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
     out = subprocess.run([sys.executable, "-m", "tiltrotor.cli", "launch", "--duration", "3", "--json",
-                          "--log", str(tmp_path / "f.csv")], cwd=ROOT, env=env(), capture_output=True, text=True,
-                         timeout=180)
+                          "--log", str(tmp_path / "f.csv")], cwd=ROOT, env={**env(), "TMPDIR": str(scratch)},
+                         capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr
+    assert (tmp_path / "f.csv").stat().st_size > 0 and not list(scratch.iterdir())   # its work directory is gone
     s = json.loads(out.stdout)
     assert {"mse", "max_swing", "est_err", "t_end", "stable", "items_reached", "realtime_factor", "jitter_ms",
             "log"} <= set(s)

@@ -81,6 +81,30 @@ def test_the_oldest_entries_go_beyond_the_limit(cache, monkeypatch):
     assert sc.entry_path("probe", "last", ("dynamics/solution_cache.py",)) in kept
 
 
+def test_an_entry_that_fails_its_check_is_solved_again(cache):
+    sc.cached_arrays("probe", "v", ("dynamics/*.py",), lambda: np.ones(2))
+    got = sc.cached_arrays("probe", "v", ("dynamics/*.py",), lambda: np.full(2, 2.0), valid=lambda z: z[0] == 2.0)
+    assert got.tolist() == [2.0, 2.0]
+    assert np.load(sc.entry_path("probe", "v", ("dynamics/*.py",))).tolist() == [2.0, 2.0]
+
+
+def test_a_stale_equilibrium_is_not_flown(cache):
+    """An entry that no longer solves the model's equations (as after an edit the key missed) is solved again."""
+    from dynamics import equilibrium
+    from dynamics.model import TiltrotorModel
+    from dynamics.params import load_vehicle
+
+    model = TiltrotorModel(load_vehicle())
+    right = equilibrium.hover_equilibrium(model, psi=0.2)
+    [path] = cache.glob("hover-*.npy")
+    z = np.load(path)
+    z[4] += 1e-3                                    # gamma_1 off by a milliradian
+    np.save(path, z)
+    equilibrium._SOLVED.clear()
+    again = equilibrium.hover_equilibrium(model, psi=0.2)
+    assert again.q.tobytes() == right.q.tobytes() and np.load(path).tobytes() != z.tobytes()
+
+
 def test_the_key_tells_one_last_bit_apart():
     from dynamics.params import load_vehicle
     import dataclasses
@@ -113,9 +137,12 @@ def test_a_new_process_reads_the_solutions_bit_for_bit_without_the_solver(tmp_pa
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout.splitlines()[-1])
 
-    solved, read = probe(), probe()
+    solved = probe()
+    entries = {p: p.stat().st_mtime_ns for p in tmp_path.glob("*.npy")}
+    read = probe()
     assert solved.pop("scipy.optimize") and not read.pop("scipy.optimize")
     assert solved == read
+    assert len(entries) == 2 and entries == {p: p.stat().st_mtime_ns for p in tmp_path.glob("*.npy")}  # both valid
     from dynamics.equilibrium import _solve_hover
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle

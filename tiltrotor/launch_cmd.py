@@ -20,6 +20,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -454,8 +455,11 @@ def run(args: argparse.Namespace) -> int:
             interrupts.hold()
             stop_all([sitl, ap])
     if flight is None or not Path(log_path).exists():
-        return 1
-    summary = summarize(log_path, flight, sitl.report(), ap.report())
+        return 1                        # the children's logs stay in workdir: the messages above name them
+    try:
+        summary = summarize(log_path, flight, sitl.report(), ap.report())
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)      # the children's logs and reports, and the log without --log
     if args.json:
         print(json.dumps(summary))
     else:

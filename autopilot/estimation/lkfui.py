@@ -338,24 +338,41 @@ def _steady(params: "LkfuiParams", filter_name: str) -> np.ndarray:
     """:func:`_iterate_steady`, once per process and parameter set, and across processes on disk
     (:mod:`dynamics.solution_cache`, the same bits)."""
     return cached_arrays("steady-covariance", f"{exact_key(params)} {filter_name}", ("autopilot/estimation/*.py",),
-                         lambda: _iterate_steady(params, filter_name))
+                         lambda: _iterate_steady(params, filter_name),
+                         valid=lambda P: P.shape == (6, 6) and _is_steady(params, filter_name, P))
 
 
 def _iterate_steady(params: "LkfuiParams", filter_name: str) -> np.ndarray:
-    T = params.gps_period_s
-    A, G = transition(T), input_matrix(T, params.mass_kg)
-    Q, R = process_noise(params, filter_name), np.diag(params.r_diag)
+    period = _period_matrices(params, filter_name)
     P = np.diag(params.p0_diag)
     for _ in range(20000):
-        Pp = A @ P @ A.T + Q                                               # (5.25)
-        L, _ = constrained_gain(Pp, Pp + R, *((G, G) if filter_name == "lkfui" else (None, None)))
-        IKC = _I6 - L
-        Pn = IKC @ Pp @ IKC.T + L @ R @ L.T                                # (5.24), Joseph form
-        Pn = 0.5 * (Pn + Pn.T)
+        Pn = _covariance_period(*period, P)
         if np.abs(Pn - P).max() <= 1e-12 * np.abs(Pn).max():
             return Pn
         P = Pn
     raise ValueError(f"steady_covariance: no steady state after 20000 periods ({params.source})")
+
+
+def _period_matrices(params: "LkfuiParams", filter_name: str) -> tuple:
+    """A, Q, R of one fix period and the constraint's G (None for the classic KF)."""
+    T = params.gps_period_s
+    G = input_matrix(T, params.mass_kg) if filter_name == "lkfui" else None
+    return transition(T), process_noise(params, filter_name), np.diag(params.r_diag), G
+
+
+def _covariance_period(A, Q, R, G, P: np.ndarray) -> np.ndarray:
+    """``P_k|k`` one fix period after ``P``: prediction (5.25), the (constrained) gain, Joseph-form update (5.24)."""
+    Pp = A @ P @ A.T + Q                                               # (5.25)
+    L, _ = constrained_gain(Pp, Pp + R, G, G)
+    IKC = _I6 - L
+    Pn = IKC @ Pp @ IKC.T + L @ R @ L.T                                # (5.24), Joseph form
+    return 0.5 * (Pn + Pn.T)
+
+
+def _is_steady(params: "LkfuiParams", filter_name: str, P: np.ndarray) -> bool:
+    """``P`` a fixed point of one period, within what the iteration stops at (a covariance read back)."""
+    Pn = _covariance_period(*_period_matrices(params, filter_name), P)
+    return bool(np.abs(Pn - P).max() <= 1e-12 * np.abs(P).max())
 
 
 def steady_covariance(params: "LkfuiParams", filter_name: str | None = None) -> np.ndarray:
