@@ -8,9 +8,9 @@ wall time per period split by stage (``runtime.profiling.StageClock``, written
 by both children to ``TILTROTOR_STAGES_DIR``):
 
 - SITL: ``wait`` (for the answer), ``io`` (recvfrom/sendto), ``codec`` (bytes <->
-  messages <-> values), ``plant`` (the vehicle's update), ``sensors`` (the frame's
-  readings), ``log_row`` (the row's values, before the update) and ``log_write``
-  (the CSV writer, done while the autopilot computes), ``loop`` (the rest);
+  messages <-> values), ``plant`` (the vehicle's update, which also gives the log row's
+  values), ``sensors`` (the frame's readings), ``log_write`` (the CSV writer, done while
+  the autopilot computes), ``loop`` (the rest);
 - autopilot: ``wait`` (for the frame), ``io``, ``codec``, ``control`` (the control
   step), ``services`` (the ground-station services and telemetry), ``loop``.
 

@@ -121,14 +121,20 @@ class SitlEndpoint:
 
     def advance(self, u: np.ndarray) -> None:
         """Log row k under ``u``, then advance the vehicle to t_k+1 (:meth:`log_row` then the update, in one pass)."""
+        self.write_row(self.advance_taking_row(u))
+
+    def advance_taking_row(self, u: np.ndarray) -> tuple | None:
+        """Advance the vehicle to t_k+1 under ``u`` and return row k, :meth:`row` ``(u)`` 's values, for
+        :meth:`write_row` (None without a log): the cable columns come from the plant's own step
+        (``SitlVehicle.update(u, tether_row=True)``), not from a second evaluation."""
         if self.log is None:
             self.v.update(u)
-            return
+            return None
         v = self.v
         t, x, d = v.t, v.state.x.copy(), self._force_now()
         tether = v.update(u, tether_row=True)
         # v.u: u saturated as the plant applied it, VehicleParams.saturate's values
-        self.write_row((t, x, v.u, self.ref_pos, self.ref_psi, d, self.est_pos, tether))
+        return t, x, v.u, self.ref_pos, self.ref_psi, d, self.est_pos, tether
 
 
 _NO_DISTURBANCE = np.zeros(3)

@@ -19,8 +19,9 @@ from sleep (the pair runs about twice as fast), and when nothing flows nothing
 spins. With ``lockstep_speedup`` > 0 the next frame waits until the simulated time
 since the first answer is at most that many times the wall time (ArduPilot's
 ``SIM_SPEEDUP``: a ground station watching a lockstep flight). Row k of
-the log is taken before the update and written after frame k+1 is out, while
-the autopilot computes. Each period's wall time is kept per stage
+the log is taken with the update (its cable columns from the plant's own step, as
+the offline runner takes them) and written after frame k+1 is out, while the
+autopilot computes. Each period's wall time is kept per stage
 (:class:`runtime.profiling.StageClock`, ``SitlReport.stages``).
 """
 
@@ -45,7 +46,7 @@ from .vehicle import SitlVehicle
 
 
 FIRST_ANSWER_TIMEOUT_S = 30.0   # lockstep: s the first answer may take (the autopilot loads, or compiles, its kernels)
-STAGES = ("wait", "io", "codec", "plant", "sensors", "log_row", "log_write", "loop")   # a period, StageClock
+STAGES = ("wait", "io", "codec", "plant", "sensors", "log_write", "loop")   # a period, StageClock
 
 
 class SitlExit(enum.Enum):
@@ -184,9 +185,7 @@ class SitlProcess:
             if answered is not None:
                 silence_limit = self.cfg.peer_timeout_s
                 # end.advance(answered), with row k written after frame k+1 is out: while the autopilot computes
-                self._pending_row = end.row(answered)
-                clock.lap("log_row")
-                v.update(answered)
+                self._pending_row = end.advance_taking_row(answered)
                 clock.lap("plant")
                 if self._crash_check():
                     return SitlExit.CRASHED

@@ -204,3 +204,20 @@ def test_sigkilled_sitl_keeps_all_but_the_last_second_of_its_log(tmp_path):
         for p in (sitl, ap):
             if p is not None:
                 stop(p)
+
+
+def test_lockstep_sitl_sends_the_true_state_only_to_a_truth_autopilot():
+    """As the offline runner: the true state rides every frame only for ``--estimator truth`` (the first frame,
+    re-sent until answered, always carries it); a ``--set`` of the user's comes after and wins."""
+    from tiltrotor import launch_cmd
+    from tiltrotor.cli import build_parser
+
+    def sitl_sets(*argv):
+        args = build_parser().parse_args(["launch", *argv])
+        _, sitl_cmd = launch_cmd._commands(args, 1, 2, "f.csv")
+        return [sitl_cmd[i + 1] for i, a in enumerate(sitl_cmd) if a == "--set"]
+
+    assert sitl_sets("--lockstep") == ["sitl.send_truth=false"]
+    assert sitl_sets("--lockstep", "--estimator", "truth") == []
+    assert sitl_sets("--realtime") == []
+    assert sitl_sets("--lockstep", "--set", "sitl.send_truth=true") == ["sitl.send_truth=false", "sitl.send_truth=true"]

@@ -182,6 +182,10 @@ def _commands(args, sitl_port: int, gcs_port: int, log_path: str) -> tuple[list,
     if getattr(args, "view_save", None):
         sitl_cmd += ["--view-save", os.path.abspath(args.view_save)]
     ap_set, sitl_set = child_overrides(getattr(args, "overrides", []))
+    if args.lockstep and args.estimator != "truth":
+        # the true state only where the autopilot flies on it, as the offline runner sends it; lockstep re-sends
+        # the first frame, which always carries it (the filter's known start), until it is answered
+        sitl_set = ["sitl.send_truth=false"] + sitl_set
     if args.scenario:
         from sim.scenario import load_scenario
 
