@@ -9,7 +9,7 @@ it depends on; the entry's name hashes that key with the files' contents and the
 pinocchio, so an edit or an upgrade solves afresh. Arrays are stored as ``.npy`` (the same bits back).
 
 A missing, unreadable or corrupt entry is solved again and rewritten, each write atomic (a sweep's workers
-may race on one entry); at most :data:`MAX_ENTRIES` are kept (the oldest go). The directory is
+may race on one entry); at most :data:`MAX_ENTRIES` are kept (the least recently used go). The directory is
 ``$TILTROTOR_SOLUTION_CACHE`` or ``~/.cache/tiltrotor-sitl/solutions``.
 """
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 import os
 import tempfile
 import time
@@ -28,7 +27,8 @@ from typing import Callable, Iterable
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-MAX_ENTRIES = 512          # entries kept; beyond, the oldest half goes (a sweep's draws each add one)
+MAX_ENTRIES = 512          # entries kept; beyond, the least recently used half goes (a sweep's draws each add one)
+PRUNE_EVERY = 64           # a process looks at the directory's size at its first write and every 64th after
 _LIBRARIES = ("numpy", "scipy", "pin")
 _source_digests: dict[tuple[str, ...], str] = {}
 
@@ -81,6 +81,7 @@ def cached_arrays(kind: str, key: str, sources: Iterable[str], solve: Callable[[
         with open(path, "rb") as f:
             entry = np.load(f, allow_pickle=False)
         if entry.dtype == np.float64 and (valid is None or valid(entry)):
+            _touch(path)
             return entry
     except (OSError, ValueError, EOFError):
         pass
@@ -89,32 +90,51 @@ def cached_arrays(kind: str, key: str, sources: Iterable[str], solve: Callable[[
     return value
 
 
-def _store(path: Path, value: np.ndarray) -> None:
-    buf = io.BytesIO()
-    np.save(buf, value, allow_pickle=False)
+def _touch(path: Path) -> None:
+    """Mark an entry used: the pruning keeps the most recently used."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.replace(tmp, path)
-        _prune(path.parent)
+        os.utime(path)
     except OSError:
         pass
 
 
+def _store(path: Path, value: np.ndarray) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+        with os.fdopen(fd, "wb") as f:
+            np.save(f, value, allow_pickle=False)
+        os.replace(tmp, path)
+        _writes[0] += 1
+        if (_writes[0] - 1) % PRUNE_EVERY == 0:
+            _prune(path.parent)
+    except OSError:
+        pass
+
+
+_writes = [0]          # entries this process wrote
+
+
 def _prune(directory: Path) -> None:
-    """Keep the :data:`MAX_ENTRIES` newest entries: beyond, delete the oldest half (and a killed writer's
-    leftover temporary files)."""
-    entries = list(directory.iterdir())
-    for p in entries:
-        if p.name.startswith(".tmp-") and p.stat().st_mtime < time.time() - 3600:
-            p.unlink()
-    entries = [p for p in entries if p.suffix == ".npy"]
-    if len(entries) <= MAX_ENTRIES:
+    """Keep the :data:`MAX_ENTRIES` most recently used entries: beyond, delete the least recently used half
+    (and a killed writer's temporary files older than an hour)."""
+    with os.scandir(directory) as it:
+        names = [e.name for e in it]
+    if len(names) <= MAX_ENTRIES:
         return
-    entries.sort(key=lambda p: p.stat().st_mtime_ns)
-    for p in entries[:len(entries) - MAX_ENTRIES // 2]:
+    entries = []
+    for name in names:
+        p = directory / name
+        try:
+            mtime = p.stat().st_mtime_ns
+            if name.startswith(".tmp-") and mtime < time.time_ns() - 3600 * 10**9:
+                p.unlink()
+            elif name.endswith(".npy"):
+                entries.append((mtime, p))
+        except OSError:
+            pass                         # gone meanwhile: another process pruned it
+    entries.sort()
+    for _, p in entries[:len(entries) - MAX_ENTRIES // 2]:
         try:
             p.unlink()
         except OSError:

@@ -72,13 +72,16 @@ def test_the_entry_follows_the_sources_contents(cache, monkeypatch, tmp_path):
 
 def test_the_oldest_entries_go_beyond_the_limit(cache, monkeypatch):
     monkeypatch.setattr(sc, "MAX_ENTRIES", 6)
+    monkeypatch.setattr(sc, "PRUNE_EVERY", 1)
+    src = ("dynamics/solution_cache.py",)
     for k in range(6):
-        sc.cached_arrays("probe", str(k), ("dynamics/solution_cache.py",), lambda: np.zeros(1))
-        os.utime(sc.entry_path("probe", str(k), ("dynamics/solution_cache.py",)), ns=(k * 10**9, k * 10**9))
-    sc.cached_arrays("probe", "last", ("dynamics/solution_cache.py",), lambda: np.zeros(1))
-    kept = sorted(cache.glob("probe-*.npy"))
-    assert len(kept) == 3            # 7 entries > 6: the 4 oldest went, half the limit stays
-    assert sc.entry_path("probe", "last", ("dynamics/solution_cache.py",)) in kept
+        sc.cached_arrays("probe", str(k), src, lambda: np.zeros(1))
+        os.utime(sc.entry_path("probe", str(k), src), ns=(k * 10**9, k * 10**9))
+    sc.cached_arrays("probe", "0", src, lambda: np.ones(1))      # read: the oldest becomes the most recently used
+    sc.cached_arrays("probe", "last", src, lambda: np.zeros(1))
+    kept = set(cache.glob("probe-*.npy"))
+    assert len(kept) == 3            # 7 entries > 6: the 4 least recently used went, half the limit stays
+    assert kept == {sc.entry_path("probe", k, src) for k in ("0", "5", "last")}
 
 
 def test_an_entry_that_fails_its_check_is_solved_again(cache):
@@ -138,11 +141,11 @@ def test_a_new_process_reads_the_solutions_bit_for_bit_without_the_solver(tmp_pa
         return json.loads(out.stdout.splitlines()[-1])
 
     solved = probe()
-    entries = {p: p.stat().st_mtime_ns for p in tmp_path.glob("*.npy")}
+    entries = {p: p.stat().st_ino for p in tmp_path.glob("*.npy")}
     read = probe()
     assert solved.pop("scipy.optimize") and not read.pop("scipy.optimize")
     assert solved == read
-    assert len(entries) == 2 and entries == {p: p.stat().st_mtime_ns for p in tmp_path.glob("*.npy")}  # both valid
+    assert len(entries) == 2 and entries == {p: p.stat().st_ino for p in tmp_path.glob("*.npy")}  # none rewritten
     from dynamics.equilibrium import _solve_hover
     from dynamics.model import TiltrotorModel
     from dynamics.params import load_vehicle
