@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -63,12 +64,14 @@ def _kill_leftovers(pids) -> None:
 
 
 def _start_launch(tmp_path, *extra):
-    """``tiltrotor launch`` flying a long lockstep hold; returns (proc, stderr path, log path, child pids)."""
+    """``tiltrotor launch`` flying a long lockstep hold, its work directory in ``tmp_path / "tmp"``; returns (proc,
+    stderr path, log path, child pids)."""
     err = tmp_path / "launch.err"
     log = tmp_path / "flight.csv"
+    (tmp_path / "tmp").mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "tiltrotor.cli", "launch", "--duration", "600", "--json",
-                             "--log", str(log), *extra], cwd=ROOT, env=env(), stdout=subprocess.PIPE,
-                            stderr=open(err, "w"), text=True)
+                             "--log", str(log), *extra], cwd=ROOT, env={**env(), "TMPDIR": str(tmp_path / "tmp")},
+                            stdout=subprocess.PIPE, stderr=open(err, "w"), text=True)
     assert wait_for_text(err, "SITL started (pid", 90) is not None, err.read_text()
     text = err.read_text()
     ap_pid = int(re.search(r"autopilot up \(pid (\d+)", text).group(1))
@@ -91,6 +94,7 @@ def test_a_signal_to_launch_stops_both_children(tmp_path, sig):
         assert proc.wait(10) == 130
         assert "interrupted, stopping both processes" in err.read_text()
         assert "Traceback" not in err.read_text()
+        assert not list((tmp_path / "tmp").iterdir())     # its work directory (the children's logs) is gone
         # The SITL closed its log on the SIGTERM: whole rows only, no warning.
         flight = read_csv(log)
         assert "warning" not in flight.meta and len(flight) > 50
@@ -121,6 +125,8 @@ def test_a_child_dying_stops_the_other_and_fails_the_flight(tmp_path):
         out, _ = proc.communicate(timeout=30)
         assert proc.returncode == 1
         assert "autopilot exited during the flight" in err.read_text()
+        named = re.search(r"autopilot exited during the flight \(see (\S+)\)", err.read_text()).group(1)
+        assert Path(named).is_file() and Path(named).parent.parent == tmp_path / "tmp"   # kept: the message names it
         summary = json.loads(out)
         assert summary["stable"] is False
         # The killed autopilot wrote no report; launch still names its pid and return code.
@@ -221,3 +227,26 @@ def test_lockstep_sitl_sends_the_true_state_only_to_a_truth_autopilot():
     assert sitl_sets("--lockstep", "--estimator", "truth") == []
     assert sitl_sets("--realtime") == []
     assert sitl_sets("--lockstep", "--set", "sitl.send_truth=true") == ["sitl.send_truth=false", "sitl.send_truth=true"]
+
+
+def test_the_work_directory_keeps_only_what_launch_named(tmp_path):
+    """The children's logs and reports go; the flight log stays when the summary names it (no ``--log``);
+    everything stays when a message pointed at a file there."""
+    from tiltrotor.launch_cmd import _tidy
+
+    def workdir(name):
+        d = tmp_path / name
+        d.mkdir()
+        for f in ("autopilot.log", "autopilot.json", "sitl.log", "sitl.json", "flight.csv"):
+            (d / f).write_text("x")
+        return d
+
+    d = workdir("scored")
+    _tidy(d, ["armed at t = 0.0 s"], str(d / "flight.csv"))
+    assert [p.name for p in d.iterdir()] == ["flight.csv"]
+    d = workdir("interrupted")
+    _tidy(d, ["tiltrotor launch: interrupted, stopping both processes"], None)
+    assert not d.exists()
+    d = workdir("failed")
+    _tidy(d, [f"SITL ended with status 3 (see {d / 'sitl.log'})"], None)
+    assert len(list(d.iterdir())) == 5

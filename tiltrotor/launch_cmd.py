@@ -20,7 +20,6 @@ import contextlib
 import json
 import math
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -379,7 +378,7 @@ def _watch(client, ap: Child, sitl: Child, flight: Flight, duration: float, show
             client.pump(0.05 if cycle is not None else 0.1)
             advance(min(duration, flight.sim_time))
             if not ap.running():
-                say("autopilot exited during the flight")
+                say(f"autopilot exited during the flight (see {ap.log})")
                 flight.status = 1
                 break
             if cycle is not None and cycle.tick():
@@ -445,30 +444,49 @@ def run(args: argparse.Namespace) -> int:
     ap = Child("autopilot", ap_cmd, workdir / "autopilot.log", workdir / "autopilot.json")
     sitl = Child("sitl", sitl_cmd, workdir / "sitl.log", workdir / "sitl.json")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
-    flight = None
-    with Interrupts() as interrupts:
-        try:
-            flight = _fly(args, mission, ap, sitl, (sitl_port, gcs_port), env, say)
-        except GroundError as exc:
-            say(f"tiltrotor launch: {exc}")
-        except KeyboardInterrupt:
-            say("tiltrotor launch: interrupted, stopping both processes")
-            return 130
-        finally:
-            interrupts.hold()
-            stop_all([sitl, ap])
-    if flight is None or not Path(log_path).exists():
-        return 1                        # the children's logs stay in workdir: the messages above name them
+    said: list[str] = []
+    out = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+
+    def say(text: str) -> None:
+        said.append(text)
+        out(text)
+
+    flight, summary = None, None
     try:
+        with Interrupts() as interrupts:
+            try:
+                flight = _fly(args, mission, ap, sitl, (sitl_port, gcs_port), env, say)
+            except GroundError as exc:
+                say(f"tiltrotor launch: {exc}")
+            except KeyboardInterrupt:
+                say("tiltrotor launch: interrupted, stopping both processes")
+                return 130
+            finally:
+                interrupts.hold()
+                stop_all([sitl, ap])
+        if flight is None or not Path(log_path).exists():
+            return 1
         summary = summarize(log_path, flight, sitl.report(), ap.report())
     finally:
-        shutil.rmtree(workdir, ignore_errors=True)      # the children's logs and reports, and the log without --log
+        _tidy(workdir, said, log_path if summary is not None else None)
     if args.json:
         print(json.dumps(summary))
     else:
         _table(summary, args)
     return 0 if summary["stable"] else 1
+
+
+def _tidy(workdir: Path, said: list[str], named_log: str | None) -> None:
+    """Remove what launch kept in ``workdir`` that nothing it printed names: the children's logs and reports
+    (all kept when a message points at one, e.g. a child that failed) and the flight log unless it is
+    ``named_log``, the one the summary names (no ``--log``); then the directory, once empty."""
+    if any(str(workdir) in text for text in said):
+        return
+    for path in workdir.iterdir():
+        if str(path) != named_log:
+            path.unlink(missing_ok=True)
+    with contextlib.suppress(OSError):
+        workdir.rmdir()
 
 
 # --- the summary ---------------------------------------------------------------------
