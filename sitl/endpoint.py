@@ -92,20 +92,16 @@ class SitlEndpoint:
             self.est_pos = p
         return t, u
 
-    def log_row(self, u: np.ndarray | None = None) -> None:
-        """Row k: the state at t_k and the input (saturated) held over [t_k, t_k+1)."""
-        self.write_row(self.row(u))
+    def log_row(self) -> None:
+        """The last row: the state at the vehicle's time and the input it applied last (a flight's end)."""
+        self.write_row(self.row())
 
-    def row(self, u: np.ndarray | None = None) -> tuple | None:
-        """Row k's values, taken now (the state copied): :meth:`write_row` may write them after the update.
-
-        None without a log.
-        """
+    def row(self) -> tuple | None:
+        """:meth:`log_row` 's values, taken now (the state copied); None without a log."""
         if self.log is None:
             return None
         v = self.v
-        u = v.params.saturate(np.asarray(u, float)) if u is not None else v.u
-        return v.t, v.state.x.copy(), u, self.ref_pos, self.ref_psi, self._force_now(), self.est_pos, v.tether_row(u)
+        return v.t, v.state.x.copy(), v.u, self.ref_pos, self.ref_psi, self._force_now(), self.est_pos, v.tether_row(v.u)
 
     def _force_now(self) -> np.ndarray:
         """The log's disturbance columns at the vehicle's time: the profile's force (3)."""
@@ -113,19 +109,19 @@ class SitlEndpoint:
         return v.disturbance(v.t)[:3] if v.disturbance is not None else _NO_DISTURBANCE
 
     def write_row(self, row: tuple | None) -> None:
-        """Write a row of :meth:`row` to the log."""
+        """Write a row of :meth:`row` or :meth:`advance_taking_row` to the log."""
         if row is None:
             return
         t, x, u, ref_pos, ref_psi, d, est_pos, tether = row
         self.log.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
     def advance(self, u: np.ndarray) -> None:
-        """Log row k under ``u``, then advance the vehicle to t_k+1 (:meth:`log_row` then the update, in one pass)."""
+        """Log row k under ``u`` and advance the vehicle to t_k+1, in one pass (:meth:`advance_taking_row`)."""
         self.write_row(self.advance_taking_row(u))
 
     def advance_taking_row(self, u: np.ndarray) -> tuple | None:
-        """Advance the vehicle to t_k+1 under ``u`` and return row k, :meth:`row` ``(u)`` 's values, for
-        :meth:`write_row` (None without a log): the cable columns come from the plant's own step
+        """Advance the vehicle to t_k+1 under ``u`` and return row k (the state at t_k, ``u`` as the plant applied
+        it) for :meth:`write_row`, None without a log: the cable columns come from the plant's own step
         (``SitlVehicle.update(u, tether_row=True)``), not from a second evaluation."""
         if self.log is None:
             self.v.update(u)

@@ -244,10 +244,10 @@ class SitlProcess:
                                      f"no actuator command for {self.cfg.silent_hold_s:g} s: thrust cut")
                     self._silence_reported = True
                 u = np.array([0.0, 0.0, 0.0, 0.0])
-            self.end.log_row(u)
-            clock.lap("log_write")
-            self.v.update(u)
+            row = self.end.advance_taking_row(u)
             clock.lap("plant")
+            self.end.write_row(row)
+            clock.lap("log_write")
             if self._crash_check():
                 return SitlExit.CRASHED
             clock.lap("loop")
