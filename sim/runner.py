@@ -47,6 +47,7 @@ from sitl.vehicle import SitlVehicle
 
 from . import metrics
 from .bounds import POSITION_BOUND, RATE_BOUND, TILT_BOUND, inside_bounds
+from .log_block import COLUMNS, fill_row
 from .scenario import Scenario, build_reference, load_scenario
 
 
@@ -111,19 +112,19 @@ class LogRecorder:
         if self._n == self.BLOCK_ROWS:
             self._blocks.append(np.full((self.BLOCK_ROWS, _COLUMNS), np.nan))
             self._n = 0
-        row = self._blocks[-1][self._n]
+        block, i = self._blocks[-1], self._n
         self._n += 1
-        row[0] = t
-        row[1:21] = x
-        row[21:25] = u
-        row[25:28] = ref_pos
-        row[28] = ref_psi
-        row[29:32] = d
-        if est_pos is not None:
-            row[32:35] = est_pos
         if tether is not None:
-            row[35:41] = tether
             self.has_tether = True
+        nd = np.ndarray
+        if (type(x) is nd and type(u) is nd and type(ref_pos) is nd and type(d) is nd
+                and (est_pos is None or type(est_pos) is nd) and (tether is None or type(tether) is nd)):
+            fill_row(block, i, float(t), x, u, ref_pos, float(ref_psi), d, _EMPTY if est_pos is None else est_pos,
+                     _EMPTY if tether is None else tether)
+        else:                              # lists, tuples: the same code uncompiled, numpy's slice assignments
+            fill_row.py_func(block, i, t, x, u, ref_pos, ref_psi, d,
+                             _EMPTY if est_pos is None else np.asarray(est_pos, dtype=float),
+                             _EMPTY if tether is None else np.asarray(tether, dtype=float))
         if self.tee is not None:
             self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
@@ -138,7 +139,8 @@ class LogRecorder:
             self.tee.close()
 
 
-_COLUMNS = 41
+_COLUMNS = COLUMNS
+_EMPTY = np.empty(0)
 
 
 @dataclass

@@ -151,6 +151,33 @@ def test_divergence_compiled_fast_path_decides_as_the_named_checks():
     assert cases == 4 * 20 * len(edges)
 
 
+def test_log_recorder_compiled_row_equals_numpy_assignments_and_keeps_their_errors():
+    """LogRecorder.write's compiled row (arrays) against the same values as lists (numpy's slice assignments):
+    the same bits in every column, NaN left where no estimate or tether is given, over a block boundary; a value
+    of the wrong length is a ValueError on either path."""
+    from sim.runner import LogRecorder
+
+    rng = np.random.default_rng(3)
+    arrays, lists = LogRecorder(), LogRecorder()
+    n = LogRecorder.BLOCK_ROWS + 5
+    for k in range(n):
+        t, x, u, ref, psi, d = k * 0.01, rng.normal(size=20), rng.normal(size=4), rng.normal(size=3), \
+            float(rng.normal()), rng.normal(size=3)
+        est = rng.normal(size=3) if k % 2 else None
+        tether = rng.normal(size=6) if k % 3 else None
+        arrays.write(t, x, u, ref, psi, d, est_pos=est, tether=tether)
+        lists.write(t, x.tolist(), u.tolist(), ref.tolist(), psi, d.tolist(),
+                    est_pos=None if est is None else est.tolist(), tether=None if tether is None else tether.tolist())
+    a, b = arrays.table(), lists.table()
+    assert a.shape == b.shape == (n, 41)
+    np.testing.assert_array_equal(a, b)                     # NaN where the other is NaN
+    assert np.isnan(a[0, 32:41]).all() and not np.isnan(a[5, 32:41]).any()
+    assert arrays.has_tether and lists.has_tether
+    for recorder, x in ((arrays, np.zeros(5)), (lists, [0.0] * 5)):
+        with pytest.raises(ValueError):
+            recorder.write(1.0, x, np.zeros(4), np.zeros(3), 0.0, np.zeros(3))
+
+
 def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
     names = scenario_names()
     for n in ("hover", "square", "square-step", "recover", "disturbed", "pendulum"):

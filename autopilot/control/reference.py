@@ -552,7 +552,7 @@ class Trajectory:
         self._psi_init = headings[0]
 
         # Turns at interior waypoints, centred on the middle of the stop.
-        corners = [(0.5 * (self._arrive[k] + self._depart[k]),
+        corners = [(float(0.5 * (self._arrive[k] + self._depart[k])),     # floats: _yaw's bisection compares them
                     headings[k] - headings[k - 1])
                    for k in range(1, len(headings))
                    if abs(headings[k] - headings[k - 1]) > 1e-12]
