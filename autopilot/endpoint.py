@@ -17,6 +17,8 @@ from mavlink_contract.wire import MESSAGES
 
 from .core import Autopilot
 
+_POSITION, _VELOCITY = slice(0, 3), slice(10, 13)      # of the estimate x_hat = [q, q_dot]
+
 
 class AutopilotEndpoint:
     """Decodes the SITL's messages into frames and answers each frame with the control step's command.
@@ -72,7 +74,7 @@ class AutopilotEndpoint:
         w1 = time.perf_counter()
         ref, x_hat = ap.ref, ap.x_hat
         answer = sim_link.Answer(frame.t, u, None if ref is None else ref.pos, None if ref is None else ref.vel,
-                                 math.nan if ref is None else ref.psi, x_hat[:3], x_hat[10:13])
+                                 math.nan if ref is None else ref.psi, x_hat[_POSITION], x_hat[_VELOCITY])
         self._record_wall(w0, w1, time.perf_counter())
         return answer
 
@@ -96,6 +98,6 @@ class AutopilotEndpoint:
         if ref is not None:
             msgs.append(sim_link.encode_position_target(mav, t, ref.pos, ref.vel, ref.psi))
         x_hat = ap.x_hat
-        msgs.append(sim_link.encode_local_position(mav, t, x_hat[:3], x_hat[10:13]))
+        msgs.append(sim_link.encode_local_position(mav, t, x_hat[_POSITION], x_hat[_VELOCITY]))
         msgs.append(sim_link.encode_actuators(mav, t, u, self.scale, ap.armed))
         return msgs

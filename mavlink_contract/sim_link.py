@@ -120,6 +120,20 @@ class SensorFrame:
         return isa_altitude_m(self.pressure_hpa) - home.alt_m if math.isfinite(self.pressure_hpa) else math.nan
 
 
+#: The 14 readings' parts, in :func:`dynamics.kinematics.readings_kernel` 's order (``wire_values.F_READINGS``):
+#: eta | omega_body | alpha | alpha_dot | gamma | gamma_dot (slice objects made once: a slice written out is
+#: built again on every use).
+READING_PARTS = (slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 12), slice(12, 14))
+_ETA, _OMEGA_BODY, _ALPHA, _ALPHA_DOT, _GAMMA, _GAMMA_DOT = READING_PARTS
+
+
+def frame_of_readings(t: float, v: np.ndarray, fixes: tuple = (), truth: np.ndarray | None = None,
+                      pressure_hpa: float = math.nan) -> SensorFrame:
+    """The :class:`SensorFrame` whose readings are disjoint views of ``v`` (:data:`READING_PARTS`)."""
+    return SensorFrame(t, v[_ETA], v[_OMEGA_BODY], v[_ALPHA], v[_ALPHA_DOT], v[_GAMMA], v[_GAMMA_DOT], fixes, truth,
+                       pressure_hpa)
+
+
 ISA_TEMPERATURE_CDEG = 1500      # SCALED_PRESSURE temperature: the ISA's 15 degC (the SITL has no weather)
 
 
@@ -236,11 +250,8 @@ class SensorFrameDecoder:
         roll, pitch, yaw, p, q, r = att
         fixes = tuple(self._fixes) if self._fixes else ()
         self._fixes = []
-        # one array, disjoint views: eta | omega_body | alpha | alpha_dot | gamma | gamma_dot
         v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r] + values[:8], dtype=float)
-        return SensorFrame(t=t, eta=v[0:3], omega_body=v[3:6], alpha=v[6:8], alpha_dot=v[8:10], gamma=v[10:12],
-                           gamma_dot=v[12:14], fixes=fixes, truth=self._truth.pop(time_usec, None),
-                           pressure_hpa=self._pressure.pop(ms, math.nan))
+        return frame_of_readings(t, v, fixes, self._truth.pop(time_usec, None), self._pressure.pop(ms, math.nan))
 
     def received(self, frame: SensorFrame) -> SensorFrame | None:
         """The frame :meth:`feed` completes from :func:`encode_sensor_frame` 's messages of ``frame``, fed in order
@@ -278,11 +289,12 @@ class SensorFrameDecoder:
         fixes = tuple(self._fixes) if self._fixes else ()
         self._fixes = []
         if truth is not None:
-            truth = None if status & wire_values.TRUTH_NONFINITE else v[wire_values.F_TRUTH:wire_values.F_LEN]
-        return SensorFrame(t_rx, v[0:3], v[3:6], v[6:8], v[8:10], v[10:12], v[12:14], fixes, truth, pressure)
+            truth = None if status & wire_values.TRUTH_NONFINITE else v[_TRUTH_PART]
+        return frame_of_readings(t_rx, v, fixes, truth, pressure)
 
 
 _NO_TRUTH = np.empty(0)
+_TRUTH_PART = slice(wire_values.F_TRUTH, wire_values.F_LEN)
 _FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's error, as the messages' packing raises it
 
 
@@ -424,11 +436,14 @@ def received_answer(a: Answer, scale: ActuatorScale, psi_near: float | None = No
         raise OverflowError(_FLOAT32_OVERFLOW)
     target = None
     if has_ref and not status & wire_values.TARGET_NONFINITE:
-        target = out[wire_values.A_TARGET:wire_values.A_PSI], out.item(wire_values.A_PSI)
-    estimate = None if status & wire_values.ESTIMATE_NONFINITE else out[wire_values.A_ESTIMATE:wire_values.A_U]
-    return target, estimate, usec(a.t) * 1e-6, out[wire_values.A_U:wire_values.A_LEN]
+        target = out[_TARGET_PART], out.item(wire_values.A_PSI)
+    estimate = None if status & wire_values.ESTIMATE_NONFINITE else out[_ESTIMATE_PART]
+    return target, estimate, usec(a.t) * 1e-6, out[_U_PART]
 
 
+_TARGET_PART, _ESTIMATE_PART, _U_PART = (slice(wire_values.A_TARGET, wire_values.A_PSI),
+                                       slice(wire_values.A_ESTIMATE, wire_values.A_U),
+                                       slice(wire_values.A_U, wire_values.A_LEN))
 _NO_VECTOR = np.zeros(3)
 _NO_VECTOR.flags.writeable = False      # as a Reference's vectors: one compiled signature either way
 

@@ -26,10 +26,13 @@ from dynamics.state import State
 from dynamics.tether import FreeLoadVehicle
 
 from mavlink_contract.geodesy import isa_pressure_hpa
-from mavlink_contract.sim_link import SensorFrame
+from mavlink_contract.sim_link import SensorFrame, frame_of_readings
 
 from .config import SitlConfig
 from .gps import DgpsEmulator, SensorParams
+
+_POSITION, _VELOCITY = slice(0, 3), slice(10, 13)      # of the 20-state x = [q, q_dot]
+
 
 def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
     """Which readings (:func:`dynamics.kinematics.readings_kernel`: eta, body rates, alpha, alpha_dot, gamma,
@@ -220,10 +223,8 @@ class SitlVehicle:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
         v = readings_kernel(x)          # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
-        fixes = self.gps.sample(self.t, x[0:3], x[10:13])
+        fixes = self.gps.sample(self.t, x[_POSITION], x[_VELOCITY])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
         alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
-        # SensorFrame(t, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes, truth, pressure_hpa)
-        return SensorFrame(self.t, v[0:3], v[3:6], v[6:8], v[8:10], v[10:12], v[12:14], tuple(fixes),
-                           x.copy() if truth else None, isa_pressure_hpa(alt))
+        return frame_of_readings(self.t, v, tuple(fixes), x.copy() if truth else None, isa_pressure_hpa(alt))

@@ -770,6 +770,9 @@ def outer_acceleration(mode: str, g: OuterGains, q, qd, ref, cs: CascadeState, d
     return v, _rates_dict(rates)
 
 
+_O_U, _O_NEXT_THRUST = slice(O_U, O_U + 4), slice(O_NEXT + S_THRUST, O_NEXT + S_LEN)    # of cascade_kernel's output
+
+
 def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: CascadeState,
                  dt: float, mode: str | None = None) -> CascadeOutput:
     """One step of the cascade: state estimate x = [q, q_dot] (2.63), reference, nominal model.
@@ -786,9 +789,9 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     v = o.tolist()
     n = O_NEXT
     state = CascadeState(mode, v[n], v[n + 1], v[n + 2], v[n + 3], v[n + 4], v[n + 5], v[n + 6], v[n + 7],
-                         o[n + S_THRUST:n + S_LEN].copy())
+                         o[_O_NEXT_THRUST].copy())
     # CascadeOutput(u, phi_ref, theta_ref, alpha_ref, accel_xy, saturated, state)
-    return CascadeOutput(o[O_U:O_U + 4].copy(), v[O_PHI_REF], v[O_THETA_REF], (v[O_ALPHA_REF], v[O_ALPHA_REF + 1]),
+    return CascadeOutput(o[_O_U].copy(), v[O_PHI_REF], v[O_THETA_REF], (v[O_ALPHA_REF], v[O_ALPHA_REF + 1]),
                          (v[O_ACCEL], v[O_ACCEL + 1]), bool(v[O_SAT3] or v[O_SAT2] or v[O_SAT_THRUST] or v[O_SAT_SERVO]),
                          state)
 

@@ -124,6 +124,10 @@ class Reference:
     packed: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
+#: :attr:`Reference.packed` 's vectors (slice objects made once: a slice written out is built on every use).
+_POS, _VEL, _ACC, _JERK, _SNAP = (slice(at, at + 3) for at in (PACKED_POS, PACKED_VEL, PACKED_ACC, PACKED_JERK,
+                                                                PACKED_SNAP))
+
 (_SET_T, _SET_POS, _SET_VEL, _SET_ACC, _SET_JERK, _SET_SNAP, _SET_PSI, _SET_PSI_DOT, _SET_PSI_DDOT, _SET_SEGMENT,
  _SET_DONE, _SET_PACKED) = (Reference.__dict__[f].__set__ for f in Reference.__slots__)
 
@@ -641,7 +645,7 @@ class Trajectory:
         else:
             seg = self._segs[_leg_point(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot, packed)]
         packed.setflags(write=False)           # (cheaper than through .flags)
-        return _new_reference(t, packed[0:3], packed[3:6], packed[6:9], packed[9:12], packed[12:15],
+        return _new_reference(t, packed[_POS], packed[_VEL], packed[_ACC], packed[_JERK], packed[_SNAP],
                               psi, psi_dot, psi_ddot, seg, done, packed)
 
     __call__ = evaluate
