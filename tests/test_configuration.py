@@ -6,7 +6,6 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-import time
 from pathlib import Path
 
 import numpy as np
@@ -204,15 +203,15 @@ def test_shipped_missions_are_found_from_any_directory(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------ the wheel
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_wheel_installs_without_editable_and_runs_from_any_directory(tmp_path):
     """python -m build, install the wheel (no -e, deps from this venv) into a fresh venv, run from tmp.
 
-    Measured: 5 s (build 1.5 s, venv + install 3.5 s).
+    Measured: 25 s alone, 77 s beside the suite's other worker (its first command compiles the installed copy's
+    kernels). The time-outs only catch a hang; how long it takes is no property of the wheel.
     """
     pytest.importorskip("build")
     pytest.importorskip("wheel")
-    t0 = time.monotonic()
     dist = tmp_path / "dist"
     b = subprocess.run([sys.executable, "-m", "build", "--no-isolation", "--outdir", str(dist), str(ROOT)],
                        capture_output=True, text=True, timeout=110)
@@ -245,7 +244,6 @@ def test_wheel_installs_without_editable_and_runs_from_any_directory(tmp_path):
                             "print(c.PARAMS_DIR); print(k.data_path('missions/square.plan'))"],
                            cwd=run, env=env, capture_output=True, text=True, timeout=60).stdout.split()
     assert where[0].startswith(purelib) and Path(where[1]).is_file() and where[1].startswith(purelib)
-    assert time.monotonic() - t0 < 60
     shutil.rmtree(venv)
 
 
