@@ -253,7 +253,12 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
     flown = read_log(tlog)
     assert flown.t[-1] - flown.t[0] > 20.0                # sim time of the recorded flight
     xy = flown.q[:, :2]
-    assert np.nanmax(np.ptp(xy, axis=0)) > 2.0            # it flew the 2.5 m square, not a hover
+    # rows are the ATTITUDE samples (13-15 measured): the position, resampled onto them, is NaN only before its
+    # first sample or after its last, as the end of a recording may cut it
+    known = np.flatnonzero(np.isfinite(xy).all(axis=1))
+    assert known.size >= 10 and known[-1] - known[0] + 1 == known.size, (len(xy), known)
+    span = xy[known].max(axis=0) - xy[known].min(axis=0)
+    assert span.max() > 2.0                               # it flew the 2.5 m square, not a hover
 
 
 # --- last: a known autopilot defect (it ends the module pair's flight) --------------------------------
