@@ -12,12 +12,11 @@ from __future__ import annotations
 import math
 import time
 
+from dynamics.state import POSITION, VELOCITY
 from mavlink_contract import sim_link
 from mavlink_contract.wire import MESSAGES
 
 from .core import Autopilot
-
-_POSITION, _VELOCITY = slice(0, 3), slice(10, 13)      # of the estimate x_hat = [q, q_dot]
 
 
 class AutopilotEndpoint:
@@ -74,7 +73,7 @@ class AutopilotEndpoint:
         w1 = time.perf_counter()
         ref, x_hat = ap.ref, ap.x_hat
         answer = sim_link.Answer(frame.t, u, None if ref is None else ref.pos, None if ref is None else ref.vel,
-                                 math.nan if ref is None else ref.psi, x_hat[_POSITION], x_hat[_VELOCITY])
+                                 math.nan if ref is None else ref.psi, x_hat[POSITION], x_hat[VELOCITY])
         self._record_wall(w0, w1, time.perf_counter())
         return answer
 
@@ -98,6 +97,6 @@ class AutopilotEndpoint:
         if ref is not None:
             msgs.append(sim_link.encode_position_target(mav, t, ref.pos, ref.vel, ref.psi))
         x_hat = ap.x_hat
-        msgs.append(sim_link.encode_local_position(mav, t, x_hat[_POSITION], x_hat[_VELOCITY]))
+        msgs.append(sim_link.encode_local_position(mav, t, x_hat[POSITION], x_hat[VELOCITY]))
         msgs.append(sim_link.encode_actuators(mav, t, u, self.scale, ap.armed))
         return msgs

@@ -8,6 +8,9 @@ import numpy as np
 
 from .kinematics import COORDINATE_NAMES
 
+#: x's position xi and velocity xi_dot (world ENU, m and m/s), as slice objects made once (a hot path's views).
+POSITION, VELOCITY = slice(0, 3), slice(10, 13)
+
 
 @dataclass
 class State:
@@ -48,11 +51,11 @@ class State:
     @property
     def position(self) -> np.ndarray:
         """xi = [x, y, z] in the world frame (ENU), m."""
-        return self.x[0:3]
+        return self.x[POSITION]
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.x[10:13]
+        return self.x[VELOCITY]
 
     @property
     def eta(self) -> np.ndarray:

@@ -22,25 +22,23 @@ from dynamics.integrate import Plant
 from dynamics.kinematics import readings_kernel
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
-from dynamics.state import State
+from dynamics.state import POSITION, VELOCITY, State
 from dynamics.tether import FreeLoadVehicle
 
 from mavlink_contract.geodesy import isa_pressure_hpa
-from mavlink_contract.sim_link import SensorFrame, frame_of_readings
+from mavlink_contract.sim_link import READING_PARTS, SensorFrame, frame_of_readings
 
 from .config import SitlConfig
 from .gps import DgpsEmulator, SensorParams
 
-_POSITION, _VELOCITY = slice(0, 3), slice(10, 13)      # of the 20-state x = [q, q_dot]
-
-
 def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
     """Which readings (:func:`dynamics.kinematics.readings_kernel`: eta, body rates, alpha, alpha_dot, gamma,
     gamma_dot) get white noise and their sigmas (None: no noise at all)."""
-    groups = ((0, 3, c.attitude_sigma_rad), (3, 6, c.gyro_sigma_rad_s), (6, 8, c.servo_sigma_rad),
-              (8, 10, c.servo_rate_sigma_rad_s), (10, 12, c.load_sigma_rad), (12, 14, c.load_rate_sigma_rad_s))
-    at = [i for lo, hi, s in groups if s > 0 for i in range(lo, hi)]
-    sig = [s for lo, hi, s in groups if s > 0 for _ in range(lo, hi)]
+    sigmas = (c.attitude_sigma_rad, c.gyro_sigma_rad_s, c.servo_sigma_rad, c.servo_rate_sigma_rad_s,
+              c.load_sigma_rad, c.load_rate_sigma_rad_s)          # in READING_PARTS' order
+    groups = [(part, s) for part, s in zip(READING_PARTS, sigmas) if s > 0]
+    at = [i for part, _ in groups for i in range(part.start, part.stop)]
+    sig = [s for part, s in groups for _ in range(part.start, part.stop)]
     return np.array(at, dtype=int), (np.array(sig) if sig else None)
 
 
@@ -223,7 +221,7 @@ class SitlVehicle:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
         v = readings_kernel(x)          # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
-        fixes = self.gps.sample(self.t, x[_POSITION], x[_VELOCITY])
+        fixes = self.gps.sample(self.t, x[POSITION], x[VELOCITY])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
         alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
