@@ -97,7 +97,7 @@ class LogRecorder:
     """Rows of the SITL's log kept in memory, in preallocated blocks (and optionally written on through ``tee``).
 
     A row is t, x (20), u (4), reference position (3) and yaw, disturbance (3), estimate position (3, NaN
-    when none) and the tether columns (6, NaN when none): :data:`_COLUMNS` values.
+    when none) and the tether columns (6, NaN when none): :data:`~sim.log_block.COLUMNS` values.
     """
 
     BLOCK_ROWS = 1024
@@ -110,7 +110,7 @@ class LogRecorder:
 
     def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None, tether=None) -> None:
         if self._n == self.BLOCK_ROWS:
-            self._blocks.append(np.full((self.BLOCK_ROWS, _COLUMNS), np.nan))
+            self._blocks.append(np.full((self.BLOCK_ROWS, COLUMNS), np.nan))
             self._n = 0
         block, i = self._blocks[-1], self._n
         self._n += 1
@@ -129,9 +129,9 @@ class LogRecorder:
             self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
     def table(self) -> np.ndarray:
-        """Every row so far, shape (rows, :data:`_COLUMNS`)."""
+        """Every row so far, shape (rows, :data:`~sim.log_block.COLUMNS`)."""
         if not self._blocks:
-            return np.zeros((0, _COLUMNS))
+            return np.zeros((0, COLUMNS))
         return np.concatenate(self._blocks[:-1] + [self._blocks[-1][:self._n]])
 
     def close(self) -> None:
@@ -139,7 +139,6 @@ class LogRecorder:
             self.tee.close()
 
 
-_COLUMNS = COLUMNS
 _EMPTY = np.empty(0)
 
 
