@@ -4,11 +4,13 @@ shared machine whose speed swings.
 Flies ``square-lkfui`` (``--estimator truth`` by default) in two processes at the same time, this checkout's
 and the one at ``--base`` (e.g. a ``git worktree`` of the previous commit), each pinned to one core, the cores
 swapped every round, so that the host's swings hit both alike. Each process flies one untimed flight first (it
-loads, or compiles, its own kernels), then ``--flights`` timed ones. Prints, per version, the best, the 25th
+loads its kernels), then ``--flights`` timed ones (``bench_sim.timed_run``). Compile the base's kernels first,
+as below, or its first round flies beside a process compiling. Prints, per version, the best, the 25th
 percentile and the median CPU microseconds per control period over all rounds, and this checkout's change
 against the base. Last line: one JSON object.
 
     git worktree add /tmp/base HEAD~1
+    (cd /tmp/base && PYTHONPATH=/tmp/base "$OLDPWD/.venv/bin/python" scripts/compile_kernels.py)
     .venv/bin/python benchmarks/compare_versions.py --base /tmp/base [--rounds 10] [--flights 10] [--estimator lkfui]
 """
 
@@ -24,17 +26,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: What each process runs: its checkout's runner, flights timed by CPU time per control period.
+#: What each process runs: bench_sim's timed flights (CPU time per control period) on its checkout's runner.
 _FLIGHTS = """
-import json, sys, time
-from sim.runner import run_scenario
+import json, sys
+sys.path.insert(0, sys.argv[3])
+from bench_sim import timed_run
 estimator, n = sys.argv[1], int(sys.argv[2])
-run_scenario("square-lkfui", estimator=estimator)
+timed_run("square-lkfui", estimator)
 out = []
 for _ in range(n):
-    c0 = time.process_time()
-    res = run_scenario("square-lkfui", estimator=estimator)
-    out.append((time.process_time() - c0) / (len(res.log.t) - 1) * 1e6)
+    cpu, _, steps = timed_run("square-lkfui", estimator)
+    out.append(cpu / steps * 1e6)
 print(json.dumps(out))
 """
 
@@ -50,7 +52,8 @@ def fly_side_by_side(checkouts: list[Path], cores: list[int | None], estimator: 
     try:
         for checkout, core in zip(checkouts, cores):
             env = {**os.environ, "PYTHONPATH": str(checkout)}     # its own code, not this venv's editable finder
-            procs.append(subprocess.Popen([sys.executable, "-c", _FLIGHTS, estimator, str(flights)], cwd=checkout,
+            procs.append(subprocess.Popen([sys.executable, "-c", _FLIGHTS, estimator, str(flights),
+                                           str(ROOT / "benchmarks")], cwd=checkout,
                                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                           preexec_fn=_pinned(core)))
         results = []
