@@ -560,28 +560,29 @@ def _same_values(a, b):
 
 
 @kernel
-def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n):
-    """u saturated (:func:`saturate`), then :func:`rk4` of x and :func:`taut_tension` at x under it and
-    ``d_tension``, in one call: (the saturated u, the step, the log's cable columns at its start), away from the
-    ground (no ground force).
+def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y):
+    """u saturated (:func:`saturate`) into ``us`` (4), then :func:`rk4` of x into ``y`` (20) and :func:`taut_tension`
+    at x under it and ``d_tension``, in one call: returns the log's cable columns at the step's start (tension and
+    the load's offset from the hinge), away from the ground (no ground force). ``us`` and ``y`` are the caller's
+    new arrays (cheaper than the kernel's own results).
 
     When ``d_tension`` is ``d`` in value, the tension takes the first stage's q_dd, the acceleration
     :func:`taut_tension` would compute again (the same call on the same inputs).
     """
-    us = saturate(u, lo, hi)
+    us[:] = saturate(u, lo, hi)
     shared = _same_values(d_tension, d)
     t = rx = ry = rz = 0.0
     if not shared:
         t, rx, ry, rz = taut_tension(P, x, us, d_tension, np.empty(0))
     W = _workspace()
     k = np.empty((5, 20))
-    y = x.copy()
+    y[:] = x
     for step in range(n):          # rk4's steps
         _derivative(P, y, us, d, W, W[10], k[0])
         if step == 0 and shared:   # W[9][4]: the cosines and sines at x, as taut_tension leaves them
             t, rx, ry, rz = _cable_tension(P, W[9][4], x[10:], k[0, 10:], np.empty(0))
         _rk4_rest(P, y, us, d, h, W, k)
-    return us, y, t, rx, ry, rz
+    return t, rx, ry, rz
 
 
 # ---------------------------------------------------------------- the slack cable with the ground

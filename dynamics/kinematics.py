@@ -278,14 +278,15 @@ def body_rates_kernel(phi, theta, eta_dot):
 
 
 @_kernel
-def readings_kernel(x):
-    """The readings of state x in a sensor frame's order: eta, omega_B = W_eta eta_dot (2.39, :func:`body_rates_kernel`),
-    alpha, alpha_dot, gamma, gamma_dot (14 values)."""
-    out = np.empty(14)
+def readings_into(x, out):
+    """The readings of state x in a sensor frame's order, written into ``out`` (14): eta, omega_B = W_eta eta_dot
+    (2.39, :func:`body_rates_kernel`), alpha, alpha_dot, gamma, gamma_dot.
+
+    The caller passes the array: a kernel's new result array costs its caller more than the whole computation.
+    """
     w = body_rates_kernel(x[3], x[4], x[13:16])
     out[0], out[1], out[2], out[3], out[4], out[5] = x[3], x[4], x[5], w[0], w[1], w[2]
     out[6], out[7], out[8], out[9], out[10], out[11], out[12], out[13] = x[6], x[7], x[16], x[17], x[8], x[9], x[18], x[19]
-    return out
 
 
 @_kernel

@@ -120,7 +120,7 @@ class SensorFrame:
         return isa_altitude_m(self.pressure_hpa) - home.alt_m if math.isfinite(self.pressure_hpa) else math.nan
 
 
-#: The 14 readings' parts, in :func:`dynamics.kinematics.readings_kernel` 's order (``wire_values.F_READINGS``):
+#: The 14 readings' parts, in :func:`dynamics.kinematics.readings_into` 's order (``wire_values.F_READINGS``):
 #: eta | omega_body | alpha | alpha_dot | gamma | gamma_dot (slice objects made once: a slice written out is
 #: built again on every use).
 READING_PARTS = (slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 12), slice(12, 14))

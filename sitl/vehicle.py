@@ -19,7 +19,7 @@ from dynamics.config import ParamError
 from dynamics.contact import GROUND_Z, check_contact_substep
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.integrate import Plant
-from dynamics.kinematics import readings_kernel
+from dynamics.kinematics import readings_into
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
 from dynamics.state import POSITION, VELOCITY, State
@@ -32,7 +32,7 @@ from .config import SitlConfig
 from .gps import DgpsEmulator, SensorParams
 
 def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
-    """Which readings (:func:`dynamics.kinematics.readings_kernel`: eta, body rates, alpha, alpha_dot, gamma,
+    """Which readings (:func:`dynamics.kinematics.readings_into`: eta, body rates, alpha, alpha_dot, gamma,
     gamma_dot) get white noise and their sigmas (None: no noise at all)."""
     sigmas = (c.attitude_sigma_rad, c.gyro_sigma_rad_s, c.servo_sigma_rad, c.servo_rate_sigma_rad_s,
               c.load_sigma_rad, c.load_rate_sigma_rad_s)          # in READING_PARTS' order
@@ -220,7 +220,8 @@ class SitlVehicle:
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
-        v = readings_kernel(x)          # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
+        v = np.empty(14)
+        readings_into(x, v)             # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
         fixes = self.gps.sample(self.t, x[POSITION], x[VELOCITY])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)

@@ -557,15 +557,15 @@ def level1_kernel(mode, x, ref, M, G, c_all, K, P, table, s, phi_ref, alpha_ref_
 
 
 @kernel
-def cascade_kernel(mode, old_mode, x, ref, K, P, table, opts, s, dt):
-    """One step of the cascade on packed inputs: the O_* output vector (see :func:`cascade_step`).
+def cascade_kernel(mode, old_mode, x, ref, K, P, table, opts, s, dt, out):
+    """One step of the cascade on packed inputs, written into ``out``: the O_* output vector (see
+    :func:`cascade_step`; the caller's new array, cheaper than the kernel's own result).
 
     The nominal model's terms at the estimate (:func:`nominal_terms`), level 3, level 2, level 1, then the integrators (forward Euler, clamped to
     ``integrator_limit``) advance only where no limit in their own chain is active: the thrusts
     for z; the tilt arcsin, the servos or the thrusts for psi; the attitude or the thrusts for
     level 3. The thrust memory is low-passed with ``thrust_filter_tau``.
     """
-    out = np.empty(O_OUT_LEN)
     M, G, c_all, c_level3, c_level2 = nominal_terms(K, x)
     phi_ref, theta_ref, v_xy, ups, rates, sat3, s = level3_kernel(mode, old_mode, x, ref, M, G, c_level3, P, table,
                                                                   opts, s)
@@ -596,7 +596,6 @@ def cascade_kernel(mode, old_mode, x, ref, K, P, table, opts, s, dt):
     out[O_NEXT:O_NEXT + S_LEN] = nxt
     out[O_TRANSFERRED:O_TRANSFERRED + S_LEN] = s
     out[O_RATES:O_RATES + 8] = rates
-    return out
 
 
 # ---------------------------------------------------------------------------- the Python face
@@ -784,8 +783,9 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     mode = mode or cs.mode
     m, r, P, table, opts = _packed(mode, model, gains, ref)
     x = np.ascontiguousarray(x, dtype=float)
-    o = cascade_kernel(m, _mode_index(cs.mode), x, r, model._kernel_params, P, table, opts, state_vector(cs),
-                       float(dt))
+    o = np.empty(O_OUT_LEN)
+    cascade_kernel(m, _mode_index(cs.mode), x, r, model._kernel_params, P, table, opts, state_vector(cs), float(dt),
+                   o)
     v = o.tolist()
     n = O_NEXT
     state = CascadeState(mode, v[n], v[n + 1], v[n + 2], v[n + 3], v[n + 4], v[n + 5], v[n + 6], v[n + 7],
