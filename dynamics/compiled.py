@@ -560,11 +560,11 @@ def _same_values(a, b):
 
 
 @kernel
-def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y):
+def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y, load):
     """u saturated (:func:`saturate`) into ``us`` (4), then :func:`rk4` of x into ``y`` (20) and :func:`taut_tension`
-    at x under it and ``d_tension``, in one call: returns the log's cable columns at the step's start (tension and
-    the load's offset from the hinge), away from the ground (no ground force). ``us`` and ``y`` are the caller's
-    new arrays (cheaper than the kernel's own results).
+    at x under it and ``d_tension``, in one call: returns the tension and writes the load's world position into
+    ``load`` (3), the log's cable columns at the step's start, away from the ground (no ground force). ``us``,
+    ``y`` and ``load`` are the caller's new arrays (cheaper than the kernel's own results).
 
     When ``d_tension`` is ``d`` in value, the tension takes the first stage's q_dd, the acceleration
     :func:`taut_tension` would compute again (the same call on the same inputs).
@@ -582,7 +582,8 @@ def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y):
         if step == 0 and shared:   # W[9][4]: the cosines and sines at x, as taut_tension leaves them
             t, rx, ry, rz = _cable_tension(P, W[9][4], x[10:], k[0, 10:], np.empty(0))
         _rk4_rest(P, y, us, d, h, W, k)
-    return t, rx, ry, rz
+    load[0], load[1], load[2] = x[0] + rx, x[1] + ry, x[2] + rz
+    return t
 
 
 # ---------------------------------------------------------------- the slack cable with the ground

@@ -208,15 +208,13 @@ class Plant:
             return start
         d_start = self._d                   # what tension_and_load reads: the last period's disturbance
         self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
-        self.last_input, y = np.empty(4), np.empty(20)
-        t, rx, ry, rz = compiled.taut_tension_and_rk4(
-            self._kernel_params, x, np.asarray(u, dtype=float), self._u_min, self._u_max, d_start,
-            _NO_FORCE if d is None else self._d, h, n, self.last_input, y)
+        self.last_input, y, load = np.empty(4), np.empty(20), np.empty(3)
+        t = compiled.taut_tension_and_rk4(self._kernel_params, x, np.asarray(u, dtype=float), self._u_min, self._u_max,
+                                          d_start, _NO_FORCE if d is None else self._d, h, n, self.last_input, y, load)
         self.state = State.adopt(y)
         self._steps += 1
         self.time += dt
-        x0, x1, x2 = x[:3].tolist()
-        return t, np.array([x0 + rx, x1 + ry, x2 + rz])
+        return t, load
 
     def _substeps(self, dt: float) -> tuple[int, float]:
         """(n, h): the period ``dt`` in n equal RK4 substeps of at most ``substep``."""

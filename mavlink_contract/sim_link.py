@@ -39,7 +39,7 @@ time_usec = t_k, and re-sends frame t_k if no answer comes within
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -114,10 +114,20 @@ class SensorFrame:
     fixes: tuple[GpsFix, ...] = ()     # DGPS fixes delivered in this period
     truth: np.ndarray | None = None   # true 20-state when the SITL sends it
     pressure_hpa: float = math.nan     # barometer: static pressure (ISA of the height AMSL), NaN if none
+    #: the vector the six readings are views of, when :func:`frame_of_readings` built the frame (``replace`` drops it)
+    _readings: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def baro_height_m(self, home: Home) -> float:
         """The barometer's height above home (m), NaN without a reading."""
         return isa_altitude_m(self.pressure_hpa) - home.alt_m if math.isfinite(self.pressure_hpa) else math.nan
+
+    def readings(self) -> np.ndarray:
+        """A float vector whose first 14 values are the readings in :data:`READING_PARTS` ' order (the one the
+        frame's readings are views of, when it has one)."""
+        if self._readings is not None:
+            return self._readings
+        return np.concatenate((_f64(self.eta), _f64(self.omega_body), _f64(self.alpha), _f64(self.alpha_dot),
+                               _f64(self.gamma), _f64(self.gamma_dot)))
 
 
 #: The 14 readings' parts, in :func:`dynamics.kinematics.readings_into` 's order (``wire_values.F_READINGS``):
@@ -129,9 +139,12 @@ _ETA, _OMEGA_BODY, _ALPHA, _ALPHA_DOT, _GAMMA, _GAMMA_DOT = READING_PARTS
 
 def frame_of_readings(t: float, v: np.ndarray, fixes: tuple = (), truth: np.ndarray | None = None,
                       pressure_hpa: float = math.nan) -> SensorFrame:
-    """The :class:`SensorFrame` whose readings are disjoint views of ``v`` (:data:`READING_PARTS`)."""
-    return SensorFrame(t, v[_ETA], v[_OMEGA_BODY], v[_ALPHA], v[_ALPHA_DOT], v[_GAMMA], v[_GAMMA_DOT], fixes, truth,
-                       pressure_hpa)
+    """The :class:`SensorFrame` whose readings are disjoint views of ``v`` (:data:`READING_PARTS`; ``v``: a fresh
+    float vector of at least 14 values that nobody writes afterwards)."""
+    frame = SensorFrame(t, v[_ETA], v[_OMEGA_BODY], v[_ALPHA], v[_ALPHA_DOT], v[_GAMMA], v[_GAMMA_DOT], fixes, truth,
+                        pressure_hpa)
+    frame._readings = v
+    return frame
 
 
 ISA_TEMPERATURE_CDEG = 1500      # SCALED_PRESSURE temperature: the ISA's 15 degC (the SITL has no weather)
@@ -267,9 +280,8 @@ class SensorFrameDecoder:
             raise ValueError(f"a frame's truth holds the 20-state, got {len(truth)} values")
         t = float(frame.t)
         v = np.empty(wire_values.F_LEN)
-        status = wire_values.frame_as_received(
-            _f64(frame.eta), _f64(frame.omega_body), _f64(frame.alpha), _f64(frame.alpha_dot), _f64(frame.gamma),
-            _f64(frame.gamma_dot), t, float(frame.pressure_hpa), _NO_TRUTH if truth is None else _f64(truth), v)
+        status = wire_values.frame_as_received(frame.readings(), t, float(frame.pressure_hpa),
+                                               _NO_TRUTH if truth is None else _f64(truth), v)
         if status & wire_values.OVERFLOW:
             raise OverflowError(_FLOAT32_OVERFLOW)
         pressure = math.nan

@@ -81,24 +81,26 @@ _clip = kernel(inline="always")(clip)
 
 
 @kernel
-def frame_as_received(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, t, pressure, truth, out):
+def frame_as_received(readings, t, pressure, truth, out):
     """A sensor frame through ATTITUDE, SCALED_PRESSURE, "truth" and "servo_load" into ``out`` (F_* layout).
 
+    ``readings``: the frame's 14 readings (F_READINGS: eta, omega_body, alpha, alpha_dot, gamma, gamma_dot).
     Sent as :func:`~mavlink_contract.sim_link.encode_sensor_frame` sends it (roll = phi, pitch = -theta,
     yaw = wrap(pi/2 - psi), rates (p, -q, -r); the servo and load values and t; press_abs only when finite;
     ``truth`` (empty: none)), received as the decoder reads it back. Returns the status bits.
     """
     att = np.empty(6)
-    att[0], att[1], att[2] = eta[0], -eta[1], _wrap_pi(_HALF_PI - eta[2])
-    att[3], att[4], att[5] = omega_body[0], -omega_body[1], -omega_body[2]
+    att[0], att[1], att[2] = readings[0], -readings[1], _wrap_pi(_HALF_PI - readings[2])
+    att[3], att[4], att[5] = readings[3], -readings[4], -readings[5]
     status, finite = _through_float32(att)
     if not finite:
         status |= ATTITUDE_NONFINITE
     out[0], out[1], out[2] = att[0], -att[1], _wrap_pi(_HALF_PI - att[2])
     out[3], out[4], out[5] = att[3], -att[4], -att[5]
     servo = np.empty(9)
-    servo[0], servo[1], servo[2], servo[3] = alpha[0], alpha[1], alpha_dot[0], alpha_dot[1]
-    servo[4], servo[5], servo[6], servo[7], servo[8] = gamma[0], gamma[1], gamma_dot[0], gamma_dot[1], t
+    for i in range(8):
+        servo[i] = readings[6 + i]
+    servo[8] = t
     overflow, finite = _through_float32(servo)
     status |= overflow
     if not finite:

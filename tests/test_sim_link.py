@@ -234,6 +234,22 @@ def test_a_frame_received_as_values_is_the_frame_its_messages_give(name):
     assert by_values.rejected == by_messages.rejected
 
 
+@pytest.mark.parametrize("name", EDGE_FRAMES)
+def test_a_frame_built_on_one_readings_vector_is_received_from_that_vector(name):
+    """The SITL's frames are views of one vector, which the decoder takes whole; a replaced reading drops it."""
+    parts = replace(_frame(t=3.21, truth=None), **EDGE_FRAMES[name])
+    v = np.concatenate([parts.eta, parts.omega_body, parts.alpha, parts.alpha_dot, parts.gamma, parts.gamma_dot])
+    frame = sim_link.frame_of_readings(parts.t, v.copy(), parts.fixes, parts.truth, parts.pressure_hpa)
+    assert frame.readings() is frame._readings
+    expected = _frame_as_messages_give(parts, sim_link.SensorFrameDecoder(HOME))
+    assert _same_frame(sim_link.SensorFrameDecoder(HOME).received(frame), expected), name
+    moved = replace(frame, eta=np.array([0.1, -0.2, 0.3]))
+    assert moved.readings()[:3].tolist() == [0.1, -0.2, 0.3]
+    assert moved.readings()[3:14].tobytes() == v[3:].tobytes()
+    expected = _frame_as_messages_give(moved, sim_link.SensorFrameDecoder(HOME))
+    assert _same_frame(sim_link.SensorFrameDecoder(HOME).received(moved), expected), name
+
+
 def test_a_value_too_large_for_float32_fails_the_same_way_on_both_paths():
     frame = replace(_frame(), omega_body=np.array([0.0, 1e39, 0.0]))
     with pytest.raises(OverflowError) as by_messages:
@@ -351,11 +367,12 @@ def test_the_compiled_wire_rounds_and_wraps_as_the_messages_packing_and_python_d
 
     f32 = struct.Struct("<f")
     values = _awkward_doubles(np.random.default_rng(11))
-    zero2, none = np.zeros(2), np.empty(0)
+    none = np.empty(0)
     out = np.empty(wv.F_LEN)
     for x in values.tolist():
-        a = np.array([x, 0.0, 0.0])
-        status = wv.frame_as_received(a, np.zeros(3), zero2, zero2, zero2, zero2, 0.0, math.nan, none, out)
+        readings = np.zeros(14)
+        readings[0] = x
+        status = wv.frame_as_received(readings, 0.0, math.nan, none, out)
         try:
             expected = f32.unpack(f32.pack(x))[0]
         except OverflowError:
@@ -366,8 +383,9 @@ def test_the_compiled_wire_rounds_and_wraps_as_the_messages_packing_and_python_d
         assert bool(status & wv.ATTITUDE_NONFINITE) == (not math.isfinite(expected)), x
     out_wrap = np.empty(wv.F_LEN)
     for x in values.tolist():
-        wv.frame_as_received(np.array([0.0, 0.0, x]), np.zeros(3), zero2, zero2, zero2, zero2, 0.0, math.nan, none,
-                             out_wrap)
+        readings = np.zeros(14)
+        readings[2] = x
+        wv.frame_as_received(readings, 0.0, math.nan, none, out_wrap)
         sent = wv.wrap_pi(math.pi / 2 - x)
         try:
             received = f32.unpack(f32.pack(sent))[0]
