@@ -738,6 +738,9 @@ class _Frame:
     def baro_height_m(self, home):
         return self._h
 
+    def readings(self):
+        return np.concatenate([self.eta, self.omega_body, self.alpha, self.alpha_dot, self.gamma, self.gamma_dot])
+
 
 @pytest.mark.parametrize("kind", ESTIMATORS)
 def test_state_estimator_update_matches_the_former_code(kind):
@@ -777,6 +780,7 @@ def test_known_force_kernel_matches_known_force_enu(rng):
         eta, a, f = rng.normal(0, 0.5, 3), rng.normal(0, 0.5, 2), rng.uniform(0, 17, 2)
         z2 = np.zeros(2)
         x, force = np.empty(20), np.empty(3)
-        fk.frame_state(eta, rng.normal(size=3), a, z2, z2, z2, f, 0.1, np.tan(eta[1]), x, force)
+        readings = np.concatenate([eta, rng.normal(size=3), a, z2, z2, z2])
+        fk.frame_state(readings, f, 0.1, np.tan(eta[1]), x, force)
         ref = known_force_enu(rotation_body_to_world(*eta), a[0], a[1], f[0], f[1], 0.1)
         assert np.allclose(force, ref, atol=1e-13, rtol=0)

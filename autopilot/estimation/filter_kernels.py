@@ -372,9 +372,11 @@ def estimate(z, Q, mass, ts, uses_disturbance, out):
 
 # --------------------------------------------------------------------------- x_hat of one period
 @kernel
-def frame_state(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta, tan_theta, x, force):
+def frame_state(readings, thrust, beta, tan_theta, x, force):
     """x_hat without position and velocity into ``x`` (20,), and the known force ``T^I`` (2.55) into ``force`` (3,).
 
+    ``readings``: a sensor frame's 14 readings (``SensorFrame.readings()``: eta, omega_body, alpha, alpha_dot,
+    gamma, gamma_dot).
     ``x[3:6] = eta``, ``x[6:10] = alpha, gamma``, ``x[13:16] = W_eta^-1 omega_B`` (2.39),
     ``x[16:20] = alpha_dot, gamma_dot``; ``x[0:3]``, ``x[10:13]`` are left for the caller.
     ``T^I = R_IB (F_R^B + F_L^B)`` with ``R_IB = Rz(psi) Ry(theta) Rx(phi)`` (A.7) and the body
@@ -382,16 +384,16 @@ def frame_state(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, bet
     :func:`~dynamics.kinematics.body_thrust`). ``tan_theta`` is ``numpy.tan(theta)``, passed in so
     that the Euler rates are numpy's to the last bit.
     """
-    phi, theta, psi = eta[0], eta[1], eta[2]
+    phi, theta, psi = readings[0], readings[1], readings[2]
     x[3], x[4], x[5] = phi, theta, psi
-    x[6], x[7], x[8], x[9] = alpha[0], alpha[1], gamma[0], gamma[1]
-    x[16], x[17], x[18], x[19] = alpha_dot[0], alpha_dot[1], gamma_dot[0], gamma_dot[1]
+    x[6], x[7], x[8], x[9] = readings[6], readings[7], readings[10], readings[11]          # alpha, gamma
+    x[16], x[17], x[18], x[19] = readings[8], readings[9], readings[12], readings[13]      # their rates
     cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    p, q, r = omega_body[0], omega_body[1], omega_body[2]
+    p, q, r = readings[3], readings[4], readings[5]
     x[13] = p + (sf * q + cf * r) * tan_theta                       # (2.39) inverted
     x[14] = cf * q - sf * r
     x[15] = (sf * q + cf * r) / ct
-    a_R, a_L, f_R, f_L = alpha[0], alpha[1], thrust[0], thrust[1]
+    a_R, a_L, f_R, f_L = readings[6], readings[7], thrust[0], thrust[1]
     car, cal = math.cos(a_R), math.cos(a_L)
     b0 = math.sin(a_R) * f_R + math.sin(a_L) * f_L                 # (2.53)-(2.54)
     b1 = (car * f_R - cal * f_L) * math.sin(beta)
@@ -410,23 +412,22 @@ def put_position_velocity(x, source, p_at, v_at):
 
 
 @kernel
-def truth_state(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, beta, tan_theta, truth, x):
+def truth_state(readings, beta, tan_theta, truth, x):
     """x_hat into ``x`` with the true position and velocity (``truth[0:3]``, ``truth[10:13]``), see :func:`frame_state`."""
-    frame_state(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, np.zeros(2), beta, tan_theta, x, np.empty(3))
+    frame_state(readings, np.zeros(2), beta, tan_theta, x, np.empty(3))
     put_position_velocity(x, truth, 0, 10)
 
 
 @kernel
-def frame_predict(z, zi, hist0, hist_cap, Q, mass, gravity, ts, uses_disturbance, t,
-                  eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta, tan_theta,
-                  force_noise, x, force, values):
+def frame_predict(z, zi, hist0, hist_cap, Q, mass, gravity, ts, uses_disturbance, t, readings, thrust, beta,
+                  tan_theta, force_noise, x, force, values):
     """One period of the filter from a sensor frame: :func:`frame_state` into ``x`` and ``force``,
     :func:`predict`, and, if ``values`` is not empty (no fix to assimilate first), :func:`estimate`
     into ``values`` and ``x[0:3]``, ``x[10:13]``.
 
     ``force_noise`` (3,) is added to ``T^I`` (section 5.5), or is empty. Returns the code of :func:`predict`.
     """
-    frame_state(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta, tan_theta, x, force)
+    frame_state(readings, thrust, beta, tan_theta, x, force)
     if force_noise.shape[0] == 3:
         for i in range(3):
             force[i] = force[i] + force_noise[i]

@@ -764,9 +764,9 @@ class Estimator:
         fk.estimate(self.state.z, self._Q, self._m, self._ts, self._uses_disturbance, values)
         return Estimate(values, self._fix_info)
 
-    def predict_frame(self, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta: float,
-                      force_noise, estimate_now: bool):
-        """One control period from a sensor frame in one compiled call (for :class:`StateEstimator`).
+    def predict_frame(self, t: float, readings, thrust, beta: float, force_noise, estimate_now: bool):
+        """One control period from a sensor frame's ``readings`` (``SensorFrame.readings()``) in one compiled call
+        (for :class:`StateEstimator`).
 
         Builds x_hat's attitude, servo and load part and the known force ``T^I`` (2.55) with
         :func:`~autopilot.estimation.filter_kernels.frame_state`, adds ``force_noise`` (array of 3,
@@ -787,8 +787,7 @@ class Estimator:
         values = np.empty(fk.E_SIZE if estimate_now else 0)
         code = fk.frame_predict(
             s.z, s.zi, self._hist0, self._hist_len, self._Q, self._m, self._g, self._ts, self._uses_disturbance,
-            float(t), eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, thrust, beta, np.tan(eta[1]),
-            force_noise, x, force, values)
+            float(t), readings, thrust, beta, np.tan(readings.item(1)), force_noise, x, force, values)
         if code >= fk.PREDICT_BACKWARDS:
             self._predict_failed(code, t, force)
         return x, force, (Estimate(values, self._fix_info) if estimate_now else None)

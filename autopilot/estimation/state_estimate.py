@@ -81,14 +81,13 @@ class StateEstimator:
         height above that home instead (:class:`~autopilot.estimation.baro.BaroHeight`).
         """
         t, truth, fixes = frame.t, frame.truth, frame.fixes
-        eta = frame.eta
+        readings = frame.readings()
         if self.kind == "truth":
             if truth is None:
                 raise ValueError("truth estimator needs the true state")
             # eta, alpha, gamma and their rates, W_eta^-1 omega_B (2.39): one compiled call
             x = np.empty(20)
-            truth_state(eta, frame.omega_body, frame.alpha, frame.alpha_dot, frame.gamma, frame.gamma_dot,
-                        self.beta, np.tan(eta[1]), _f64(truth), x)
+            truth_state(readings, self.beta, np.tan(readings.item(1)), _f64(truth), x)
             return x
         if self.filter is None:
             if truth is not None:
@@ -100,8 +99,7 @@ class StateEstimator:
         f = self.filter
         # x_hat's attitude, servo and load part, T^I (2.55), the prediction (5.37) and, without a fix,
         # the estimate: one compiled call
-        x, force, est = f.predict_frame(t, eta, frame.omega_body, frame.alpha, frame.alpha_dot, frame.gamma,
-                                        frame.gamma_dot, _f64(thrust_applied), self.beta,
+        x, force, est = f.predict_frame(t, readings, _f64(thrust_applied), self.beta,
                                         _NO_NOISE if force_noise is None else _f64(force_noise()), not fixes)
         if fixes:
             for fix in fixes:
