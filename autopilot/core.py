@@ -35,6 +35,7 @@ from autopilot.estimation.state_estimate import StateEstimator
 from autopilot.gcs.params import ParamRegistry
 from autopilot.gcs.vehicle import Telemetry
 from autopilot.mission_follower import MissionFollower, item_position_enu
+from dynamics.compiled import saturate_into
 from dynamics.config import ParamError
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.model import TiltrotorModel
@@ -371,7 +372,9 @@ class Autopilot:
             u = self.u
         if not math.isfinite(sum(u.tolist())):        # a NaN or an infinity anywhere (cheaper than np.isfinite)
             u = self.u
-        self.u = self.model.params.saturate(u)
+        limits = self.model.params
+        self.u = np.empty(4)
+        saturate_into(u, limits.u_min, limits.u_max, self.u)     # VehicleParams.saturate, in one compiled call
         return self.u
 
     def _law_estimate(self) -> np.ndarray:

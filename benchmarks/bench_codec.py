@@ -58,7 +58,7 @@ def _frames(rng: np.random.Generator, truth: bool) -> list[sim_link.SensorFrame]
                             lat_deg=HOME.lat_deg + rng.normal(0, 1e-5), lon_deg=HOME.lon_deg + rng.normal(0, 1e-5),
                             alt_m=HOME.alt_m + 10.0 + rng.normal(), h_acc_m=0.5, v_acc_m=0.8, vel_acc_m_s=0.05,
                             fix_type=4, satellites_visible=12),)
-        frames.append(sim_link.SensorFrame(t=t, eta=rng.normal(0, 0.1, 3), omega_body=rng.normal(0, 0.3, 3),
+        frames.append(sim_link.SensorFrame.of(t=t, eta=rng.normal(0, 0.1, 3), omega_body=rng.normal(0, 0.3, 3),
                                            alpha=rng.normal(0, 0.1, 2), alpha_dot=rng.normal(0, 0.5, 2),
                                            gamma=rng.normal(0, 0.05, 2), gamma_dot=rng.normal(0, 0.2, 2),
                                            fixes=fixes, truth=rng.normal(size=20) if truth else None,

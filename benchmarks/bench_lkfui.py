@@ -96,7 +96,7 @@ def bench_update(kind: str, prm, noise: bool, n_steps: int = 20000) -> float:
     frames = []
     for i in range(1, n_steps + 1):
         fixes = (_fix(i * tau, rng),) if i % h == 0 else ()
-        frames.append(SensorFrame(t=i * tau, eta=rng.normal(0, 0.05, 3), omega_body=rng.normal(0, 0.1, 3),
+        frames.append(SensorFrame.of(t=i * tau, eta=rng.normal(0, 0.05, 3), omega_body=rng.normal(0, 0.1, 3),
                                   alpha=rng.normal(0, 0.05, 2), alpha_dot=rng.normal(0, 0.1, 2),
                                   gamma=rng.normal(0, 0.05, 2), gamma_dot=rng.normal(0, 0.1, 2), fixes=fixes))
     thrust = np.array([0.5, 0.5]) * prm.mass_kg * prm.gravity_m_s2

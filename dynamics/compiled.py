@@ -498,6 +498,13 @@ def _rk4_rest(P, y, u, d, h, W, k):
 def saturate(u, lo, hi):
     """min(max(u, lo), hi) elementwise (VehicleParams.saturate: NaN passes, as with numpy's maximum/minimum)."""
     out = np.empty(u.shape[0])
+    saturate_into(u, lo, hi, out)
+    return out
+
+
+@kernel
+def saturate_into(u, lo, hi, out):
+    """:func:`saturate` written into ``out`` (the caller's array: cheaper for a caller in Python than a new result)."""
     for i in range(u.shape[0]):
         v = u[i]
         if v < lo[i]:
@@ -505,7 +512,6 @@ def saturate(u, lo, hi):
         if v > hi[i]:
             v = hi[i]
         out[i] = v
-    return out
 
 
 # ---------------------------------------------------------------- the cable's tension

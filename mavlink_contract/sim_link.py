@@ -39,7 +39,7 @@ time_usec = t_k, and re-sends frame t_k if no answer comes within
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -92,9 +92,22 @@ def _ned_floats(v) -> tuple[float, float, float]:
 
 # ---------------------------------------------------------------------------- the sensor frame
 
+#: The 14 readings' parts, in :func:`dynamics.kinematics.readings_into` 's order (``wire_values.F_READINGS``):
+#: eta | omega_body | alpha | alpha_dot | gamma | gamma_dot (slice objects made once: a slice written out is
+#: built again on every use).
+READING_PARTS = (slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 12), slice(12, 14))
+_ETA, _OMEGA_BODY, _ALPHA, _ALPHA_DOT, _GAMMA, _GAMMA_DOT = READING_PARTS
+READING_NAMES = ("eta", "omega_body", "alpha", "alpha_dot", "gamma", "gamma_dot")
+N_READINGS = 14
+
+
 @dataclass(slots=True)
 class SensorFrame:
     """One control period's readings at sim time t (ENU/FLU), the one type that crosses the link.
+
+    ``readings`` holds the 14 readings in :data:`READING_PARTS` ' order; ``eta``, ``omega_body``, ``alpha``,
+    ``alpha_dot``, ``gamma`` and ``gamma_dot`` are views of it (built when read: the link's ends take the vector
+    whole). :meth:`of` builds a frame from the six parts, :meth:`with_readings` replaces some of them.
 
     A value: nothing changes a frame once it is built (not frozen only because a frozen dataclass costs
     three times as much to build, twice per control period).
@@ -105,46 +118,67 @@ class SensorFrame:
     """
 
     t: float
-    eta: np.ndarray            # phi, theta, psi (rad), (2.2)
-    omega_body: np.ndarray     # body rates FLU (rad/s), omega_B = W_eta eta_dot (2.39)
-    alpha: np.ndarray          # alpha_R, alpha_L (rad)
-    alpha_dot: np.ndarray
-    gamma: np.ndarray          # gamma_1, gamma_2 (rad)
-    gamma_dot: np.ndarray
+    readings: np.ndarray               # float (14,): eta | omega_body | alpha | alpha_dot | gamma | gamma_dot
     fixes: tuple[GpsFix, ...] = ()     # DGPS fixes delivered in this period
     truth: np.ndarray | None = None   # true 20-state when the SITL sends it
     pressure_hpa: float = math.nan     # barometer: static pressure (ISA of the height AMSL), NaN if none
-    #: the vector the six readings are views of, when :func:`frame_of_readings` built the frame (``replace`` drops it)
-    _readings: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    @classmethod
+    def of(cls, t: float, eta, omega_body, alpha, alpha_dot, gamma, gamma_dot, fixes: tuple = (),
+           truth: np.ndarray | None = None, pressure_hpa: float = math.nan) -> "SensorFrame":
+        """The frame of the six readings (array-likes of 3, 3, 2, 2, 2 and 2 values)."""
+        return cls(t, _readings_vector(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot), fixes, truth,
+                   pressure_hpa)
+
+    def with_readings(self, **parts) -> "SensorFrame":
+        """A copy with some of the six readings replaced (``frame.with_readings(eta=...)``); this frame is kept."""
+        unknown = set(parts) - set(READING_NAMES)
+        if unknown:
+            raise TypeError(f"SensorFrame.with_readings: no reading {', '.join(sorted(unknown))}")
+        values = [parts[n] if n in parts else getattr(self, n) for n in READING_NAMES]
+        return SensorFrame(self.t, _readings_vector(*values), self.fixes, self.truth, self.pressure_hpa)
+
+    @property
+    def eta(self) -> np.ndarray:
+        """phi, theta, psi (rad), (2.2)."""
+        return self.readings[_ETA]
+
+    @property
+    def omega_body(self) -> np.ndarray:
+        """Body rates FLU (rad/s), omega_B = W_eta eta_dot (2.39)."""
+        return self.readings[_OMEGA_BODY]
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """alpha_R, alpha_L (rad)."""
+        return self.readings[_ALPHA]
+
+    @property
+    def alpha_dot(self) -> np.ndarray:
+        return self.readings[_ALPHA_DOT]
+
+    @property
+    def gamma(self) -> np.ndarray:
+        """gamma_1, gamma_2 (rad)."""
+        return self.readings[_GAMMA]
+
+    @property
+    def gamma_dot(self) -> np.ndarray:
+        return self.readings[_GAMMA_DOT]
 
     def baro_height_m(self, home: Home) -> float:
         """The barometer's height above home (m), NaN without a reading."""
         return isa_altitude_m(self.pressure_hpa) - home.alt_m if math.isfinite(self.pressure_hpa) else math.nan
 
-    def readings(self) -> np.ndarray:
-        """A float vector whose first 14 values are the readings in :data:`READING_PARTS` ' order (the one the
-        frame's readings are views of, when it has one)."""
-        if self._readings is not None:
-            return self._readings
-        return np.concatenate((_f64(self.eta), _f64(self.omega_body), _f64(self.alpha), _f64(self.alpha_dot),
-                               _f64(self.gamma), _f64(self.gamma_dot)))
 
-
-#: The 14 readings' parts, in :func:`dynamics.kinematics.readings_into` 's order (``wire_values.F_READINGS``):
-#: eta | omega_body | alpha | alpha_dot | gamma | gamma_dot (slice objects made once: a slice written out is
-#: built again on every use).
-READING_PARTS = (slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 12), slice(12, 14))
-_ETA, _OMEGA_BODY, _ALPHA, _ALPHA_DOT, _GAMMA, _GAMMA_DOT = READING_PARTS
-
-
-def frame_of_readings(t: float, v: np.ndarray, fixes: tuple = (), truth: np.ndarray | None = None,
-                      pressure_hpa: float = math.nan) -> SensorFrame:
-    """The :class:`SensorFrame` whose readings are disjoint views of ``v`` (:data:`READING_PARTS`; ``v``: a fresh
-    float vector of at least 14 values that nobody writes afterwards)."""
-    frame = SensorFrame(t, v[_ETA], v[_OMEGA_BODY], v[_ALPHA], v[_ALPHA_DOT], v[_GAMMA], v[_GAMMA_DOT], fixes, truth,
-                        pressure_hpa)
-    frame._readings = v
-    return frame
+def _readings_vector(eta, omega_body, alpha, alpha_dot, gamma, gamma_dot) -> np.ndarray:
+    """The six readings as one float vector of :data:`N_READINGS` values (ValueError for a wrong length)."""
+    parts = [np.asarray(p, dtype=float).reshape(-1) for p in (eta, omega_body, alpha, alpha_dot, gamma, gamma_dot)]
+    sizes = [len(p) for p in parts]
+    if sizes != [part.stop - part.start for part in READING_PARTS]:
+        raise ValueError(f"a frame's readings ({', '.join(READING_NAMES)}) hold 3, 3, 2, 2, 2, 2 values, got "
+                         f"{', '.join(map(str, sizes))}")
+    return np.concatenate(parts)
 
 
 ISA_TEMPERATURE_CDEG = 1500      # SCALED_PRESSURE temperature: the ISA's 15 degC (the SITL has no weather)
@@ -162,16 +196,15 @@ def encode_sensor_frame(mav, frame: SensorFrame) -> list:
     msgs = encode_fixes(mav, frame.fixes)
     t = frame.t
     ms, us = msec(t), usec(t)
-    phi, theta, psi = frame.eta.tolist()
-    p, q, r = frame.omega_body.tolist()
+    v = frame.readings.tolist()
+    phi, theta, psi, p, q, r = v[:6]
     msgs.append(mav.attitude_encode(ms, phi, -theta, _wrap_pi(_HALF_PI - psi), p, -q, -r))
     if math.isfinite(frame.pressure_hpa):
         msgs.append(mav.scaled_pressure_encode(ms, frame.pressure_hpa, 0.0, ISA_TEMPERATURE_CDEG, 0))
     if frame.truth is not None:
         data = np.asarray(frame.truth, float).tolist() + _ZEROS[:_FLOAT_ARRAY_LEN - 20]
         msgs.append(mav.debug_float_array_encode(us, TRUTH_NAME, TRUTH_ID, data))
-    data = (frame.alpha.tolist() + frame.alpha_dot.tolist() + frame.gamma.tolist() + frame.gamma_dot.tolist()
-            + [t] + _ZEROS[:_FLOAT_ARRAY_LEN - 9])
+    data = v[6:14] + [t] + _ZEROS[:_FLOAT_ARRAY_LEN - 9]
     msgs.append(mav.debug_float_array_encode(us, SERVO_LOAD_NAME, SERVO_LOAD_ID, data))
     return msgs
 
@@ -264,7 +297,7 @@ class SensorFrameDecoder:
         fixes = tuple(self._fixes) if self._fixes else ()
         self._fixes = []
         v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r] + values[:8], dtype=float)
-        return frame_of_readings(t, v, fixes, self._truth.pop(time_usec, None), self._pressure.pop(ms, math.nan))
+        return SensorFrame(t, v, fixes, self._truth.pop(time_usec, None), self._pressure.pop(ms, math.nan))
 
     def received(self, frame: SensorFrame) -> SensorFrame | None:
         """The frame :meth:`feed` completes from :func:`encode_sensor_frame` 's messages of ``frame``, fed in order
@@ -275,12 +308,14 @@ class SensorFrameDecoder:
         frame by frame, and the flight logs of both paths are the same). None where :meth:`feed` completes no
         frame: a non-finite attitude or servo value (counted in ``rejected``).
         """
-        truth = frame.truth
+        truth, readings = frame.truth, _f64(frame.readings)
         if truth is not None and len(truth) != 20:
             raise ValueError(f"a frame's truth holds the 20-state, got {len(truth)} values")
+        if readings.shape != (N_READINGS,):
+            raise ValueError(f"a frame's readings hold {N_READINGS} values, got shape {readings.shape}")
         t = float(frame.t)
         v = np.empty(wire_values.F_LEN)
-        status = wire_values.frame_as_received(frame.readings(), t, float(frame.pressure_hpa),
+        status = wire_values.frame_as_received(readings, t, float(frame.pressure_hpa),
                                                _NO_TRUTH if truth is None else _f64(truth), v)
         if status & wire_values.OVERFLOW:
             raise OverflowError(_FLOAT32_OVERFLOW)
@@ -302,10 +337,11 @@ class SensorFrameDecoder:
         self._fixes = []
         if truth is not None:
             truth = None if status & wire_values.TRUTH_NONFINITE else v[_TRUTH_PART]
-        return frame_of_readings(t_rx, v, fixes, truth, pressure)
+        return SensorFrame(t_rx, v[_READINGS_PART], fixes, truth, pressure)
 
 
 _NO_TRUTH = np.empty(0)
+_READINGS_PART = slice(wire_values.F_READINGS, wire_values.F_READINGS + N_READINGS)
 _TRUTH_PART = slice(wire_values.F_TRUTH, wire_values.F_LEN)
 _FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's error, as the messages' packing raises it
 

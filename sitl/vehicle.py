@@ -26,7 +26,7 @@ from dynamics.state import POSITION, VELOCITY, State
 from dynamics.tether import FreeLoadVehicle
 
 from mavlink_contract.geodesy import isa_pressure_hpa
-from mavlink_contract.sim_link import READING_PARTS, SensorFrame, frame_of_readings
+from mavlink_contract.sim_link import N_READINGS, READING_PARTS, SensorFrame
 
 from .config import SitlConfig
 from .gps import DgpsEmulator, SensorParams
@@ -220,10 +220,10 @@ class SitlVehicle:
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
-        v = np.empty(14)
+        v = np.empty(N_READINGS)
         readings_into(x, v)             # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
         fixes = self.gps.sample(self.t, x[POSITION], x[VELOCITY])
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
         alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
-        return frame_of_readings(self.t, v, tuple(fixes), x.copy() if truth else None, isa_pressure_hpa(alt))
+        return SensorFrame(self.t, v, tuple(fixes), x.copy() if truth else None, isa_pressure_hpa(alt))

@@ -738,6 +738,7 @@ class _Frame:
     def baro_height_m(self, home):
         return self._h
 
+    @property
     def readings(self):
         return np.concatenate([self.eta, self.omega_body, self.alpha, self.alpha_dot, self.gamma, self.gamma_dot])
 

@@ -24,7 +24,7 @@ def _through(msgs, sender=(1, 25), receiver=(1, 1)):
 
 def _frame(t=1.23, fixes=(), truth=None):
     rng = np.random.default_rng(4)
-    return sim_link.SensorFrame(t=t, eta=rng.uniform(-1, 1, 3), omega_body=rng.uniform(-2, 2, 3),
+    return sim_link.SensorFrame.of(t=t, eta=rng.uniform(-1, 1, 3), omega_body=rng.uniform(-2, 2, 3),
                                 alpha=rng.uniform(-0.5, 0.5, 2), alpha_dot=rng.uniform(-1, 1, 2),
                                 gamma=rng.uniform(-0.5, 0.5, 2), gamma_dot=rng.uniform(-1, 1, 2),
                                 fixes=tuple(fixes), truth=truth)
@@ -63,7 +63,7 @@ def test_fixes_ride_on_the_next_frame_in_enu_at_wire_precision():
 def test_malformed_and_implausible_data_is_dropped_and_counted():
     codec = sim_link.WireCodec(1, 25)
     dec = sim_link.SensorFrameDecoder(HOME)
-    bad = replace(_frame(), eta=np.array([math.nan, 0.0, 0.0]))
+    bad = _frame().with_readings(eta=np.array([math.nan, 0.0, 0.0]))
     assert all(dec.feed(m) is None for m in _through(sim_link.encode_sensor_frame(codec.mav, bad)))
     assert dec.rejected == 2                        # the NaN attitude, then the frame without one
     far = replace(DgpsEmulator(load_sensors(), seed=0).sample(0.0, [0, 0, 10], [0, 0, 0])[0],
@@ -207,6 +207,13 @@ def _same_frame(a, b) -> bool:
             and np.array([a.pressure_hpa]).tobytes() == np.array([b.pressure_hpa]).tobytes() and a.fixes == b.fixes)
 
 
+def _edited(frame, changes: dict):
+    """``frame`` with an EDGE_FRAMES entry's readings (``with_readings``) and other fields (``replace``) changed."""
+    parts = {k: v for k, v in changes.items() if k in sim_link.READING_NAMES}
+    rest = {k: v for k, v in changes.items() if k not in parts}
+    return replace(frame.with_readings(**parts) if parts else frame, **rest)
+
+
 EDGE_FRAMES = {
     "plain": {},
     "with truth": {"truth": np.linspace(-3.3, 3.1, 20)},
@@ -226,7 +233,7 @@ EDGE_FRAMES = {
 
 @pytest.mark.parametrize("name", EDGE_FRAMES)
 def test_a_frame_received_as_values_is_the_frame_its_messages_give(name):
-    frame = replace(_frame(t=3.21, truth=None), **EDGE_FRAMES[name])
+    frame = _edited(_frame(t=3.21, truth=None), EDGE_FRAMES[name])
     by_messages, by_values = sim_link.SensorFrameDecoder(HOME), sim_link.SensorFrameDecoder(HOME)
     expected = _frame_as_messages_give(frame, by_messages)
     got = by_values.received(frame)
@@ -234,24 +241,28 @@ def test_a_frame_received_as_values_is_the_frame_its_messages_give(name):
     assert by_values.rejected == by_messages.rejected
 
 
-@pytest.mark.parametrize("name", EDGE_FRAMES)
-def test_a_frame_built_on_one_readings_vector_is_received_from_that_vector(name):
-    """The SITL's frames are views of one vector, which the decoder takes whole; a replaced reading drops it."""
-    parts = replace(_frame(t=3.21, truth=None), **EDGE_FRAMES[name])
-    v = np.concatenate([parts.eta, parts.omega_body, parts.alpha, parts.alpha_dot, parts.gamma, parts.gamma_dot])
-    frame = sim_link.frame_of_readings(parts.t, v.copy(), parts.fixes, parts.truth, parts.pressure_hpa)
-    assert frame.readings() is frame._readings
-    expected = _frame_as_messages_give(parts, sim_link.SensorFrameDecoder(HOME))
-    assert _same_frame(sim_link.SensorFrameDecoder(HOME).received(frame), expected), name
-    moved = replace(frame, eta=np.array([0.1, -0.2, 0.3]))
-    assert moved.readings()[:3].tolist() == [0.1, -0.2, 0.3]
-    assert moved.readings()[3:14].tobytes() == v[3:].tobytes()
-    expected = _frame_as_messages_give(moved, sim_link.SensorFrameDecoder(HOME))
-    assert _same_frame(sim_link.SensorFrameDecoder(HOME).received(moved), expected), name
+def test_a_frames_readings_are_views_of_its_one_vector_and_a_replaced_reading_makes_a_new_frame():
+    frame = _frame()
+    v = frame.readings
+    assert v.shape == (14,) and v.dtype == np.float64
+    for name, part in zip(sim_link.READING_NAMES, sim_link.READING_PARTS):
+        got = getattr(frame, name)
+        assert got.base is v and got.tolist() == v[part].tolist(), name
+    before = v.copy()
+    moved = frame.with_readings(eta=[0.1, -0.2, 0.3], gamma_dot=(1.0, 2.0))
+    assert frame.readings.tobytes() == before.tobytes()             # the old frame is a value: unchanged
+    assert moved.readings.tolist() == [0.1, -0.2, 0.3] + before[3:12].tolist() + [1.0, 2.0]
+    assert (moved.t, moved.fixes, moved.truth) == (frame.t, frame.fixes, frame.truth)
+    with pytest.raises(ValueError, match="3, 3, 2, 2, 2, 2 values, got 2, 3, 2, 2, 2, 2"):
+        sim_link.SensorFrame.of(0.0, [0.0, 0.0], np.zeros(3), *[np.zeros(2)] * 4)
+    with pytest.raises(TypeError, match="no reading omega"):
+        frame.with_readings(omega=np.zeros(3))
+    with pytest.raises(ValueError, match="readings hold 14 values"):
+        sim_link.SensorFrameDecoder(HOME).received(sim_link.SensorFrame(0.0, np.zeros(13)))
 
 
 def test_a_value_too_large_for_float32_fails_the_same_way_on_both_paths():
-    frame = replace(_frame(), omega_body=np.array([0.0, 1e39, 0.0]))
+    frame = _frame().with_readings(omega_body=np.array([0.0, 1e39, 0.0]))
     with pytest.raises(OverflowError) as by_messages:
         _frame_as_messages_give(frame, sim_link.SensorFrameDecoder(HOME))
     with pytest.raises(OverflowError) as by_values:

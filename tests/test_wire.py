@@ -211,7 +211,7 @@ def test_sim_link_frames_through_the_fast_path():
     fix = GpsFix(seq=45, t_validity=4.5, t_available=t, time_usec=4_500_000, p_enu=(1.0, 2.0, 3.0),
                  v_enu=(0.5, -0.2, 0.1), lat_deg=-19.8699, lon_deg=-43.9606, alt_m=852.5, h_acc_m=0.5,
                  v_acc_m=0.8, vel_acc_m_s=0.05, fix_type=4, satellites_visible=12)
-    frame = sim_link.SensorFrame(t=t, eta=rng.normal(0, 0.1, 3), omega_body=rng.normal(0, 0.3, 3),
+    frame = sim_link.SensorFrame.of(t=t, eta=rng.normal(0, 0.1, 3), omega_body=rng.normal(0, 0.3, 3),
                                  alpha=rng.normal(0, 0.1, 2), alpha_dot=rng.normal(0, 0.5, 2),
                                  gamma=rng.normal(0, 0.05, 2), gamma_dot=rng.normal(0, 0.2, 2), fixes=(fix,),
                                  truth=rng.normal(size=20))

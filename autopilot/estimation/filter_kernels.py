@@ -375,7 +375,7 @@ def estimate(z, Q, mass, ts, uses_disturbance, out):
 def frame_state(readings, thrust, beta, tan_theta, x, force):
     """x_hat without position and velocity into ``x`` (20,), and the known force ``T^I`` (2.55) into ``force`` (3,).
 
-    ``readings``: a sensor frame's 14 readings (``SensorFrame.readings()``: eta, omega_body, alpha, alpha_dot,
+    ``readings``: a sensor frame's 14 readings (``SensorFrame.readings``: eta, omega_body, alpha, alpha_dot,
     gamma, gamma_dot).
     ``x[3:6] = eta``, ``x[6:10] = alpha, gamma``, ``x[13:16] = W_eta^-1 omega_B`` (2.39),
     ``x[16:20] = alpha_dot, gamma_dot``; ``x[0:3]``, ``x[10:13]`` are left for the caller.

@@ -765,7 +765,7 @@ class Estimator:
         return Estimate(values, self._fix_info)
 
     def predict_frame(self, t: float, readings, thrust, beta: float, force_noise, estimate_now: bool):
-        """One control period from a sensor frame's ``readings`` (``SensorFrame.readings()``) in one compiled call
+        """One control period from a sensor frame's ``readings`` (``SensorFrame.readings``) in one compiled call
         (for :class:`StateEstimator`).
 
         Builds x_hat's attitude, servo and load part and the known force ``T^I`` (2.55) with

@@ -81,7 +81,7 @@ class StateEstimator:
         height above that home instead (:class:`~autopilot.estimation.baro.BaroHeight`).
         """
         t, truth, fixes = frame.t, frame.truth, frame.fixes
-        readings = frame.readings()
+        readings = frame.readings
         if self.kind == "truth":
             if truth is None:
                 raise ValueError("truth estimator needs the true state")
