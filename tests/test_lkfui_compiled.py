@@ -782,6 +782,6 @@ def test_known_force_kernel_matches_known_force_enu(rng):
         z2 = np.zeros(2)
         x, force = np.empty(20), np.empty(3)
         readings = np.concatenate([eta, rng.normal(size=3), a, z2, z2, z2])
-        fk.frame_state(readings, f, 0.1, np.tan(eta[1]), x, force)
+        fk.frame_state(readings, f, 0.1, x, force)
         ref = known_force_enu(rotation_body_to_world(*eta), a[0], a[1], f[0], f[1], 0.1)
         assert np.allclose(force, ref, atol=1e-13, rtol=0)

@@ -372,7 +372,7 @@ def estimate(z, Q, mass, ts, uses_disturbance, out):
 
 # --------------------------------------------------------------------------- x_hat of one period
 @kernel
-def frame_state(readings, thrust, beta, tan_theta, x, force):
+def frame_state(readings, thrust, beta, x, force):
     """x_hat without position and velocity into ``x`` (20,), and the known force ``T^I`` (2.55) into ``force`` (3,).
 
     ``readings``: a sensor frame's 14 readings (``SensorFrame.readings``: eta, omega_body, alpha, alpha_dot,
@@ -381,8 +381,8 @@ def frame_state(readings, thrust, beta, tan_theta, x, force):
     ``x[16:20] = alpha_dot, gamma_dot``; ``x[0:3]``, ``x[10:13]`` are left for the caller.
     ``T^I = R_IB (F_R^B + F_L^B)`` with ``R_IB = Rz(psi) Ry(theta) Rx(phi)`` (A.7) and the body
     thrust of (2.53)-(2.54) (as :func:`dynamics.kinematics.rotation_body_to_world` and
-    :func:`~dynamics.kinematics.body_thrust`). ``tan_theta`` is ``numpy.tan(theta)``, passed in so
-    that the Euler rates are numpy's to the last bit.
+    :func:`~dynamics.kinematics.body_thrust`). tan(theta) is libm's, as ``math.tan`` and, on a host whose numpy
+    has no AVX-512 tan (SVML), ``numpy.tan`` give it: the same bits as the former numpy code there.
     """
     phi, theta, psi = readings[0], readings[1], readings[2]
     x[3], x[4], x[5] = phi, theta, psi
@@ -390,7 +390,7 @@ def frame_state(readings, thrust, beta, tan_theta, x, force):
     x[16], x[17], x[18], x[19] = readings[8], readings[9], readings[12], readings[13]      # their rates
     cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
     p, q, r = readings[3], readings[4], readings[5]
-    x[13] = p + (sf * q + cf * r) * tan_theta                       # (2.39) inverted
+    x[13] = p + (sf * q + cf * r) * math.tan(theta)                 # (2.39) inverted
     x[14] = cf * q - sf * r
     x[15] = (sf * q + cf * r) / ct
     a_R, a_L, f_R, f_L = readings[6], readings[7], thrust[0], thrust[1]
@@ -412,22 +412,22 @@ def put_position_velocity(x, source, p_at, v_at):
 
 
 @kernel
-def truth_state(readings, beta, tan_theta, truth, x):
+def truth_state(readings, beta, truth, x):
     """x_hat into ``x`` with the true position and velocity (``truth[0:3]``, ``truth[10:13]``), see :func:`frame_state`."""
-    frame_state(readings, np.zeros(2), beta, tan_theta, x, np.empty(3))
+    frame_state(readings, np.zeros(2), beta, x, np.empty(3))
     put_position_velocity(x, truth, 0, 10)
 
 
 @kernel
 def frame_predict(z, zi, hist0, hist_cap, Q, mass, gravity, ts, uses_disturbance, t, readings, thrust, beta,
-                  tan_theta, force_noise, x, force, values):
+                  force_noise, x, force, values):
     """One period of the filter from a sensor frame: :func:`frame_state` into ``x`` and ``force``,
     :func:`predict`, and, if ``values`` is not empty (no fix to assimilate first), :func:`estimate`
     into ``values`` and ``x[0:3]``, ``x[10:13]``.
 
     ``force_noise`` (3,) is added to ``T^I`` (section 5.5), or is empty. Returns the code of :func:`predict`.
     """
-    frame_state(readings, thrust, beta, tan_theta, x, force)
+    frame_state(readings, thrust, beta, x, force)
     if force_noise.shape[0] == 3:
         for i in range(3):
             force[i] = force[i] + force_noise[i]

@@ -787,7 +787,7 @@ class Estimator:
         values = np.empty(fk.E_SIZE if estimate_now else 0)
         code = fk.frame_predict(
             s.z, s.zi, self._hist0, self._hist_len, self._Q, self._m, self._g, self._ts, self._uses_disturbance,
-            float(t), readings, thrust, beta, np.tan(readings.item(1)), force_noise, x, force, values)
+            float(t), readings, thrust, beta, force_noise, x, force, values)
         if code >= fk.PREDICT_BACKWARDS:
             self._predict_failed(code, t, force)
         return x, force, (Estimate(values, self._fix_info) if estimate_now else None)

@@ -87,7 +87,7 @@ class StateEstimator:
                 raise ValueError("truth estimator needs the true state")
             # eta, alpha, gamma and their rates, W_eta^-1 omega_B (2.39): one compiled call
             x = np.empty(20)
-            truth_state(readings, self.beta, np.tan(readings.item(1)), _f64(truth), x)
+            truth_state(readings, self.beta, _f64(truth), x)
             return x
         if self.filter is None:
             if truth is not None:
