@@ -565,6 +565,11 @@ class EstimatorStatus:
     last_fix_partial: str | None
 
 
+#: Estimate's vectors in the E_* layout (slice objects made once: the runner reads two every period).
+_E_POSITION, _E_VELOCITY, _E_DISTURBANCE, _E_DISTURBANCE_MEAN = (
+    slice(at, at + 3) for at in (fk.E_POSITION, fk.E_VELOCITY, fk.E_DISTURBANCE, fk.E_DISTURBANCE_MEAN))
+
+
 class Estimate:
     """Output of the estimator at one controller step (world ENU, SI); read-only.
 
@@ -596,11 +601,10 @@ class Estimate:
         self._fix_info = fix_info       # (filter, tau_s, gap_s, used, rejected, reason, late_s, partial)
 
     t = property(lambda self: float(self.values[fk.E_T]), doc="Time, s.")
-    position = property(lambda self: self.values[fk.E_POSITION:fk.E_POSITION + 3], doc="m, ENU.")
-    velocity = property(lambda self: self.values[fk.E_VELOCITY:fk.E_VELOCITY + 3], doc="m/s, ENU.")
-    disturbance = property(lambda self: self.values[fk.E_DISTURBANCE:fk.E_DISTURBANCE + 3], doc="d_hat (5.36), N.")
-    disturbance_mean = property(lambda self: self.values[fk.E_DISTURBANCE_MEAN:fk.E_DISTURBANCE_MEAN + 3],
-                                doc="Window mean of d_hat, N.")
+    position = property(lambda self: self.values[_E_POSITION], doc="m, ENU.")
+    velocity = property(lambda self: self.values[_E_VELOCITY], doc="m/s, ENU.")
+    disturbance = property(lambda self: self.values[_E_DISTURBANCE], doc="d_hat (5.36), N.")
+    disturbance_mean = property(lambda self: self.values[_E_DISTURBANCE_MEAN], doc="Window mean of d_hat, N.")
     covariance = property(lambda self: self.values[fk.E_COVARIANCE:fk.E_COVARIANCE + 36].reshape(6, 6),
                           doc="Covariance of [p; v] (5.25).")
 
