@@ -575,7 +575,7 @@ def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y, load):
     When ``d_tension`` is ``d`` in value, the tension takes the first stage's q_dd, the acceleration
     :func:`taut_tension` would compute again (the same call on the same inputs).
     """
-    us[:] = saturate(u, lo, hi)
+    saturate_into(u, lo, hi, us)
     shared = _same_values(d_tension, d)
     t = rx = ry = rz = 0.0
     if not shared:
