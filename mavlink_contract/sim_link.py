@@ -138,33 +138,12 @@ class SensorFrame:
         values = [parts[n] if n in parts else getattr(self, n) for n in READING_NAMES]
         return SensorFrame(self.t, _readings_vector(*values), self.fixes, self.truth, self.pressure_hpa)
 
-    @property
-    def eta(self) -> np.ndarray:
-        """phi, theta, psi (rad), (2.2)."""
-        return self.readings[_ETA]
-
-    @property
-    def omega_body(self) -> np.ndarray:
-        """Body rates FLU (rad/s), omega_B = W_eta eta_dot (2.39)."""
-        return self.readings[_OMEGA_BODY]
-
-    @property
-    def alpha(self) -> np.ndarray:
-        """alpha_R, alpha_L (rad)."""
-        return self.readings[_ALPHA]
-
-    @property
-    def alpha_dot(self) -> np.ndarray:
-        return self.readings[_ALPHA_DOT]
-
-    @property
-    def gamma(self) -> np.ndarray:
-        """gamma_1, gamma_2 (rad)."""
-        return self.readings[_GAMMA]
-
-    @property
-    def gamma_dot(self) -> np.ndarray:
-        return self.readings[_GAMMA_DOT]
+    eta = property(lambda self: self.readings[_ETA], doc="phi, theta, psi (rad), (2.2).")
+    omega_body = property(lambda self: self.readings[_OMEGA_BODY], doc="Body rates FLU (rad/s), W_eta eta_dot (2.39).")
+    alpha = property(lambda self: self.readings[_ALPHA], doc="alpha_R, alpha_L (rad).")
+    alpha_dot = property(lambda self: self.readings[_ALPHA_DOT], doc="alpha_R, alpha_L rates (rad/s).")
+    gamma = property(lambda self: self.readings[_GAMMA], doc="gamma_1, gamma_2 (rad).")
+    gamma_dot = property(lambda self: self.readings[_GAMMA_DOT], doc="gamma_1, gamma_2 rates (rad/s).")
 
     def baro_height_m(self, home: Home) -> float:
         """The barometer's height above home (m), NaN without a reading."""
