@@ -365,7 +365,8 @@ class Autopilot:
             self.law().reset(self._law_estimate(), ref, None)
             self.cycle.append((t, "motors up"))
         try:
-            u = np.asarray(self.law().step(self._law_estimate(), ref, self.model, self.dt), dtype=float).reshape(4)
+            u = self.law().step(self._law_estimate(), ref, self.model, self.dt)
+            u = np.ascontiguousarray(u, dtype=float).reshape(4)     # as saturate_into takes it
         except Exception as exc:          # a plug-in's bug too: hold the last command, say why
             self.law_error = f"{type(exc).__name__}: {exc}"
             self.say(mavlink.MAV_SEVERITY_CRITICAL, f"law {self.law_name} failed: {exc}"[:50])
