@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import select
-import signal
 import sys
 import time
 
@@ -32,6 +31,7 @@ from autopilot.gcs.params import ParamRegistry
 from autopilot.gcs.services import GcsServices
 from mavlink_contract import sim_link
 from mavlink_contract.modes import MAV_AUTOPILOT, MAV_TYPE
+from runtime.interrupt import is_interrupt
 from runtime.profiling import StageClock, profiled, write_stages
 from runtime.timing import PeriodicSchedule
 from runtime.udp import MavUdp
@@ -218,7 +218,9 @@ class AutopilotProcess:
                     sched.wait()
                     self.clock.lap("wait")
                     self.ap.jitter_ms = 1e3 * (sched.stats.lateness[-1] if sched.stats.lateness else 0.0)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemError) as exc:
+            if not is_interrupt(exc):
+                raise
             return 130
         finally:
             self._report(sched)
@@ -257,12 +259,3 @@ class AutopilotProcess:
                      + (f" (last: {st.last_fix_rejected_reason})" if st.last_fix_rejected_reason else ""))
         self.report = rep
         self.say(line)
-
-
-def install_sigterm() -> None:
-    """SIGTERM and SIGHUP end the loop like Ctrl-C (clean exit, report printed)."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, handler)
-    if hasattr(signal, "SIGHUP"):
-        signal.signal(signal.SIGHUP, handler)

@@ -37,6 +37,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightlog.log import CsvLogWriter
 from mavlink_contract import sim_link
+from runtime.interrupt import interrupt_on_signals, is_interrupt
 from runtime.profiling import StageClock, profiled, write_stages
 from runtime.timing import PeriodicSchedule
 from runtime.udp import MavUdp
@@ -134,7 +135,9 @@ class SitlProcess:
         try:
             with profiled("sitl"):
                 status = self._run_lockstep() if self.lockstep else self._run_realtime()
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemError) as exc:
+            if not is_interrupt(exc):
+                raise
             status = SitlExit.INTERRUPTED
         finally:
             self._write_pending_row()
@@ -268,7 +271,7 @@ def main_loop(vehicle: SitlVehicle, port: int, lockstep: bool, duration, log_pat
     the CSV writer ``tee``): the live 3-D view of ``--view``.
     """
     say = say or (lambda s: print(s, file=sys.stderr, flush=True))
-    _interrupt_on_signals()
+    interrupt_on_signals()
     proc = SitlProcess(vehicle, port, lockstep, duration, log_path, meta, say=say, view=view)
     say(f"sitl: listening on udp 127.0.0.1:{proc.link.port} ({'lockstep' if lockstep else 'real time'})")
     try:
@@ -291,16 +294,3 @@ def main_loop(vehicle: SitlVehicle, port: int, lockstep: bool, duration, log_pat
     if on_report is not None:
         on_report(rep)
     return rep.status.value
-
-
-def _interrupt_on_signals() -> None:
-    """SIGTERM and SIGHUP end the run like Ctrl-C: the log is closed and the report written."""
-    import signal
-    import threading
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-            if sig is not None:
-                signal.signal(sig, handler)

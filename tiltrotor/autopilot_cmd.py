@@ -36,10 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from autopilot.core import Autopilot
-    from autopilot.process import AutopilotProcess, install_sigterm
+    from autopilot.process import AutopilotProcess
     from configuration import COMMAND_FILES, load_config, split_set
     from dynamics.config import ParamError
     from dynamics.model import TiltrotorModel
+    from runtime.interrupt import interrupt_on_signals
 
     from autopilot.control.law import is_builtin
 
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
             key = b""
         if len(key) != 32:
             raise ParamError("--signing-key", None, "expected 64 hexadecimal digits (a 32-byte key)")
-    install_sigterm()
+    interrupt_on_signals()
     ap = Autopilot(cfg, model, home, estimator_params=conf.estimator, controllers=conf.controllers, law=plugin)
     proc = AutopilotProcess(ap, cfg.sitl_port, args.gcs, args.lockstep, cfg.sysid, cfg.compid, signing_key=key)
     proc.say(f"autopilot: {ap.law_name.upper()} on {cfg.estimator}, SITL at 127.0.0.1:{cfg.sitl_port}, "

@@ -65,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tiltrotor {args.command}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
+        from runtime.interrupt import is_interrupt
+
+        if is_interrupt(exc):          # Ctrl-C inside a compiled kernel's callback
+            print(f"tiltrotor {args.command}: interrupted", file=sys.stderr)
+            return 130
         if not _user_error(exc):
             raise
         print(f"tiltrotor {args.command}: {exc}", file=sys.stderr)
