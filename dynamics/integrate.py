@@ -193,8 +193,8 @@ class Plant:
         return self.state
 
     def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None) -> tuple[float, np.ndarray]:
-        """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension and load position at the
-        start of the period.
+        """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension (N) and the load's position
+        (world ENU, m) at the start of the period.
 
         On the rod (taut, no actuator dynamics) away from the ground, in one compiled call
         (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls.

@@ -279,8 +279,9 @@ def body_rates_kernel(phi, theta, eta_dot):
 
 @_kernel
 def readings_into(x, out):
-    """The readings of state x in a sensor frame's order, written into ``out`` (14): eta, omega_B = W_eta eta_dot
-    (2.39, :func:`body_rates_kernel`), alpha, alpha_dot, gamma, gamma_dot.
+    """The readings of state x in a sensor frame's order, written into ``out`` (14): eta (rad, ENU Euler angles),
+    omega_B = W_eta eta_dot (rad/s, FLU body axes; 2.39, :func:`body_rates_kernel`), alpha, alpha_dot, gamma,
+    gamma_dot (rad, rad/s).
 
     The caller passes the array: a kernel's new result array costs its caller more than the whole computation.
     """

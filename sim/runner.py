@@ -47,7 +47,7 @@ from sitl.vehicle import SitlVehicle
 
 from . import metrics
 from .bounds import POSITION_BOUND, RATE_BOUND, TILT_BOUND, inside_bounds
-from .log_block import COLUMNS, fill_row
+from .log_block import COLUMNS, DIST_AT, EST_AT, PSI_AT, REF_AT, TETHER_AT, U_AT, X_AT, fill_row
 from .scenario import Scenario, build_reference, load_scenario
 
 
@@ -377,10 +377,12 @@ def flight_log(flight: Flight, meta: dict) -> FlightLog:
     if k:
         d_est[:k] = np.array(flight.est_dist[:k])
     filtered = flight.autopilot.ap.estimator.kind != "truth"
-    return FlightLog(t=rows[:, 0].copy(), x=rows[:, 1:21].copy(), u=rows[:, 21:25].copy(),
-                     ref_pos=rows[:, 25:28].copy(), ref_psi=rows[:, 28].copy(), dist=rows[:, 29:32].copy(),
-                     est_pos=rows[:, 32:35].copy() if filtered else None, est_dist=d_est if filtered else None,
-                     tether=rows[:, 35:41].copy() if flight.recorder.has_tether else None, meta=meta)
+    return FlightLog(t=rows[:, 0].copy(), x=rows[:, X_AT:U_AT].copy(), u=rows[:, U_AT:REF_AT].copy(),
+                     ref_pos=rows[:, REF_AT:PSI_AT].copy(), ref_psi=rows[:, PSI_AT].copy(),
+                     dist=rows[:, DIST_AT:EST_AT].copy(),
+                     est_pos=rows[:, EST_AT:TETHER_AT].copy() if filtered else None,
+                     est_dist=d_est if filtered else None,
+                     tether=rows[:, TETHER_AT:COLUMNS].copy() if flight.recorder.has_tether else None, meta=meta)
 
 
 def _initial_state(sc: Scenario) -> dict[int, float]:

@@ -61,15 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(args._module)
     try:
         return int(module.run(args) or 0)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:     # SystemError: Ctrl-C inside a compiled kernel's callback
+        from runtime.interrupt import is_interrupt
+
+        if not is_interrupt(exc):
+            raise
         print(f"tiltrotor {args.command}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
-        from runtime.interrupt import is_interrupt
-
-        if is_interrupt(exc):          # Ctrl-C inside a compiled kernel's callback
-            print(f"tiltrotor {args.command}: interrupted", file=sys.stderr)
-            return 130
         if not _user_error(exc):
             raise
         print(f"tiltrotor {args.command}: {exc}", file=sys.stderr)
