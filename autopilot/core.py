@@ -35,7 +35,7 @@ from autopilot.estimation.state_estimate import StateEstimator
 from autopilot.gcs.params import ParamRegistry
 from autopilot.gcs.vehicle import Telemetry
 from autopilot.mission_follower import MissionFollower, item_position_enu
-from dynamics.compiled import saturate_into
+from dynamics.compiled import saturate_finite_into
 from dynamics.config import ParamError
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.model import TiltrotorModel
@@ -366,16 +366,15 @@ class Autopilot:
             self.cycle.append((t, "motors up"))
         try:
             u = self.law().step(self._law_estimate(), ref, self.model, self.dt)
-            u = np.ascontiguousarray(u, dtype=float).reshape(4)     # as saturate_into takes it
+            u = np.ascontiguousarray(u, dtype=float).reshape(4)     # as saturate_finite_into takes it
         except Exception as exc:          # a plug-in's bug too: hold the last command, say why
             self.law_error = f"{type(exc).__name__}: {exc}"
             self.say(mavlink.MAV_SEVERITY_CRITICAL, f"law {self.law_name} failed: {exc}"[:50])
             u = self.u
-        if not math.isfinite(sum(u.tolist())):        # a NaN or an infinity anywhere (cheaper than np.isfinite)
-            u = self.u
-        limits = self.model.params
+        limits, held = self.model.params, self.u
         self.u = np.empty(4)
-        saturate_into(u, limits.u_min, limits.u_max, self.u)     # VehicleParams.saturate, in one compiled call
+        # VehicleParams.saturate, the held command where u has a NaN or an infinity: one compiled call
+        saturate_finite_into(u, held, limits.u_min, limits.u_max, self.u)
         return self.u
 
     def _law_estimate(self) -> np.ndarray:

@@ -514,6 +514,16 @@ def saturate_into(u, lo, hi, out):
         out[i] = v
 
 
+@kernel
+def saturate_finite_into(u, held, lo, hi, out):
+    """:func:`saturate_into` of ``u`` if the sum of its values is finite (no NaN or infinity among them), else of
+    ``held``: a command that is not a number keeps the one held."""
+    total = 0.0
+    for i in range(u.shape[0]):
+        total += u[i]
+    saturate_into(u if math.isfinite(total) else held, lo, hi, out)
+
+
 # ---------------------------------------------------------------- the cable's tension
 @kernel
 def cable_tension(P, q, qd, qdd, ground_force):

@@ -298,30 +298,29 @@ class SensorFrameDecoder:
                                                _NO_TRUTH if truth is None else _f64(truth), v)
         if status & wire_values.OVERFLOW:
             raise OverflowError(_FLOAT32_OVERFLOW)
-        pressure = math.nan
-        if math.isfinite(frame.pressure_hpa):      # else no SCALED_PRESSURE is sent
-            press = v.item(wire_values.F_PRESSURE)
-            if math.isfinite(press) and 0.0 < press < 1200.0:
-                pressure = press
-            else:
-                self.rejected += 1
+        if status & wire_values.PRESSURE_REFUSED:
+            self.rejected += 1
         if status & wire_values.ATTITUDE_NONFINITE:   # ATTITUDE dropped, then "servo_load" dropped or without it
             self.rejected += 2
             return None
-        t_rx = usec(t) * 1e-6
-        if status & wire_values.SERVO_NONFINITE or msec(t_rx) != msec(t):
+        if status & wire_values.TIME_OUT_OF_RANGE:
+            t_rx = usec(t) * 1e-6
+            mismatch = msec(t_rx) != msec(t)
+        else:
+            t_rx, mismatch = v.item(wire_values.F_T), status & wire_values.TIME_MISMATCH
+        if status & wire_values.SERVO_NONFINITE or mismatch:
             self.rejected += 1
             return None
         fixes = tuple(self._fixes) if self._fixes else ()
         self._fixes = []
         if truth is not None:
             truth = None if status & wire_values.TRUTH_NONFINITE else v[_TRUTH_PART]
-        return SensorFrame(t_rx, v[_READINGS_PART], fixes, truth, pressure)
+        return SensorFrame(t_rx, v[_READINGS_PART], fixes, truth, v.item(wire_values.F_PRESSURE))
 
 
 _NO_TRUTH = np.empty(0)
 _READINGS_PART = slice(wire_values.F_READINGS, wire_values.F_READINGS + N_READINGS)
-_TRUTH_PART = slice(wire_values.F_TRUTH, wire_values.F_LEN)
+_TRUTH_PART = slice(wire_values.F_TRUTH, wire_values.F_T)
 _FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's error, as the messages' packing raises it
 
 

@@ -29,10 +29,13 @@ SERVO_NONFINITE = 4           # "servo_load"'s nine values received not all fini
 TRUTH_NONFINITE = 8           # "truth"'s twenty values received not all finite
 TARGET_NONFINITE = 16         # POSITION_TARGET_LOCAL_NED's position received not finite
 ESTIMATE_NONFINITE = 32       # LOCAL_POSITION_NED's position received not finite
+PRESSURE_REFUSED = 64         # SCALED_PRESSURE sent, its press_abs refused by the decoder (not in (0, 1200) hPa)
+TIME_MISMATCH = 128           # time_usec and time_boot_ms of the frame's time disagree: its parts do not meet
+TIME_OUT_OF_RANGE = 256       # t not in [0, 1e9) s: converted by the caller (Python's integers and errors)
 
 #: The frame's output vector: the 14 readings (eta, omega_body, alpha, alpha_dot, gamma, gamma_dot), press_abs
-#: (NaN when none is sent), the 20-state "truth".
-F_READINGS, F_PRESSURE, F_TRUTH, F_LEN = 0, 14, 15, 35
+#: (NaN when none is sent or it is refused), the 20-state "truth", the time as received (time_usec, in s).
+F_READINGS, F_PRESSURE, F_TRUTH, F_T, F_LEN = 0, 14, 15, 35, 36
 #: The answer's output vector: the target's ENU position and psi, the estimate's ENU position, u.
 A_TARGET, A_PSI, A_ESTIMATE, A_U, A_LEN = 0, 3, 4, 7, 11
 
@@ -80,6 +83,18 @@ def clip(v: float, lo: float, hi: float) -> float:
 _clip = kernel(inline="always")(clip)
 
 
+@kernel(inline="always")
+def _usec(t):
+    """:func:`~mavlink_contract.sim_link.usec` of a t in [0, 1e9) s (``rint`` rounds half to even, as ``round``)."""
+    return np.int64(np.rint(t * 1e6))
+
+
+@kernel(inline="always")
+def _msec(t):
+    """:func:`~mavlink_contract.sim_link.msec` of a t in [0, 1e9) s."""
+    return np.int64(np.rint(t * 1e3)) & 0xFFFFFFFF
+
+
 @kernel
 def frame_as_received(readings, t, pressure, truth, out):
     """A sensor frame through ATTITUDE, SCALED_PRESSURE, "truth" and "servo_load" into ``out`` (F_* layout).
@@ -87,7 +102,8 @@ def frame_as_received(readings, t, pressure, truth, out):
     ``readings``: the frame's 14 readings (F_READINGS: eta, omega_body, alpha, alpha_dot, gamma, gamma_dot).
     Sent as :func:`~mavlink_contract.sim_link.encode_sensor_frame` sends it (roll = phi, pitch = -theta,
     yaw = wrap(pi/2 - psi), rates (p, -q, -r); the servo and load values and t; press_abs only when finite;
-    ``truth`` (empty: none)), received as the decoder reads it back. Returns the status bits.
+    ``truth`` (empty: none)), received as the decoder reads it back: press_abs kept within (0, 1200) hPa, the
+    time from ``time_usec``, checked against ``time_boot_ms``. Returns the status bits.
     """
     att = np.empty(6)
     att[0], att[1], att[2] = readings[0], -readings[1], _wrap_pi(_HALF_PI - readings[2])
@@ -110,7 +126,17 @@ def frame_as_received(readings, t, pressure, truth, out):
     if math.isfinite(pressure):
         y = _wire(pressure)
         status |= _overflow(pressure, y)
-        out[F_PRESSURE] = y
+        if math.isfinite(y) and 0.0 < y < 1200.0:
+            out[F_PRESSURE] = y
+        else:
+            status |= PRESSURE_REFUSED
+    if 0.0 <= t < 1e9:
+        t_rx = _usec(t) * 1e-6
+        out[F_T] = t_rx
+        if _msec(t_rx) != _msec(t):
+            status |= TIME_MISMATCH
+    else:
+        status |= TIME_OUT_OF_RANGE
     received_truth = out[F_TRUTH:F_TRUTH + truth.shape[0]]
     received_truth[:] = truth
     overflow, finite = _through_float32(received_truth)

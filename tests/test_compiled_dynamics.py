@@ -172,6 +172,25 @@ def test_saturate_is_vehicle_params_saturate(rng):
         np.testing.assert_array_equal(compiled.saturate(u, lo, hi), p.saturate(u))
 
 
+def test_saturate_finite_into_keeps_the_held_command_for_a_nan_or_an_infinity(rng):
+    """The autopilot's last step: u saturated, or the held command where any u is not a number or their sum
+    overflows (``math.isfinite(sum(u))``, the rule it had in Python)."""
+    p = NOMINAL
+    lo, hi = np.array(p.u_min, float), np.array(p.u_max, float)
+    held = p.saturate(rng.uniform(-30.0, 30.0, 4))
+    for _ in range(50):
+        u = rng.uniform(-30.0, 30.0, 4)
+        out = np.full(4, -7.0)
+        compiled.saturate_finite_into(u, held, lo, hi, out)
+        np.testing.assert_array_equal(out, p.saturate(u))
+        for bad in ([np.nan], [np.inf], [-np.inf], [1e308, 1e308]):
+            v = u.copy()
+            v[rng.permutation(4)[:len(bad)]] = bad
+            out = np.full(4, -7.0)
+            compiled.saturate_finite_into(v, held, lo, hi, out)
+            np.testing.assert_array_equal(out, held)
+
+
 def _slack_derivative_reference(plant, y, u):
     """The slack plant's y_dot as dynamics/integrate.py computed it before the kernels (contact in Python,
     Pinocchio's ABA)."""

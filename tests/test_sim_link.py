@@ -228,6 +228,9 @@ EDGE_FRAMES = {
     "yaw across the wrap": {"eta": np.array([0.1, -0.2, math.pi / 2 + math.pi - 1e-9])},
     "subnormal float32": {"alpha_dot": np.array([1e-40, -3e-45])},
     "t off the 10 ms grid": {"t": 7.0000004},
+    "t whose microseconds and milliseconds disagree": {"t": 0.0014995000000001704},
+    "t beyond the compiled time range": {"t": 5000000000.0123},
+    "pressure zero": {"pressure_hpa": 0.0},
 }
 
 

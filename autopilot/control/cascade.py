@@ -781,11 +781,22 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
     command and the state for the next step.
     """
     mode = mode or cs.mode
+    return output_from_vector(mode, cascade_output_vector(x, ref, model, gains, mode, cs.mode, state_vector(cs), dt))
+
+
+def cascade_output_vector(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, mode: str, state_mode: str,
+                          s: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`cascade_kernel` 's output (O_* layout, a new array) in ``mode`` from the state vector ``s`` (S_* layout,
+    read only) that ``state_mode`` left."""
     m, r, P, table, opts = _packed(mode, model, gains, ref)
-    x = np.ascontiguousarray(x, dtype=float)
     o = np.empty(O_OUT_LEN)
-    cascade_kernel(m, _mode_index(cs.mode), x, r, model._kernel_params, P, table, opts, state_vector(cs), float(dt),
-                   o)
+    cascade_kernel(m, _mode_index(state_mode), np.ascontiguousarray(x, dtype=float), r, model._kernel_params, P,
+                   table, opts, s, float(dt), o)
+    return o
+
+
+def output_from_vector(mode: str, o: np.ndarray) -> CascadeOutput:
+    """The :class:`CascadeOutput` of :func:`cascade_kernel` 's output vector ``o`` in ``mode``."""
     v = o.tolist()
     n = O_NEXT
     state = CascadeState(mode, v[n], v[n + 1], v[n + 2], v[n + 3], v[n + 4], v[n + 5], v[n + 6], v[n + 7],
@@ -811,6 +822,9 @@ def bumpless_transfer(cs: CascadeState, new_mode: str, gains: GainSet, x: np.nda
 class CascadeController:
     """The cascade with its state held between steps, for loops that run it at a fixed rate.
 
+    The state is kept as the kernel's vector (S_* layout) and the last step as its output vector: ``state`` and
+    ``last`` build their values when read, so a step builds none.
+
     Parameters
     ----------
     model : TiltrotorModel
@@ -833,14 +847,43 @@ class CascadeController:
 
             initial_thrust = hover_equilibrium(model).u[:2]
         self.state = CascadeState(mode=mode, thrust=np.array(initial_thrust, dtype=float))
-        self.last: CascadeOutput | None = None
+        self._out: np.ndarray | None = None          # the last step's output vector
 
     @property
     def mode(self) -> str:
-        return self.state.mode
+        return self._mode
 
-    def step(self, x: np.ndarray, ref, dt: float, mode: str | None = None) -> np.ndarray:
-        out = cascade_step(x, ref, self.model, self.gains, self.state, dt, mode)
-        self.state = out.state
-        self.last = out
-        return out.u
+    @property
+    def state(self) -> CascadeState:
+        """The controller memory (a new value each read)."""
+        return state_from_vector(self._mode, self._s)
+
+    @state.setter
+    def state(self, cs: CascadeState) -> None:
+        _mode_index(cs.mode)                  # ValueError for an unknown mode
+        self._s, self._mode = state_vector(cs), cs.mode
+
+    @property
+    def last(self) -> CascadeOutput | None:
+        """The last step (None before one, or after :meth:`forget_last`)."""
+        return None if self._out is None else output_from_vector(self._mode, self._out)
+
+    @property
+    def last_u(self) -> np.ndarray | None:
+        """The last step's saturated command (a copy), None before one."""
+        return None if self._out is None else self._out[_O_U].copy()
+
+    def forget_last(self) -> None:
+        self._out = None
+
+    def step(self, x: np.ndarray, ref, dt: float, mode: str | None = None, model: TiltrotorModel | None = None
+             ) -> np.ndarray:
+        """:func:`cascade_step` from the held state in ``mode`` (default: the held one) on ``model`` (default: the
+        controller's); holds the next state and returns the saturated command."""
+        mode = mode or self._mode
+        o = cascade_output_vector(x, ref, model or self.model, self.gains, mode, self._mode, self._s, dt)
+        self._s, self._mode, self._out = o[_O_NEXT_STATE], mode, o     # o is never written again
+        return o[_O_U].copy()
+
+
+_O_NEXT_STATE = slice(O_NEXT, O_NEXT + S_LEN)

@@ -47,7 +47,7 @@ from dynamics.equilibrium import hover_equilibrium
 from dynamics.model import TiltrotorModel
 
 from .cascade import MODES as CASCADE_LAWS
-from .cascade import CascadeController, CascadeOutput, CascadeState, RefPoint, cascade_step
+from .cascade import CascadeController, CascadeOutput, CascadeState, RefPoint
 from .gains import GainSet, load_controllers
 from .linear import LINEAR_MODES as LINEAR_LAWS
 from .linear import LinearController
@@ -111,18 +111,16 @@ class CascadeLaw:
         c = self.controller
         if u_applied is None:
             c.state = CascadeState(mode=self.name, thrust=self._trim.copy())
-            c.last = None
+            c.forget_last()
             return
         u_applied = np.asarray(u_applied, float)
-        if c.last is None or not np.array_equal(c.last.u, u_applied):
+        last_u = c.last_u
+        if last_u is None or not np.array_equal(last_u, u_applied):
             c.state = replace(c.state, thrust=np.array(u_applied[:2], float))
 
     def step(self, estimate: np.ndarray, reference, model: TiltrotorModel, dt: float) -> np.ndarray:
         """:func:`~autopilot.control.cascade.cascade_step` in this law's mode (saturated u)."""
-        c = self.controller
-        out = cascade_step(estimate, reference, model, c.gains, c.state, dt, self.name)
-        c.state, c.last = out.state, out
-        return out.u
+        return self.controller.step(estimate, reference, dt, self.name, model)
 
 
 class LinearLaw:
