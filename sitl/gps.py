@@ -30,6 +30,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from dynamics.state import POSITION, VELOCITY
 from runtime.seeding import seeded_stream
 
 from mavlink_contract.geodesy import Home, enu_to_geodetic
@@ -162,6 +163,7 @@ class DgpsEmulator:
         self._next_k: int | None = None
         self._last_t = -math.inf
         self._pending: deque[GpsFix] = deque()
+        self._next_event_t = -math.inf       # when a fix next becomes valid or is delivered (sample's, after it)
         self.fixes_taken = 0
         self.fixes_dropped = 0
 
@@ -221,7 +223,18 @@ class DgpsEmulator:
         out = []
         while pending and pending[0].t_available <= t + TIME_EPS_S:
             out.append(pending.popleft())
+        next_valid = self.fix_time(self._next_k)
+        self._next_event_t = min(next_valid, pending[0].t_available) if pending else next_valid
         return out
+
+    def sample_state(self, t: float, x: np.ndarray) -> tuple[GpsFix, ...]:
+        """:meth:`sample` at ``t`` of the 20-state ``x`` (position ``x[POSITION]``, velocity ``x[VELOCITY]``), as a tuple;
+        between fixes it only notes the time."""
+        t = float(t)
+        if self._last_t <= t and t + TIME_EPS_S < self._next_event_t:
+            self._last_t = t
+            return ()
+        return tuple(self.sample(t, x[POSITION], x[VELOCITY]))
 
     _DRAW_BLOCK = 256     # fixes whose draws are taken from the streams at once
 

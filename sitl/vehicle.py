@@ -22,7 +22,7 @@ from dynamics.integrate import Plant
 from dynamics.kinematics import readings_into
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
-from dynamics.state import POSITION, VELOCITY, State
+from dynamics.state import State
 from dynamics.tether import FreeLoadVehicle
 
 from mavlink_contract.geodesy import isa_pressure_hpa
@@ -222,8 +222,8 @@ class SitlVehicle:
         x = self.plant.state.x
         v = np.empty(N_READINGS)
         readings_into(x, v)             # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
-        fixes = self.gps.sample(self.t, x[POSITION], x[VELOCITY])
+        fixes = self.gps.sample_state(self.t, x)
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
         alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
-        return SensorFrame(self.t, v, tuple(fixes), x.copy() if truth else None, isa_pressure_hpa(alt))
+        return SensorFrame(self.t, v, fixes, x.copy() if truth else None, isa_pressure_hpa(alt))

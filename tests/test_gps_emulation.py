@@ -87,6 +87,31 @@ def test_cadence_independent_of_step_and_call_pattern():
     assert a == b == c and 100 < len(a) < 201
 
 
+def test_sampling_the_state_between_fixes_gives_what_sampling_every_step_gives():
+    """sample_state, which skips the work between fixes, against sample on every step: the same fixes on the same
+    steps, with latency, dropouts, an outage, a reset and irregular steps."""
+    prm = _params(dropout_prob=0.3, latency_s=0.137, outages=((3.0, 4.5),))
+    every, skipping = DgpsEmulator(prm, seed=9), DgpsEmulator(prm, seed=9)
+    rng = np.random.default_rng(4)
+    x = np.zeros(20)
+    t, delivered = 0.0, 0
+    for step in range(3000):
+        if step == 1500:
+            every.reset()
+            skipping.reset()
+            t = 0.0
+        x[0:3], x[10:13] = rng.normal(size=3), rng.normal(size=3)
+        want = every.sample(t, x[0:3].copy(), x[10:13].copy())
+        got = skipping.sample_state(t, x)
+        assert got == tuple(want), (step, t)
+        delivered += len(got)
+        t += float(rng.choice([0.01, 0.003, 0.1, 0.0]))
+    assert delivered > 300
+    skipping.sample_state(t, x)
+    with pytest.raises(ValueError, match="backwards"):
+        skipping.sample_state(t - 0.005, x)
+
+
 def test_draws_taken_in_blocks_are_the_streams_drawn_fix_by_fix():
     # 601 fixes, past two blocks of DgpsEmulator._DRAW_BLOCK: each fix's 6 normals and its dropout uniform are
     # the streams' next values, as drawing standard_normal((1, 6)) and random(1) per fix gives them

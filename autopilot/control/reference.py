@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal, Sequence
 
 import numpy as np
@@ -81,7 +81,7 @@ PACKED_POS, PACKED_VEL, PACKED_ACC, PACKED_JERK, PACKED_SNAP, PACKED_PSI, PACKED
     0, 3, 6, 9, 12, 15, 16, 17, 18)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, repr=False)
 class Reference:
     """Reference state at one instant.
 
@@ -105,49 +105,48 @@ class Reference:
     done : bool
         True once the final waypoint is reached and every hold is over; the
         reference then stays at the final point.
-    packed : numpy.ndarray or None
+    packed : numpy.ndarray
         All of it in one read-only array (``PACKED_*`` layout, what the
-        compiled laws take; ``pos`` ... ``snap`` are views of it), or None.
+        compiled laws take): ``pos`` ... ``snap`` are views of it and ``psi``
+        ... ``psi_ddot`` its values, read from it.
     """
 
+    __slots__ = ("t", "packed", "segment", "done")      # by hand: dataclass's slots=True breaks frozen properties
+
     t: float
-    pos: np.ndarray
-    vel: np.ndarray
-    acc: np.ndarray
-    jerk: np.ndarray
-    snap: np.ndarray
-    psi: float
-    psi_dot: float
-    psi_ddot: float
+    packed: np.ndarray
     segment: int
     done: bool
-    packed: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    pos = property(lambda self: self.packed[_POS], doc="Position [m], ENU (read-only view of ``packed``).")
+    vel = property(lambda self: self.packed[_VEL], doc="Velocity [m/s], ENU.")
+    acc = property(lambda self: self.packed[_ACC], doc="Acceleration [m/s²], ENU.")
+    jerk = property(lambda self: self.packed[_JERK], doc="Jerk [m/s³], ENU.")
+    snap = property(lambda self: self.packed[_SNAP], doc="Snap [m/s⁴], ENU.")
+    psi = property(lambda self: self.packed.item(PACKED_PSI), doc="Yaw [rad], ENU, unwrapped.")
+    psi_dot = property(lambda self: self.packed.item(PACKED_PSI_DOT), doc="Yaw rate [rad/s].")
+    psi_ddot = property(lambda self: self.packed.item(PACKED_PSI_DDOT), doc="Yaw acceleration [rad/s²].")
+
+    def __repr__(self) -> str:
+        return (f"Reference(t={self.t!r}, pos={self.pos.tolist()}, vel={self.vel.tolist()}, acc={self.acc.tolist()}, "
+                f"psi={self.psi!r}, segment={self.segment!r}, done={self.done!r})")
 
 
 #: :attr:`Reference.packed` 's vectors (slice objects made once: a slice written out is built on every use).
 _POS, _VEL, _ACC, _JERK, _SNAP = (slice(at, at + 3) for at in (PACKED_POS, PACKED_VEL, PACKED_ACC, PACKED_JERK,
                                                                 PACKED_SNAP))
 
-(_SET_T, _SET_POS, _SET_VEL, _SET_ACC, _SET_JERK, _SET_SNAP, _SET_PSI, _SET_PSI_DOT, _SET_PSI_DDOT, _SET_SEGMENT,
- _SET_DONE, _SET_PACKED) = (Reference.__dict__[f].__set__ for f in Reference.__slots__)
+_SET_T, _SET_PACKED, _SET_SEGMENT, _SET_DONE = (Reference.__dict__[f].__set__ for f in Reference.__slots__)
 
 
-def _new_reference(t, pos, vel, acc, jerk, snap, psi, psi_dot, psi_ddot, segment, done, packed) -> Reference:
-    """``Reference(...)`` of every field without the frozen ``__init__`` 's ``object.__setattr__`` per field:
-    the slots set directly, half the cost."""
+def _new_reference(t: float, packed: np.ndarray, segment: int, done: bool) -> Reference:
+    """``Reference(t, packed, segment, done)`` without the frozen ``__init__`` 's ``object.__setattr__`` per field:
+    the slots set directly."""
     ref = object.__new__(Reference)
     _SET_T(ref, t)
-    _SET_POS(ref, pos)
-    _SET_VEL(ref, vel)
-    _SET_ACC(ref, acc)
-    _SET_JERK(ref, jerk)
-    _SET_SNAP(ref, snap)
-    _SET_PSI(ref, psi)
-    _SET_PSI_DOT(ref, psi_dot)
-    _SET_PSI_DDOT(ref, psi_ddot)
+    _SET_PACKED(ref, packed)
     _SET_SEGMENT(ref, segment)
     _SET_DONE(ref, done)
-    _SET_PACKED(ref, packed)
     return ref
 
 
@@ -645,8 +644,7 @@ class Trajectory:
         else:
             seg = self._segs[_leg_point(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot, packed)]
         packed.setflags(write=False)           # (cheaper than through .flags)
-        return _new_reference(t, packed[_POS], packed[_VEL], packed[_ACC], packed[_JERK], packed[_SNAP],
-                              psi, psi_dot, psi_ddot, seg, done, packed)
+        return _new_reference(t, packed, seg, done)
 
     __call__ = evaluate
 
