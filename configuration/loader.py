@@ -72,7 +72,19 @@ def read_yaml(path: Path) -> tuple[dict[str, Any], dict[str, int]]:
     if key not in _PARSED:
         _PARSED[key] = load_yaml_lines(path)
     raw, lines = _PARSED[key]
-    return copy.deepcopy(raw), dict(lines)
+    return _copy_tree(raw), dict(lines)
+
+
+def _copy_tree(value: Any) -> Any:
+    """A parsed YAML document copied: its dicts and lists new, its scalars shared (``copy.deepcopy`` of such data,
+    without the memo that makes it three times slower; an alias becomes two equal copies)."""
+    if type(value) is dict:
+        return {k: _copy_tree(v) for k, v in value.items()}
+    if type(value) is list:
+        return [_copy_tree(v) for v in value]
+    if isinstance(value, (str, int, float, bool, type(None))):
+        return value
+    return copy.deepcopy(value)
 
 
 # ---------------------------------------------------------------------------- one value

@@ -258,6 +258,34 @@ def check_contact_substep(params, mass_matrix_6: np.ndarray, substep: float, sou
     The vehicle's limit uses its 6 x 6 rigid-body mass matrix at rest on the
     gear (all points touching), the load's its mass on one point.
     """
+    limit = _contact_limit(params, np.ascontiguousarray(mass_matrix_6, dtype=float))
+    if substep > limit:
+        raise ParamError(source, "ground_stiffness",
+                         f"the contact is unstable with the {substep * 1e3:g} ms substep: RK4's limit for these "
+                         f"stiffnesses and dampings is {limit * 1e3:.1f} ms (lower sitl.substep or soften the contact)")
+    return limit
+
+
+_CONTACT_LIMITS: dict[tuple, float] = {}
+
+
+def _contact_limit(params, mass_matrix_6: np.ndarray) -> float:
+    """:func:`check_contact_substep` 's limit, computed once per set of the figures it depends on (a study builds
+    thousands of vehicles of a few parameter sets)."""
+    key = (np.array(params.gear_points, dtype=float).tobytes(), params.anchor_stiffness, params.anchor_damping,
+           params.ground_stiffness, params.ground_damping, params.m4, params.load_ground_damping,
+           params.load_ground_stiffness, params.load_anchor_damping, params.load_anchor_stiffness,
+           mass_matrix_6.tobytes())
+    limit = _CONTACT_LIMITS.get(key)
+    if limit is None:
+        if len(_CONTACT_LIMITS) >= 256:
+            _CONTACT_LIMITS.clear()
+        limit = _CONTACT_LIMITS[key] = _contact_limit_of(params, mass_matrix_6)
+    return limit
+
+
+def _contact_limit_of(params, mass_matrix_6: np.ndarray) -> float:
+    """The smaller RK4 limit of the vehicle's gear modes and the load's contact modes (s)."""
     gear = np.array(params.gear_points, dtype=float)
     rows, kk, cc = [], [], []
     for r in gear:
@@ -271,9 +299,4 @@ def check_contact_substep(params, mass_matrix_6: np.ndarray, substep: float, sou
     m4 = params.m4
     lam_load = np.concatenate([np.roots([m4, params.load_ground_damping, params.load_ground_stiffness]),
                                np.roots([m4, params.load_anchor_damping, params.load_anchor_stiffness])])
-    limit = min(stable_substep(lam), stable_substep(lam_load))
-    if substep > limit:
-        raise ParamError(source, "ground_stiffness",
-                         f"the contact is unstable with the {substep * 1e3:g} ms substep: RK4's limit for these "
-                         f"stiffnesses and dampings is {limit * 1e3:.1f} ms (lower sitl.substep or soften the contact)")
-    return limit
+    return min(stable_substep(lam), stable_substep(lam_load))

@@ -156,6 +156,11 @@ class Flight:
     #: every message of the link as an object, as the pair's ends decode them; else (the default) the frame's and
     #: the answer's values as received (``SensorFrameDecoder.received``, ``sim_link.received_answer``), the same bits
     through_messages: bool = False
+    #: whether the autopilot flies a filter (then its disturbance estimate is recorded each period)
+    filtered: bool = field(init=False)
+
+    def __post_init__(self):
+        self.filtered = self.autopilot.ap.estimator.kind != "truth"
 
 
 _NO_ESTIMATE = np.full(3, np.nan)       # the disturbance estimate of a period without a filter (never written to)
@@ -178,7 +183,8 @@ def control_period(flight: Flight) -> np.ndarray | None:
     if frame is None:
         return None
     answer = ap_end.answer_values(frame)
-    _record_estimate(flight)
+    if flight.filtered:
+        _record_estimate(flight)
     t, u = sitl_end.receive(answer)
     return u if abs(t - sitl_end.v.t) < 0.5e-6 else None
 
@@ -193,7 +199,8 @@ def _period_through_messages(flight: Flight) -> np.ndarray | None:
             answer = ap_end.answer(frame, flight.autopilot_link.messages)
     if answer is None:
         return None
-    _record_estimate(flight)
+    if flight.filtered:
+        _record_estimate(flight)
     u = None
     for msg in answer:
         r = sitl_end.absorb(msg)
@@ -376,7 +383,7 @@ def flight_log(flight: Flight, meta: dict) -> FlightLog:
     k = min(m, len(flight.est_dist))
     if k:
         d_est[:k] = np.array(flight.est_dist[:k])
-    filtered = flight.autopilot.ap.estimator.kind != "truth"
+    filtered = flight.filtered
     return FlightLog(t=rows[:, 0].copy(), x=rows[:, X_AT:U_AT].copy(), u=rows[:, U_AT:REF_AT].copy(),
                      ref_pos=rows[:, REF_AT:PSI_AT].copy(), ref_psi=rows[:, PSI_AT].copy(),
                      dist=rows[:, DIST_AT:EST_AT].copy(),

@@ -110,7 +110,9 @@ class SitlVehicle:
         self.t = 0.0
         self.k = 0
         self.u = np.zeros(4)
-        self.d = np.zeros(10)
+        self._dt = 1.0 / config.rate_hz          # config is frozen
+        self._no_disturbance = np.zeros(10)      # the generalized disturbance without a profile (never written)
+        self.d = self._no_disturbance
         self.crash_reason = ""
         self.touchdowns: list[tuple[float, float]] = []    # (t, downward speed m/s) of each gear point's touchdown
         self.landings: list[tuple[float, float]] = []      # (t, the body's downward speed m/s) at each first touch
@@ -139,7 +141,8 @@ class SitlVehicle:
 
     @property
     def dt(self) -> float:
-        return 1.0 / self.config.rate_hz
+        """The control period (s), 1 / ``rate_hz``."""
+        return self._dt
 
     @property
     def state(self) -> State:
@@ -157,7 +160,7 @@ class SitlVehicle:
         its step: :meth:`dynamics.integrate.Plant.update_with_tension`), else None.
         """
         plant, dt = self.plant, self.dt
-        self.d = self.disturbance(self.t) if self.disturbance is not None else np.zeros(10)
+        self.d = self.disturbance(self.t) if self.disturbance is not None else self._no_disturbance
         sink_before, touching_before = -plant.state.x.item(12), self.on_ground()
         row = None
         if tether_row:

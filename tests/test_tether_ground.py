@@ -1,5 +1,6 @@
 """The cable (taut = the thesis's rod, slack = a free load, impulsive re-tautening) and the ground contact."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -197,6 +198,12 @@ def test_a_contact_too_stiff_for_the_substep_is_refused_with_the_limit():
         _sitl(ground_stiffness=200000.0)
     m6 = FreeLoadVehicle(CABLE).mass_matrix(np.zeros(8))[:6, :6]
     assert check_contact_substep(CABLE, m6, 0.01) == pytest.approx(0.0149, abs=5e-4)   # measured 14.9 ms
+    # kept per set of figures: the same limit as computed afresh, and a stiffer contact is not served the old one
+    from dynamics import contact
+    assert check_contact_substep(CABLE, m6, 0.01) == contact._contact_limit_of(CABLE, m6)
+    with pytest.raises(ParamError, match="unstable with the 10 ms substep"):
+        check_contact_substep(dataclasses.replace(CABLE, ground_stiffness=200000.0), m6, 0.01)
+    assert check_contact_substep(CABLE, m6 * 1.5, 0.01) == contact._contact_limit_of(CABLE, m6 * 1.5)
 
 
 # ---------------------------------------------------------------------------- the landed start
