@@ -196,25 +196,53 @@ class Plant:
         """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension (N) and the load's position
         (world ENU, m) at the start of the period.
 
-        On the rod (taut, no actuator dynamics) away from the ground, in one compiled call
-        (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls.
+        Taut, without actuator dynamics and away from the ground, in one compiled call
+        (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls; the cable (one
+        substep) also needs the tension at the step's end, and takes the two calls' path when it would go slack.
         """
         n, h = self._substeps(dt)
         x = self.state.x
-        if not (self.taut and not self.cable and self.actuators is None
-                and (self.contact is None or (n == 1 and not self._contact_possible(x, h)))):
-            start = self.tension_and_load(u)
-            self.update(u, dt, d)
-            return start
+        if not self._one_call_possible(n, x, h):
+            return self._tension_then_update(u, dt, d)
         d_start = self._d                   # what tension_and_load reads: the last period's disturbance
         self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
-        self.last_input, y, load = np.empty(4), np.empty(20), np.empty(3)
+        # the rod's update steps without a disturbance when there is none; the cable's substep with its zeros
+        d_step = self._d if self.cable or d is not None else _NO_FORCE
+        us, y, load = np.empty(4), np.empty(20), np.empty(3)
         t = compiled.taut_tension_and_rk4(self._kernel_params, x, np.asarray(u, dtype=float), self._u_min, self._u_max,
-                                          d_start, _NO_FORCE if d is None else self._d, h, n, self.last_input, y, load)
+                                          d_start, d_step, h, n, us, y, load)
+        if self.cable and not self._stays_taut_in_the_air(y, us):
+            self._d = d_start               # the period again, on the path that locates the event
+            return self._tension_then_update(u, dt, d)
+        self.last_input = us
         self.state = State.adopt(y)
+        if self.cable:
+            self._gamma2 = y.item(9)
         self._steps += 1
         self.time += dt
         return t, load
+
+    def _tension_then_update(self, u: np.ndarray, dt: float, d: np.ndarray | None) -> tuple[float, np.ndarray]:
+        start = self.tension_and_load(u)
+        self.update(u, dt, d)
+        return start
+
+    def _one_call_possible(self, n: int, x: np.ndarray, h: float) -> bool:
+        """Whether the period can go through :func:`~dynamics.compiled.taut_tension_and_rk4`: taut, ideal actuators,
+        the ground out of reach (the cable: in one substep, no contact anchored)."""
+        if not self.taut or self.actuators is not None:
+            return False
+        c = self.contact
+        if self.cable:
+            return n == 1 and (c is None or not (c.gear.touching or c.load.touching or self._contact_possible(x, h)))
+        return c is None or (n == 1 and not self._contact_possible(x, h))
+
+    def _stays_taut_in_the_air(self, y: np.ndarray, u: np.ndarray) -> bool:
+        """After a cable's substep to ``y`` under ``u``: the tension at its end not negative (or NaN, as
+        :meth:`_taut_until_event` lets pass) and the ground still out of reach (no contact to settle)."""
+        if self.contact is not None and self._contact_possible(y, 0.0):
+            return False
+        return not compiled.taut_tension(self._kernel_params, y, u, self._d, _NO_FORCE)[0] < 0.0
 
     def _substeps(self, dt: float) -> tuple[int, float]:
         """(n, h): the period ``dt`` in n equal RK4 substeps of at most ``substep``."""

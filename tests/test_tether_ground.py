@@ -272,15 +272,21 @@ def test_the_autopilot_starts_disarmed_on_the_ground_and_armed_in_the_air(ground
 
 @pytest.mark.parametrize("sets, fused", [({"spawn": "air", "spawn_altitude_m": 5.0, "tether": "rod"}, 150),
                                          ({"spawn": "air", "spawn_altitude_m": 5.0, "tether": "rod", "substep": 0.005}, 0),
-                                         ({"spawn": "air", "tether": "cable"}, 0),
+                                         ({"spawn": "air", "tether": "cable"}, 150),
+                                         ({"spawn": "air", "spawn_altitude_m": 5.0, "tether": "cable", "yank": True},
+                                          100),
+                                         ({"spawn": "air", "tether": "cable", "substep": 0.005}, 0),
                                          ({"spawn": "ground", "tether": "cable"}, 0)],
-                         ids=["rod", "rod-substeps", "cable", "landed"])
+                         ids=["rod", "rod-substeps", "cable", "cable-slack", "cable-substeps", "landed"])
 def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monkeypatch):
     """``update(u, tether_row=True)`` (the log's cable columns computed with the step): the row ``tether_row(u)``
-    gives before ``update(u)``, and the same state after, bit for bit -- the rod in the air on the fused call,
-    with substeps, the cable and on the ground on the separate ones."""
+    gives before ``update(u)``, and the same state after, bit for bit -- the rod and the taut cable in the air on
+    the fused call (the cable going slack on the separate ones, from the period where it does), with substeps and
+    on the ground on the separate ones."""
     from dynamics import compiled
 
+    sets = dict(sets)
+    yank = sets.pop("yank", False)
     sitl_keys = ("spawn", "spawn_altitude_m", "substep")
     conf = load_config({"sitl": {k: v for k, v in sets.items() if k in sitl_keys},
                         "vehicle": {k: v for k, v in sets.items() if k not in sitl_keys}}, command="sitl")
@@ -289,13 +295,24 @@ def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monk
     monkeypatch.setattr(compiled, "taut_tension_and_rk4", lambda *args: calls.append(1) or kernel(*args))
     rng = np.random.default_rng(4)
     trim = a.equilibrium.u
+    slackened_after_the_fused_call = []        # periods whose fused step went slack: done again on the separate calls
     for k in range(150):
-        u = trim * (1.0 + rng.normal(0.0, 0.05, 4)) if sets["spawn"] == "air" else trim * (k / 100.0)
+        if yank:             # the load yanked up, the thrust cut, then caught: slack and taut again in the air
+            u = trim * (3.0 if k < 5 else 0.0 if k < 55 else 1.5)
+        else:
+            u = trim * (1.0 + rng.normal(0.0, 0.05, 4)) if sets["spawn"] == "air" else trim * (k / 100.0)
         want = a.tether_row(u)
         a.update(u)
+        fused_before, taut_before = len(calls), b.plant.taut
         got = b.update(u, tether_row=True)
+        if taut_before and not b.plant.taut and len(calls) > fused_before:
+            slackened_after_the_fused_call.append(k)
         assert np.array_equal(got, want, equal_nan=True), k
         assert np.array_equal(b.plant.state.x, a.plant.state.x) and b.t == a.t
         assert np.array_equal(b.u, b.params.saturate(u)) and np.array_equal(b.u, a.u)   # the row's input
+        assert b.plant.taut == a.plant.taut and b.plant.events == a.plant.events
+        assert b.plant._gamma2 == a.plant._gamma2          # the slack angles' branch, kept from the last taut step
+    if yank:         # slack in period 5 (its fused step undone), taut again at 0.55 s: 6 + 94 taut periods fused
+        assert [e.kind for e in b.plant.events] == ["slack", "taut"] and slackened_after_the_fused_call == [5]
     assert len(calls) == fused
     assert b.update(trim) is None
