@@ -199,7 +199,8 @@ class MissionFollower:
             if tg.reached:
                 continue
             arrived = t >= tg.arrival - 1e-9
-            close = float(np.linalg.norm(p_est - tg.point)) <= tg.radius
+            off = p_est - tg.point
+            close = math.sqrt(off.dot(off)) <= tg.radius        # np.linalg.norm's own expression, without its checks
             passed = i + 1 < len(self.targets) and t >= self.targets[i + 1].arrival - 1e-9
             if arrived and (close or passed):
                 tg.reached = True

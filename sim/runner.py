@@ -40,6 +40,7 @@ from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
 from flightlog.log import FlightLog
 from mavlink_contract.mission import MissionItem
+from mavlink_contract.modes import FlightMode, LandedState
 from mavlink_contract.sim_link import SITL_COMPID, SITL_SYSID, WireCodec
 from mavlink_contract.wire import PayloadLink
 from sitl.endpoint import SitlEndpoint
@@ -252,8 +253,6 @@ class Pilot:
 
     def __call__(self) -> bool:
         """One period's look; True when the cycle has ended."""
-        from mavlink_contract.modes import FlightMode, LandedState
-
         ap = self.ap
         if self.state == "arming":
             if ap.landed_state == LandedState.ON_GROUND and not ap.prearm_failures() and ap.arm(False):
