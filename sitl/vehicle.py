@@ -105,6 +105,8 @@ class SitlVehicle:
         self._baro_sigma = sensors.baro_sigma3_m / 3.0
         self._baro_block: list[float] = []       # the next draws, last first
         self._noise_at, self._noise_sigma = _noise_layout(config)
+        self._noise_rows = np.empty((0, 0))      # the next frames' reading noise, drawn in blocks
+        self._noise_row = 0
         self._home_alt = sensors.home_alt_m
         self.disturbance = disturbance
         self.t = 0.0
@@ -220,6 +222,17 @@ class SitlVehicle:
             self._baro_block = self._baro_rng.normal(0.0, self._baro_sigma, self._BARO_BLOCK).tolist()[::-1]
         return self._baro_block.pop()
 
+    _NOISE_BLOCK = 256
+
+    def _noise_draw(self) -> np.ndarray:
+        """The next frame's reading noise (one ``normal(0, sigmas)`` per frame), drawn 256 frames at a time: the same
+        values, since a stream's draws do not depend on how many are asked for at once."""
+        if self._noise_row == len(self._noise_rows):
+            self._noise_rows = self._rng.normal(0.0, self._noise_sigma, (self._NOISE_BLOCK, len(self._noise_sigma)))
+            self._noise_row = 0
+        self._noise_row += 1
+        return self._noise_rows[self._noise_row - 1]
+
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
@@ -227,6 +240,6 @@ class SitlVehicle:
         readings_into(x, v)             # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
         fixes = self.gps.sample_state(self.t, x)
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
-            v[self._noise_at] += self._rng.normal(0.0, self._noise_sigma)
+            v[self._noise_at] += self._noise_draw()
         alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
         return SensorFrame(self.t, v, fixes, x.copy() if truth else None, isa_pressure_hpa(alt))

@@ -15,13 +15,14 @@ NOISY = ["sitl.attitude_sigma_rad=0.01", "sitl.gyro_sigma_rad_s=0.02", "sitl.ser
 def test_readings_are_the_state_plus_one_draw_per_noisy_reading_in_frame_order(overrides):
     """One normal draw over the noisy readings equals one draw per reading in frame order (eta, body rates,
     alpha, alpha_dot, gamma, gamma_dot; a reading without noise draws nothing): the stream of seed
-    [seed, 7] is the one every earlier log was flown with, bit for bit."""
+    [seed, 7] is the one every earlier log was flown with, bit for bit, also across the blocks of 256 frames the
+    SITL draws at once."""
     conf = plan_config(overrides, **{"sitl.spawn": "air"})
     v = SitlVehicle(conf.vehicle, conf.sitl, conf.gps, seed=3)
     ref = np.random.default_rng(np.random.SeedSequence([3, 7]))
     c = conf.sitl
     rng = np.random.default_rng(0)
-    for _ in range(50):
+    for _ in range(600):
         x = v.plant.state.x
         x[:] = x + rng.normal(0.0, 0.05, 20)
         frame = v.sensors()
