@@ -272,10 +272,10 @@ _CONTACT_LIMITS: dict[tuple, float] = {}
 def _contact_limit(params, mass_matrix_6: np.ndarray) -> float:
     """:func:`check_contact_substep` 's limit, computed once per set of the figures it depends on (a study builds
     thousands of vehicles of a few parameter sets)."""
-    key = (np.array(params.gear_points, dtype=float).tobytes(), params.anchor_stiffness, params.anchor_damping,
-           params.ground_stiffness, params.ground_damping, params.m4, params.load_ground_damping,
-           params.load_ground_stiffness, params.load_anchor_damping, params.load_anchor_stiffness,
-           mass_matrix_6.tobytes())
+    gear = np.array(params.gear_points, dtype=float)
+    key = (gear.shape, gear.tobytes(), params.anchor_stiffness, params.anchor_damping, params.ground_stiffness,
+           params.ground_damping, params.m4, params.load_ground_damping, params.load_ground_stiffness,
+           params.load_anchor_damping, params.load_anchor_stiffness, mass_matrix_6.shape, mass_matrix_6.tobytes())
     limit = _CONTACT_LIMITS.get(key)
     if limit is None:
         if len(_CONTACT_LIMITS) >= 256:

@@ -848,6 +848,7 @@ class CascadeController:
             initial_thrust = hover_equilibrium(model).u[:2]
         self.state = CascadeState(mode=mode, thrust=np.array(initial_thrust, dtype=float))
         self._out: np.ndarray | None = None          # the last step's output vector
+        self._out_mode = mode                        # and its mode
 
     @property
     def mode(self) -> str:
@@ -866,7 +867,7 @@ class CascadeController:
     @property
     def last(self) -> CascadeOutput | None:
         """The last step (None before one, or after :meth:`forget_last`)."""
-        return None if self._out is None else output_from_vector(self._mode, self._out)
+        return None if self._out is None else output_from_vector(self._out_mode, self._out)
 
     @property
     def last_u(self) -> np.ndarray | None:
@@ -874,6 +875,7 @@ class CascadeController:
         return None if self._out is None else self._out[_O_U].copy()
 
     def forget_last(self) -> None:
+        """Start afresh: no last step (a law entered from rest)."""
         self._out = None
 
     def step(self, x: np.ndarray, ref, dt: float, mode: str | None = None, model: TiltrotorModel | None = None
@@ -882,7 +884,7 @@ class CascadeController:
         controller's); holds the next state and returns the saturated command."""
         mode = mode or self._mode
         o = cascade_output_vector(x, ref, model or self.model, self.gains, mode, self._mode, self._s, dt)
-        self._s, self._mode, self._out = o[_O_NEXT_STATE], mode, o     # o is never written again
+        self._s, self._mode, self._out, self._out_mode = o[_O_NEXT_STATE], mode, o, mode   # o is never written again
         return o[_O_U].copy()
 
 
