@@ -39,6 +39,19 @@ def cache_dir() -> Path:
 
 
 KEEP_CACHES = 8       # source states whose compiled kernels are kept (the others are deleted)
+_COMPILED = "compiled"  # the file scripts/compile_kernels.py leaves in a cache once it has flown every kernel
+
+
+def mark_compiled() -> None:
+    """Note in this source state's cache that every kernel is compiled (``scripts/compile_kernels.py``)."""
+    path = cache_dir()
+    path.mkdir(parents=True, exist_ok=True)
+    (path / _COMPILED).touch()
+
+
+def is_compiled() -> bool:
+    """Whether ``scripts/compile_kernels.py`` has compiled this source state's kernels."""
+    return (cache_dir() / _COMPILED).exists()
 
 
 def _use_cache(path: Path) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from dynamics.jit import mark_compiled
 from sim.runner import run_scenario
 from sim.scenario import load_scenario
 
@@ -24,6 +25,7 @@ def main() -> None:
     t0 = time.perf_counter()
     for scenario, estimator, duration in FLIGHTS:
         run_scenario(dataclasses.replace(load_scenario(scenario), duration=duration), estimator=estimator)
+    mark_compiled()
     print(f"kernels compiled and cached in {time.perf_counter() - t0:.1f} s")
 
 

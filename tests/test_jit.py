@@ -38,3 +38,12 @@ def test_the_cache_in_use_outlives_other_checkouts(tmp_path):
         assert not unused.is_dir()
     finally:
         numba.config.CACHE_DIR = saved
+
+
+def test_a_source_state_is_compiled_once_its_kernels_have_been_flown(tmp_path, monkeypatch):
+    """scripts/compile_kernels.py's mark: absent in a new cache (tests/conftest.py then compiles before the
+    workers start), present after mark_compiled, in that source state's directory only."""
+    monkeypatch.setenv("TILTROTOR_JIT_CACHE", str(tmp_path))
+    assert not jit.is_compiled()
+    jit.mark_compiled()
+    assert jit.is_compiled() and (jit.cache_dir() / "compiled").is_file() and jit.cache_dir().parent == tmp_path
