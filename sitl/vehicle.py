@@ -105,8 +105,7 @@ class SitlVehicle:
         self._baro_sigma = sensors.baro_sigma3_m / 3.0
         self._baro_block: list[float] = []       # the next draws, last first
         self._noise_at, self._noise_sigma = _noise_layout(config)
-        self._noise_rows = np.empty((0, 0))      # the next frames' reading noise, drawn in blocks
-        self._noise_row = 0
+        self._noise_block: list[np.ndarray] = []     # the next frames' reading noise, last first
         self._home_alt = sensors.home_alt_m
         self.disturbance = disturbance
         self.t = 0.0
@@ -214,24 +213,20 @@ class SitlVehicle:
         """Whether any gear point touches the ground (the SITL's truth; never sent as a flag)."""
         return self.plant.contact is not None and self.plant.contact.any_gear_touching()
 
-    _BARO_BLOCK = 256
+    _DRAW_BLOCK = 256     # frames whose noise is drawn at once: a stream's draws do not depend on how many are asked
 
     def _baro_draw(self) -> float:
         """The barometer's next noise draw: the stream of one ``normal`` per reading, drawn in blocks."""
         if not self._baro_block:
-            self._baro_block = self._baro_rng.normal(0.0, self._baro_sigma, self._BARO_BLOCK).tolist()[::-1]
+            self._baro_block = self._baro_rng.normal(0.0, self._baro_sigma, self._DRAW_BLOCK).tolist()[::-1]
         return self._baro_block.pop()
 
-    _NOISE_BLOCK = 256
-
     def _noise_draw(self) -> np.ndarray:
-        """The next frame's reading noise (one ``normal(0, sigmas)`` per frame), drawn 256 frames at a time: the same
-        values, since a stream's draws do not depend on how many are asked for at once."""
-        if self._noise_row == len(self._noise_rows):
-            self._noise_rows = self._rng.normal(0.0, self._noise_sigma, (self._NOISE_BLOCK, len(self._noise_sigma)))
-            self._noise_row = 0
-        self._noise_row += 1
-        return self._noise_rows[self._noise_row - 1]
+        """The next frame's reading noise: the stream of one ``normal(0, sigmas)`` per frame, drawn in blocks."""
+        if not self._noise_block:
+            block = self._rng.normal(0.0, self._noise_sigma, (self._DRAW_BLOCK, len(self._noise_sigma)))
+            self._noise_block = list(block[::-1])
+        return self._noise_block.pop()
 
     def sensors(self, truth: bool = True) -> SensorFrame:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""

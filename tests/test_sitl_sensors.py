@@ -22,7 +22,7 @@ def test_readings_are_the_state_plus_one_draw_per_noisy_reading_in_frame_order(o
     ref = np.random.default_rng(np.random.SeedSequence([3, 7]))
     c = conf.sitl
     rng = np.random.default_rng(0)
-    for _ in range(600):
+    for _ in range(2 * SitlVehicle._DRAW_BLOCK + 88):
         x = v.plant.state.x
         x[:] = x + rng.normal(0.0, 0.05, 20)
         frame = v.sensors()
@@ -47,7 +47,7 @@ def test_barometer_noise_is_one_draw_per_reading_of_its_own_stream():
     ref = np.random.default_rng(np.random.SeedSequence([5, 11]))
     sigma = conf.gps.baro_sigma3_m / 3.0
     assert sigma > 0
-    for _ in range(2 * SitlVehicle._BARO_BLOCK + 7):
+    for _ in range(2 * SitlVehicle._DRAW_BLOCK + 7):
         x = v.plant.state.x
         want = isa_pressure_hpa(conf.gps.home_alt_m + x[2] + ref.normal(0.0, sigma))
         assert v.sensors().pressure_hpa == want
