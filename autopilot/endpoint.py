@@ -43,7 +43,8 @@ class AutopilotEndpoint:
 
     def feed(self, msg) -> sim_link.SensorFrame | None:
         """One message from the SITL; returns a frame once it is complete."""
-        return self._arrived(self.decoder.feed(msg))
+        frame = self.decoder.feed(msg)
+        return frame if frame is None else self._arrived(frame)
 
     def receive(self, frame: sim_link.SensorFrame) -> sim_link.SensorFrame | None:
         """:meth:`feed` of the SITL's frame without its messages (the fixes' messages fed before):

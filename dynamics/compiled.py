@@ -314,6 +314,21 @@ def generalized_input(P, q, u, tau):
     _generalized_input(P, T, u, tau)
 
 
+@kernel
+def input_matrix(P, q):
+    """B(q) (10 x 4) of (2.60): column j is :func:`generalized_input` of the unit input e_j (the same
+    arithmetic, the configuration's cosines and sines taken once)."""
+    T, e, tau = np.empty(14), np.zeros(4), np.empty(10)
+    _trig(q, 8, T)
+    B = np.empty((10, 4))
+    for j in range(4):
+        e[j] = 1.0
+        _generalized_input(P, T, e, tau)
+        B[:, j] = tau
+        e[j] = 0.0
+    return B
+
+
 @kernel(inline="always")
 def _generalized_input(P, T, u, tau):
     """:func:`generalized_input` from the cosines and sines T of :func:`_trig`."""

@@ -82,10 +82,14 @@ def msec(t: float) -> int:
 
 
 _HALF_PI = math.pi / 2.0
+_F64 = np.dtype(float)
 
 
 def _ned_floats(v) -> tuple[float, float, float]:
     """:func:`frames.enu_to_ned_floats`: ``(y, x, -z)`` of an ENU 3-vector (array or sequence) as floats."""
+    if type(v) is np.ndarray and v.dtype == _F64:
+        x, y, z = v.tolist()               # Python floats already
+        return y, x, -z
     x, y, z = v.tolist() if type(v) is np.ndarray else v
     return float(y), float(x), -float(z)
 

@@ -39,6 +39,7 @@ import functools
 import inspect
 import re
 import struct
+import sys
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -75,7 +76,7 @@ class _Spec:
     """One message class compiled: its payload packers, its field builder and its framing constants."""
 
     __slots__ = ("cls", "msgid", "extra", "size", "unpack", "pack_msg", "pack_args", "build", "light",
-                 "build_light", "encoded", "delivered")
+                 "build_light", "encoded", "delivered", "float_tail", "head_size", "unpack_head", "build_light_tail")
 
     def __init__(self, cls):
         for name in cls.fieldnames:
@@ -142,6 +143,23 @@ class _Spec:
         self.light = ns["_L"] = type(f"Light_{cls.msgname}", (LightMessage,),
                                      {"__slots__": tuple(slots), "_type": cls.msgname, "_msgid": self.msgid,
                                       "_fieldnames": tuple(cls.fieldnames), "_cls": cls, "__module__": __name__})
+        # a float array last on the wire (DEBUG_FLOAT_ARRAY's data): the light message reads it from the bytes
+        # that came, as a memoryview of floats, and the truncated zeros as 0.0 (the floats struct's '<f' gives)
+        last, last_len = cls.ordered_fieldnames[-1], cls.array_lengths[-1]
+        head_format = unpacker.format[:-len(f"{last_len}f")]
+        self.float_tail = (_FLOATS_LITTLE_ENDIAN and last_len > 0 and ftype[last] == "float"
+                           and unpacker.format.endswith(f"{last_len}f")
+                           and struct.calcsize(head_format) + 4 * last_len == unpacker.size)
+        self.head_size, self.unpack_head, self.build_light_tail = 0, None, None
+        if self.float_tail:
+            self.head_size = struct.calcsize(head_format)
+            self.unpack_head = struct.Struct(head_format).unpack_from
+            tail_sets = sets.replace(f"    m.{last} = list(t[{tuple_pos[last][0]}:{tuple_pos[last][0] + last_len}])\n",
+                                     f"    m.{last} = tail\n")
+            src_tail = (f"def build_light_tail(t, tail, sysid, compid, seq):\n    m = _new(_L)\n"
+                        f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{tail_sets}"
+                        f"    return m\n")
+            assert tail_sets != sets
         ns["_new"], ns["_Encoded"], ns["_spec"], ns["_unpack"] = object.__new__, Encoded, self, unpacker.unpack
         ns["_TEXTS"], ns["_text"] = _TEXTS, _text
         src = (f"def pack_msg(m):\n    return _pack({', '.join(a for a, _ in wire_args)})\n"
@@ -156,10 +174,45 @@ class _Spec:
                f"    m = _new(_L)\n    seq = _link.seq\n    _link.seq = (seq + 1) & 0xFF\n"
                f"    m._srcSystem = _link.sysid\n    m._srcComponent = _link.compid\n    m._seq = seq\n"
                f"{sets}    return m\n")
+        if self.float_tail:
+            src += src_tail
         exec(compile(src, f"<wire:{cls.msgname}>", "exec"), ns)
         self.pack_msg, self.pack_args, self.build = ns["pack_msg"], ns["pack_args"], ns["build"]
         self.build_light, self.encoded, self.delivered = ns["build_light"], ns["encoded"], ns["delivered"]
+        if self.float_tail:
+            self.build_light_tail = ns["build_light_tail"]
 
+    def payload_of(self, data: bytes, start: int, stop: int) -> bytes:
+        """The payload of ``size`` bytes that ``data[start:stop]`` carries: its truncated zeros back (MAVLink 2),
+        or cut to the fields this dialect knows."""
+        size = self.size
+        if stop - start < size:
+            return data[start:stop] + _ZEROS[:size - (stop - start)]
+        return data[start:start + size]
+
+    def light_of(self, data: bytes, start: int, stop: int, sysid: int, compid: int, seq: int):
+        """The light message of the payload ``data[start:stop]`` (:meth:`payload_of`).
+
+        A class with ``float_tail`` reads its last array from the bytes that came (its truncated floats 0.0) when
+        the rest of the payload came whole, without unpacking zeros.
+        """
+        size = self.size
+        plen = stop - start
+        if not (self.float_tail and self.head_size <= plen <= size):
+            payload = data[start:stop] + _ZEROS[:size - plen] if plen < size else data[start:start + size]
+            return self.build_light(self.unpack(payload), sysid, compid, seq)
+        body = data[start + self.head_size:stop]
+        cut = len(body) & 3
+        if cut:                                    # truncated inside a float: its high bytes were zeros
+            body += _ZEROS[:4 - cut]
+        tail = memoryview(body).cast("f").tolist()
+        tail += _ZERO_FLOATS[len(tail):(size - self.head_size) >> 2]
+        return self.build_light_tail(self.unpack_head(data, start), tail, sysid, compid, seq)
+
+
+_FLOATS_LITTLE_ENDIAN = sys.byteorder == "little" and struct.calcsize("f") == 4     # memoryview's "f": "<f"
+_ZEROS = bytes(256)                         # a payload's truncated zeros (a payload has at most 255 bytes)
+_ZERO_FLOATS = [0.0] * 64                   # a float array's truncated zeros (the longest in common: 58)
 
 _SPECS: dict[type, _Spec] = {}
 _TEXTS: dict[bytes, tuple[bytes, str]] = {}       # a char field's wire bytes -> (raw, text), the names that repeat
@@ -357,7 +410,7 @@ class FastEncoder:
             self.seq = (seq + 1) & 0xFF
         msgid = spec.msgid
         body = _V2_HEAD.pack(len(body), 0, 0, seq, self.sysid, self.compid, msgid & 0xFFFF, msgid >> 16) + body
-        return b"\xfd" + body + _CRC.pack(crc16(body, spec.extra))
+        return b"".join((b"\xfd", body, _CRC.pack(crc16(body, spec.extra))))
 
     def pack(self, msg) -> bytes:
         """The packet of one message: an :class:`Encoded`, a :class:`LightMessage` or a pymavlink object."""
@@ -365,7 +418,8 @@ class FastEncoder:
 
     def pack_many(self, msgs) -> bytes:
         """The packets of several message objects back to back (one datagram)."""
-        return b"".join([self.pack(m) for m in msgs])
+        frame = self._frame
+        return b"".join([frame(*_spec_and_payload(m)) for m in msgs])
 
     def packer(self, cls):
         """A function of the message's fields (the signature of ``cls(...)``) returning its packet.
@@ -459,8 +513,21 @@ class FastDecoder:
         out = []
         i = 0
         counted_to = 0      # bytes before this index belong to a stretch already counted in ``rejected``
+        light, specs = self._light, self._specs
         while i < n:
             c = data[i]
+            if light and c == _MAGIC_V2 and n - i >= 12:     # a whole unsigned v2 packet of a known id, inline
+                _, plen, incompat, _, seq, sysid, compid, lo, hi = _V2_UNPACK.unpack_from(data, i)
+                stop = i + 10 + plen
+                spec = specs.get(lo | (hi << 16))
+                if (not incompat and stop + 2 <= n and spec is not None
+                        and crc16(data[i + 1:stop], spec.extra) == data[stop] | (data[stop + 1] << 8)):
+                    try:
+                        out.append(spec.light_of(data, i + 10, stop, sysid, compid, seq))
+                        i = stop + 2
+                        continue
+                    except Exception:   # a field the struct or the builder refuses: as _packet counts it
+                        pass
             if c != _MAGIC_V2 and c != _MAGIC_V1:
                 m = _FIND_MAGIC(data, i)
                 j = m.start() if m is not None else n
@@ -515,15 +582,9 @@ class FastDecoder:
         crc = data[stop] | (data[stop + 1] << 8)
         if crc16(data[i + 1:stop], spec.extra) != crc:
             return None, end
-        size = spec.size
-        if plen == size:
-            payload = data[start:stop]
-        elif plen < size:
-            payload = data[start:stop] + bytes(size - plen)    # MAVLink 2 truncation: the zeros come back
-        else:
-            payload = data[start:start + size]
         if self._light:
-            return spec.build_light(spec.unpack(payload), sysid, compid, seq), end
+            return spec.light_of(data, start, stop, sysid, compid, seq), end
+        payload = spec.payload_of(data, start, stop)
         msgbuf = bytearray(data[i:end])
         msg = object.__new__(spec.cls)
         hdr = _Header(msgid, incompat, compat, plen, seq, sysid, compid)

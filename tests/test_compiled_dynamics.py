@@ -119,6 +119,9 @@ def test_generalized_input_is_the_python_expression_bit_for_bit(rng):
         tau = model.generalized_input(q, u)
         assert np.array_equal(tau, ref)
         assert _close(tau, model.input_matrix(q) @ u, 1e-14)
+        B = compiled.input_matrix(model._kernel_params, np.ascontiguousarray(q, dtype=float))    # the cascade's B
+        for j, e in enumerate(np.eye(4)):
+            assert np.array_equal(B[:, j], model.generalized_input(q, e))
 
 
 def test_rk4_kernel_is_the_python_rk4_bit_for_bit(rng):

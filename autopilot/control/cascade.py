@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dynamics.compiled import G as _K_GRAVITY
-from dynamics.compiled import bias_force, generalized_input, mass_matrix_and_bias_forces
+from dynamics.compiled import bias_force, input_matrix, mass_matrix_and_bias_forces
 from dynamics.jit import kernel
 from dynamics.kinematics import (body_thrust_kernel, drag_torque_ratio, euler_rate_matrix_kernel,
                                  load_offset_jacobian_kernel, load_offset_kernel, rotation_body_to_world_kernel,
@@ -513,19 +513,6 @@ def level2_kernel(mode, x, ref, M, G, c_level2, P, table, opts, s, theta_ref):
 
 
 @kernel
-def input_matrix_kernel(K, q):
-    """B(q) (10 x 4) of (2.60), column by column from the compiled B(q) u (:func:`dynamics.compiled.generalized_input`)."""
-    B = np.empty((10, 4))
-    e, tau = np.zeros(4), np.empty(10)
-    for j in range(4):
-        e[j] = 1.0
-        generalized_input(K, q, e, tau)
-        B[:, j] = tau
-        e[j] = 0.0
-    return B
-
-
-@kernel
 def level1_kernel(mode, x, ref, M, G, c_all, K, P, table, s, phi_ref, alpha_ref_r, alpha_ref_l):
     """Level 1, (4.27)-(4.37): (u, u_raw, thrust saturated, servo saturated, e_z).
 
@@ -543,7 +530,7 @@ def level1_kernel(mode, x, ref, M, G, c_all, K, P, table, s, phi_ref, alpha_ref_
     v[2] = g[G_AL_KD] * qd[6] + g[G_AL_KP] * (q[6] - alpha_ref_r)
     v[3] = g[G_AL_KD] * qd[7] + g[G_AL_KP] * (q[7] - alpha_ref_l)
     rhs = np.empty((10, 5))
-    rhs[:, :4] = input_matrix_kernel(K, q)
+    rhs[:, :4] = input_matrix(K, q)
     for i in range(10):
         rhs[i, 4] = -c_all[i] - P[P_MU + i] * qd[i] - G[i]
     sol = lu_solve(M, rhs)
