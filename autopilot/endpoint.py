@@ -33,7 +33,7 @@ class AutopilotEndpoint:
         self.ap = ap
         self.decoder = sim_link.SensorFrameDecoder(ap.home)
         self.scale = sim_link.ActuatorScale.of(ap.model.params)
-        self.step_wall: list[float] = []       # wall time of each answer: control step and encoding
+        self.step_wall: list[float] = []       # wall time of each answer (:meth:`answer`): control step and encoding
         self.last_encode_s = 0.0                # of which the last answer's encoding
 
     @property
@@ -67,16 +67,16 @@ class AutopilotEndpoint:
         return msgs
 
     def answer_values(self, frame: sim_link.SensorFrame) -> sim_link.Answer:
-        """:meth:`answer` without the messages: the values they carry (the offline runner's link)."""
-        w0 = time.perf_counter()
+        """:meth:`answer` without the messages: the values they carry (the offline runner's link).
+
+        Its wall time is not recorded (``step_wall``, ``load_pct``): the offline runner's periods have no wall
+        clock to keep, and nothing of a flight depends on it.
+        """
         ap = self.ap
         u = ap.control_step(frame)
-        w1 = time.perf_counter()
         ref, x_hat = ap.ref, ap.x_hat
-        answer = sim_link.Answer(frame.t, u, None if ref is None else ref.pos, None if ref is None else ref.vel,
-                                 math.nan if ref is None else ref.psi, x_hat[POSITION], x_hat[VELOCITY])
-        self._record_wall(w0, w1, time.perf_counter())
-        return answer
+        return sim_link.Answer(frame.t, u, None if ref is None else ref.pos, None if ref is None else ref.vel,
+                               math.nan if ref is None else ref.psi, x_hat[POSITION], x_hat[VELOCITY])
 
     def _record_wall(self, w0: float, w1: float, w2: float) -> None:
         """One answer's wall times: the step from w0, its encoding from w1, done at w2."""

@@ -130,10 +130,12 @@ def test_sequence_numbers_as_mavlink_send():
 
 
 def test_all_common_messages_generic():
-    """Every common-dialect message: same bytes as pymavlink, and our decode has pymavlink's __dict__."""
+    """Every common-dialect message: same bytes as pymavlink, and our decode has pymavlink's __dict__; the light
+    decoder's fields are pymavlink's (the messages whose last wire field is a float array among them, which it
+    reads from the bytes that came)."""
     rng = random.Random(2014)
     mav = mavlink.MAVLink(None, srcSystem=250, srcComponent=190)
-    enc, dec, parser = FastEncoder(250, 190, advance_seq=False), FastDecoder(), _parser()
+    enc, dec, light, parser = FastEncoder(250, 190, advance_seq=False), FastDecoder(), LightDecoder(), _parser()
     for cls in mavlink.mavlink_map.values():
         for k in range(4):
             args = _args(cls, rng, zeros=(k == 0))
@@ -144,7 +146,10 @@ def test_all_common_messages_generic():
             (want,) = parser.parse_buffer(bytearray(ref))
             (got,) = dec.parse(ref)
             assert _same_message(want, got), cls.msgname
+            (light_got,) = light.parse(ref)
+            assert all(_same(getattr(light_got, f), getattr(want, f)) for f in cls.fieldnames), cls.msgname
     assert dec.rejected == 0 and dec.accepted == 4 * len(mavlink.mavlink_map)
+    assert light.rejected == 0 and light.accepted == 4 * len(mavlink.mavlink_map)
 
 
 def test_encoder_errors_match_pymavlink():
