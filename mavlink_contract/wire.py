@@ -414,12 +414,15 @@ class FastEncoder:
 
     def pack(self, msg) -> bytes:
         """The packet of one message: an :class:`Encoded`, a :class:`LightMessage` or a pymavlink object."""
+        if type(msg) is Encoded:
+            return self._frame(msg.spec, msg.payload)
         return self._frame(*_spec_and_payload(msg))
 
     def pack_many(self, msgs) -> bytes:
         """The packets of several message objects back to back (one datagram)."""
-        frame = self._frame
-        return b"".join([frame(*_spec_and_payload(m)) for m in msgs])
+        frame, encoded = self._frame, Encoded
+        return b"".join([frame(m.spec, m.payload) if type(m) is encoded else frame(*_spec_and_payload(m))
+                         for m in msgs])
 
     def packer(self, cls):
         """A function of the message's fields (the signature of ``cls(...)``) returning its packet.
