@@ -83,7 +83,7 @@ class MavUdp:
             return out
         if clock is not None:
             clock.lap("wait")
-        sock, decoder = self.sock, self._decoder
+        sock, decoder, waiting = self.sock, self._decoder, self._poll.poll
         for _ in range(max_datagrams):
             try:
                 data, addr = sock.recvfrom(65535)
@@ -112,6 +112,8 @@ class MavUdp:
                 self.rx_packets += len(good)
                 self.last_rx = time.monotonic()
                 out.extend(good)
+            if not waiting(0):                # none left: a poll costs half a recvfrom refused with EAGAIN
+                break
         if clock is not None:
             clock.lap("io")
         return out
