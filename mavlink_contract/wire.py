@@ -56,9 +56,8 @@ _CRC = struct.Struct("<H")
 _FIND_MAGIC = re.compile(b"[\xfd\xfe]").search
 _Header = mavlink.MAVLink_header
 
-if mavlink.mcrf4xx is not None:
-    _mcrf4xx = mavlink.mcrf4xx
-
+_mcrf4xx = mavlink.mcrf4xx      # fastcrc's (None without it: then the light decoder's inline path is off too)
+if _mcrf4xx is not None:
     def crc16(data, extra: bytes) -> int:
         """CRC-16/MCRF4XX of ``data`` then ``extra`` (the MAVLink checksum, crc_extra appended)."""
         return _mcrf4xx(extra, _mcrf4xx(data, 0xFFFF))
@@ -523,8 +522,9 @@ class FastDecoder:
                 _, plen, incompat, _, seq, sysid, compid, lo, hi = _V2_UNPACK.unpack_from(data, i)
                 stop = i + 10 + plen
                 spec = specs.get(lo | (hi << 16))
-                if (not incompat and stop + 2 <= n and spec is not None
-                        and crc16(data[i + 1:stop], spec.extra) == data[stop] | (data[stop + 1] << 8)):
+                if (not incompat and stop + 2 <= n and spec is not None and _mcrf4xx is not None     # crc16 inlined
+                        and _mcrf4xx(spec.extra, _mcrf4xx(data[i + 1:stop], 0xFFFF))
+                        == data[stop] | (data[stop + 1] << 8)):
                     try:
                         out.append(spec.light_of(data, i + 10, stop, sysid, compid, seq))
                         i = stop + 2
