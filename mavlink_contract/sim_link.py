@@ -73,12 +73,12 @@ def is_autopilot_heartbeat(msg) -> bool:
 
 def usec(t: float) -> int:
     """Sim time in microseconds (exact for multiples of 10 ms up to years)."""
-    return int(round(t * 1e6))
+    return round(t * 1e6)                # an int (numpy's floats round to one too)
 
 
 def msec(t: float) -> int:
     """Sim time in milliseconds, wrapped to uint32 (``time_boot_ms``)."""
-    return int(round(t * 1e3)) & 0xFFFFFFFF
+    return round(t * 1e3) & 0xFFFFFFFF
 
 
 _HALF_PI = math.pi / 2.0
