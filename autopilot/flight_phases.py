@@ -47,6 +47,22 @@ def load_clear_height(cable_length: float, gear_depth: float, clearance: float) 
     return round(float(cable_length) + float(gear_depth) + float(clearance), 12)
 
 
+def swing_angle(x_hat: np.ndarray, gamma_eq: np.ndarray) -> float:
+    """max |gamma_i - gamma_eq,i| over the two load angles of the estimate ``x_hat`` (rad); NaN when either is.
+
+    ``np.max(np.abs(x_hat[8:10] - gamma_eq))`` in scalars (the same value; a numpy reduction costs microseconds).
+
+    >>> swing_angle(np.r_[np.zeros(8), 0.1, -0.3, np.zeros(10)], np.zeros(2))
+    0.3
+    """
+    return _max_of_two(abs(x_hat.item(8) - gamma_eq.item(0)), abs(x_hat.item(9) - gamma_eq.item(1)))
+
+
+def _max_of_two(a: float, b: float) -> float:
+    """``np.max([a, b])`` of two floats: NaN when either is."""
+    return a if a >= b or a != a else b
+
+
 def cable_tautness(height: float, gamma: np.ndarray, cable_length: float, band: float = 0.05) -> float:
     """How far the cable is from slack, 0 (the load lies on the ground) .. 1 (taut), from height and load angle.
 
@@ -115,19 +131,20 @@ class SwingMonitor:
         self.limit = math.radians(settle_deg)
         self.settle_s = float(settle_s)
         self.since: float | None = None
-        self._rate: np.ndarray | None = None
+        self._rate: tuple[float, float] | None = None     # the low-passed gamma_dot
         self._t: float | None = None
 
     def update(self, t: float, x_hat: np.ndarray) -> bool:
-        swing = float(np.max(np.abs(x_hat[8:10] - self.gamma_eq)))
-        raw = np.asarray(x_hat[18:20], float)
+        swing = swing_angle(x_hat, self.gamma_eq)
+        raw1, raw2 = float(x_hat[18]), float(x_hat[19])
         if self._rate is None:
-            self._rate = raw.copy()
+            self._rate = (raw1, raw2)
         else:
             k = min(1.0, max(t - self._t, 0.0) / self.RATE_FILTER_S)
-            self._rate = self._rate + k * (raw - self._rate)
+            r1, r2 = self._rate
+            self._rate = (r1 + k * (raw1 - r1), r2 + k * (raw2 - r2))
         self._t = t
-        rate = float(np.max(np.abs(self._rate)))
+        rate = _max_of_two(abs(self._rate[0]), abs(self._rate[1]))
         if swing <= self.limit and rate <= 3.0 * self.limit:
             self.since = t if self.since is None else self.since
         else:
