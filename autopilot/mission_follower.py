@@ -51,6 +51,11 @@ def item_position_enu(item: MissionItem, home: Home) -> np.ndarray:
     return np.array([float(e), float(n), float(u)])
 
 
+def _xyz(p) -> list:
+    """The first three values of a position (an array or a sequence) as floats."""
+    return p[:3].tolist() if type(p) is np.ndarray else [float(v) for v in p[:3]]
+
+
 @dataclass
 class _Target:
     seq: int
@@ -199,8 +204,9 @@ class MissionFollower:
             if tg.reached:
                 continue
             arrived = t >= tg.arrival - 1e-9
-            off = p_est - tg.point
-            close = math.sqrt(off.dot(off)) <= tg.radius        # np.linalg.norm's own expression, without its checks
+            (px, py, pz), (qx, qy, qz) = _xyz(p_est), tg.point.tolist()
+            dx, dy, dz = px - qx, py - qy, pz - qz
+            close = math.sqrt(dx * dx + dy * dy + dz * dz) <= tg.radius    # np.linalg.norm's sum, in its order
             passed = i + 1 < len(self.targets) and t >= self.targets[i + 1].arrival - 1e-9
             if arrived and (close or passed):
                 tg.reached = True
