@@ -7,11 +7,13 @@ swapped every round, so that the host's swings hit both alike. Each process flie
 loads its kernels), then ``--flights`` timed ones (``bench_sim.timed_run``). Compile the base's kernels first,
 as below, or its first round flies beside a process compiling. Prints, per version, the best, the 25th
 percentile and the median CPU microseconds per control period over all rounds, and this checkout's change
-against the base. Last line: one JSON object.
+against the base. ``--mission missions/square.plan`` flies that mission's first 60 s instead (from the ground,
+as the lockstep pair of ``bench_pair.py`` flies it: take-off, the cable, the follower). Last line: one JSON object.
 
     git worktree add /tmp/base HEAD~1
     (cd /tmp/base && PYTHONPATH=/tmp/base "$OLDPWD/.venv/bin/python" scripts/compile_kernels.py)
     .venv/bin/python benchmarks/compare_versions.py --base /tmp/base [--rounds 10] [--flights 10] [--estimator lkfui]
+    .venv/bin/python benchmarks/compare_versions.py --base /tmp/base --mission missions/square.plan
 """
 
 from __future__ import annotations
@@ -28,14 +30,23 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: What each process runs: bench_sim's timed flights (CPU time per control period) on its checkout's runner.
 _FLIGHTS = """
-import json, sys
+import json, sys, time
 sys.path.insert(0, sys.argv[3])
 from bench_sim import timed_run
-estimator, n = sys.argv[1], int(sys.argv[2])
-timed_run("square-lkfui", estimator)
+estimator, n, mission = sys.argv[1], int(sys.argv[2]), sys.argv[4]
+
+def flight():
+    if not mission:
+        return timed_run("square-lkfui", estimator)
+    from sim.runner import run_mission
+    c0 = time.process_time()
+    res = run_mission(mission, duration=60.0)
+    return time.process_time() - c0, None, len(res.log.t) - 1
+
+flight()
 out = []
 for _ in range(n):
-    cpu, _, steps = timed_run("square-lkfui", estimator)
+    cpu, _, steps = flight()
     out.append(cpu / steps * 1e6)
 print(json.dumps(out))
 """
@@ -46,14 +57,14 @@ def _pinned(core: int | None):
 
 
 def fly_side_by_side(checkouts: list[Path], cores: list[int | None], estimator: str, flights: int,
-                     timeout_s: float) -> list[list[float]]:
+                     timeout_s: float, mission: str = "") -> list[list[float]]:
     """Each checkout's per-period CPU microseconds of ``flights`` flights, flown at the same time."""
     procs = []
     try:
         for checkout, core in zip(checkouts, cores):
             env = {**os.environ, "PYTHONPATH": str(checkout)}     # its own code, not this venv's editable finder
             procs.append(subprocess.Popen([sys.executable, "-c", _FLIGHTS, estimator, str(flights),
-                                           str(ROOT / "benchmarks")], cwd=checkout,
+                                           str(ROOT / "benchmarks"), mission], cwd=checkout,
                                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                           preexec_fn=_pinned(core)))
         results = []
@@ -82,6 +93,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--flights", type=int, default=10, help="timed flights per process and round")
     ap.add_argument("--estimator", default="truth", choices=("truth", "lkfui", "kf"))
+    ap.add_argument("--mission", default="", help="fly this mission plan's first 60 s from the ground (the "
+                    "pair's flight, its own estimator) instead of square-lkfui")
     ap.add_argument("--timeout", type=float, default=900.0, help="s for one round (a first round compiles)")
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))      # so the flights' processes are killed too
@@ -93,14 +106,16 @@ def main() -> None:
     this, other = [], []
     for r in range(args.rounds):
         core_this, core_base = pairs[r % len(pairs)]
-        a, b = fly_side_by_side([ROOT, base], [core_this, core_base], args.estimator, args.flights, args.timeout)
+        a, b = fly_side_by_side([ROOT, base], [core_this, core_base], args.estimator, args.flights, args.timeout,
+                                args.mission)
         this += a
         other += b
         print(f"round {r + 1}: this {min(a):.1f} us, base {min(b):.1f} us (best per period)", flush=True)
     s_this, s_base = summary(this), summary(other)
     change = {k: round(100.0 * (s_this[k] / s_base[k] - 1.0), 1) for k in ("best_us", "p25_us", "median_us")}
     print(f"this: {s_this}\nbase: {s_base}\nchange (%): {change}")
-    print(json.dumps({"estimator": args.estimator, "this": s_this, "base": s_base, "change_pct": change,
+    print(json.dumps({"flight": args.mission or "square-lkfui", "estimator": None if args.mission else args.estimator,
+                      "this": s_this, "base": s_base, "change_pct": change,
                       "base_dir": str(base), "pinned": pairs[0][0] is not None}))
 
 
