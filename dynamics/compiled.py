@@ -591,11 +591,13 @@ def _same_values(a, b):
 
 
 @kernel
-def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y, load):
+def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y, load, end):
     """u saturated (:func:`saturate`) into ``us`` (4), then :func:`rk4` of x into ``y`` (20) and :func:`taut_tension`
     at x under it and ``d_tension``, in one call: returns the tension and writes the load's world position into
     ``load`` (3), the log's cable columns at the step's start, away from the ground (no ground force). ``us``,
-    ``y`` and ``load`` are the caller's new arrays (cheaper than the kernel's own results).
+    ``y`` and ``load`` are the caller's new arrays (cheaper than the kernel's own results). An ``end`` of length 1
+    gets the tension at the step's end, :func:`taut_tension` at y under ``us`` and ``d`` (the cable's check that it
+    stays taut); of length 0, nothing.
 
     When ``d_tension`` is ``d`` in value, the tension takes the first stage's q_dd, the acceleration
     :func:`taut_tension` would compute again (the same call on the same inputs).
@@ -614,6 +616,8 @@ def taut_tension_and_rk4(P, x, u, lo, hi, d_tension, d, h, n, us, y, load):
             t, rx, ry, rz = _cable_tension(P, W[9][4], x[10:], k[0, 10:], np.empty(0))
         _rk4_rest(P, y, us, d, h, W, k)
     load[0], load[1], load[2] = x[0] + rx, x[1] + ry, x[2] + rz
+    if end.shape[0] == 1:
+        end[0] = taut_tension(P, y, us, d, np.empty(0))[0]
     return t
 
 

@@ -209,9 +209,10 @@ class Plant:
         # the rod's update steps without a disturbance when there is none; the cable's substep with its zeros
         d_step = self._d if self.cable or d is not None else _NO_FORCE
         us, y, load = np.empty(4), np.empty(20), np.empty(3)
+        end = np.empty(1) if self.cable else _NO_FORCE          # the cable's tension at the step's end
         t = compiled.taut_tension_and_rk4(self._kernel_params, x, np.asarray(u, dtype=float), self._u_min, self._u_max,
-                                          d_start, d_step, h, n, us, y, load)
-        if self.cable and not self._stays_taut_in_the_air(y, us):
+                                          d_start, d_step, h, n, us, y, load, end)
+        if self.cable and not self._stays_taut_in_the_air(y, end.item(0)):
             self._d = d_start               # the period again, on the path that locates the event
             return self._tension_then_update(u, dt, d)
         self.last_input = us
@@ -237,12 +238,13 @@ class Plant:
             return n == 1 and (c is None or not (c.gear.touching or c.load.touching or self._contact_possible(x, h)))
         return c is None or (n == 1 and not self._contact_possible(x, h))
 
-    def _stays_taut_in_the_air(self, y: np.ndarray, u: np.ndarray) -> bool:
-        """After a cable's substep to ``y`` under ``u``: the tension at its end not negative (or NaN, as
-        :meth:`_taut_until_event` lets pass) and the ground still out of reach (no contact to settle)."""
+    def _stays_taut_in_the_air(self, y: np.ndarray, tension_end: float) -> bool:
+        """After a cable's substep to ``y``: the tension at its end (:func:`~dynamics.compiled.taut_tension` at y)
+        not negative (or NaN, as :meth:`_taut_until_event` lets pass) and the ground still out of reach (no
+        contact to settle)."""
         if self.contact is not None and self._contact_possible(y, 0.0):
             return False
-        return not compiled.taut_tension(self._kernel_params, y, u, self._d, _NO_FORCE)[0] < 0.0
+        return not tension_end < 0.0
 
     def _substeps(self, dt: float) -> tuple[int, float]:
         """(n, h): the period ``dt`` in n equal RK4 substeps of at most ``substep``."""

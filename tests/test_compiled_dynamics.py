@@ -283,13 +283,17 @@ def test_taut_tension_and_rk4_is_the_tension_then_the_step(rng):
         u = u * 1.6 - 2.0                             # beyond the limits on some draws
         for before in (d_before, d, d.copy(), -0.0 * d, np.empty(0)):   # a change of disturbance, none, the same
             for n in (1, 2):
-                us, y, load = np.full(4, np.nan), np.full(20, np.nan), np.full(3, np.nan)
-                tension = compiled.taut_tension_and_rk4(P, x, u, lo, hi, before, d, 0.01 / n, n, us, y, load)
+                us, y, load, end = np.full(4, np.nan), np.full(20, np.nan), np.full(3, np.nan), np.full(1, np.nan)
+                tension = compiled.taut_tension_and_rk4(P, x, u, lo, hi, before, d, 0.01 / n, n, us, y, load, end)
                 assert np.array_equal(us, model.params.saturate(u))
                 assert np.array_equal(y, compiled.rk4(P, x, us, d, 0.01 / n, n))
                 t, rx, ry, rz = compiled.taut_tension(P, x, us, before, np.empty(0))
                 assert tension == t
                 assert load.tolist() == [x[0] + rx, x[1] + ry, x[2] + rz]
+                assert end.item(0) == compiled.taut_tension(P, y, us, d, np.empty(0))[0]    # the step's end
+                again = np.full(20, np.nan)                                                 # without it
+                assert compiled.taut_tension_and_rk4(P, x, u, lo, hi, before, d, 0.01 / n, n, us, again, load,
+                                                     np.empty(0)) == tension and np.array_equal(again, y)
 
 
 @pytest.mark.parametrize("model", MODELS[:2], ids=["nominal", "perturbed1"])
