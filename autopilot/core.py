@@ -385,8 +385,8 @@ class Autopilot:
         """
         if self.landed_state not in _GROUND_PHASES or self.flight_mode == FlightMode.OFFBOARD:
             return self.x_hat
-        if phases.swing_angle(self.x_hat, self.phase_context.gamma_eq) < SLACK_ANGLE_RAD:          # lying under the hinge: its direction is what a hanging load's would be
-            return self.x_hat
+        if phases.swing_angle(self.x_hat, self.phase_context.gamma_eq) < SLACK_ANGLE_RAD:
+            return self.x_hat              # lying under the hinge: its direction is what a hanging load's would be
         taut = phases.cable_tautness(self.x_hat[2], self.x_hat[8:10], self.model.params.l)
         return phases.load_as_hanging(self.x_hat, self.phase_context.gamma_eq, taut)
 

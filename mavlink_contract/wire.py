@@ -143,22 +143,22 @@ class _Spec:
                                      {"__slots__": tuple(slots), "_type": cls.msgname, "_msgid": self.msgid,
                                       "_fieldnames": tuple(cls.fieldnames), "_cls": cls, "__module__": __name__})
         # a float array last on the wire (DEBUG_FLOAT_ARRAY's data): the light message reads it from the bytes
-        # that came, as a memoryview of floats, and the truncated zeros as 0.0 (the floats struct's '<f' gives)
+        # that came, as a memoryview of floats (the values of struct's "<f"), the truncated ones 0.0
         last, last_len = cls.ordered_fieldnames[-1], cls.array_lengths[-1]
         head_format = unpacker.format[:-len(f"{last_len}f")]
-        self.float_tail = (_FLOATS_LITTLE_ENDIAN and last_len > 0 and ftype[last] == "float"
+        tail_sets = sets.replace(f"    m.{last} = list(t[{tuple_pos[last][0]}:{tuple_pos[last][0] + last_len}])\n",
+                                 f"    m.{last} = tail\n")
+        self.float_tail = (_FLOATS_LITTLE_ENDIAN and last_len > 0 and ftype[last] == "float" and tail_sets != sets
                            and unpacker.format.endswith(f"{last_len}f")
                            and struct.calcsize(head_format) + 4 * last_len == unpacker.size)
         self.head_size, self.unpack_head, self.build_light_tail = 0, None, None
+        src_tail = ""
         if self.float_tail:
             self.head_size = struct.calcsize(head_format)
             self.unpack_head = struct.Struct(head_format).unpack_from
-            tail_sets = sets.replace(f"    m.{last} = list(t[{tuple_pos[last][0]}:{tuple_pos[last][0] + last_len}])\n",
-                                     f"    m.{last} = tail\n")
             src_tail = (f"def build_light_tail(t, tail, sysid, compid, seq):\n    m = _new(_L)\n"
                         f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{tail_sets}"
                         f"    return m\n")
-            assert tail_sets != sets
         ns["_new"], ns["_Encoded"], ns["_spec"], ns["_unpack"] = object.__new__, Encoded, self, unpacker.unpack
         ns["_TEXTS"], ns["_text"] = _TEXTS, _text
         src = (f"def pack_msg(m):\n    return _pack({', '.join(a for a, _ in wire_args)})\n"
@@ -173,9 +173,7 @@ class _Spec:
                f"    m = _new(_L)\n    seq = _link.seq\n    _link.seq = (seq + 1) & 0xFF\n"
                f"    m._srcSystem = _link.sysid\n    m._srcComponent = _link.compid\n    m._seq = seq\n"
                f"{sets}    return m\n")
-        if self.float_tail:
-            src += src_tail
-        exec(compile(src, f"<wire:{cls.msgname}>", "exec"), ns)
+        exec(compile(src + src_tail, f"<wire:{cls.msgname}>", "exec"), ns)
         self.pack_msg, self.pack_args, self.build = ns["pack_msg"], ns["pack_args"], ns["build"]
         self.build_light, self.encoded, self.delivered = ns["build_light"], ns["encoded"], ns["delivered"]
         if self.float_tail:
@@ -198,8 +196,7 @@ class _Spec:
         size = self.size
         plen = stop - start
         if not (self.float_tail and self.head_size <= plen <= size):
-            payload = data[start:stop] + _ZEROS[:size - plen] if plen < size else data[start:start + size]
-            return self.build_light(self.unpack(payload), sysid, compid, seq)
+            return self.build_light(self.unpack(self.payload_of(data, start, stop)), sysid, compid, seq)
         body = data[start + self.head_size:stop]
         cut = len(body) & 3
         if cut:                                    # truncated inside a float: its high bytes were zeros
