@@ -211,18 +211,21 @@ class SensorFrameDecoder:
 
     def __init__(self, home: Home):
         self.gps = GpsFixDecoder(home)
-        self._att: dict[int, tuple] = {}
+        self._att: dict[int, list[float]] = {}      # by time_boot_ms: roll, -pitch, psi, p, -q, -r (ENU/FLU)
         self._truth: dict[int, np.ndarray] = {}
         self._pressure: dict[int, float] = {}
         self._fixes: list[GpsFix] = []
         self.rejected = 0
         self._by_type = {"GPS_RAW_INT": self._gps, "HIL_GPS": self._gps, "ATTITUDE": self._attitude,
                          "SCALED_PRESSURE": self._scaled_pressure, "DEBUG_FLOAT_ARRAY": self._float_array}
+        self._by_class: dict[type, object] = {}   # the handlers of the message classes seen (no get_type call)
 
     def feed(self, msg) -> SensorFrame | None:
         """One message (pymavlink or :class:`wire.LightMessage`); the frame once its "servo_load" arrived."""
-        handler = self._by_type.get(msg.get_type())
-        return handler(msg) if handler is not None else None
+        handler = self._by_class.get(type(msg))
+        if handler is None:
+            handler = self._by_class[type(msg)] = self._by_type.get(msg.get_type(), _ignored)
+        return handler(msg)
 
     def _gps(self, msg) -> None:
         fix = self.gps.feed(msg)
@@ -230,12 +233,14 @@ class SensorFrameDecoder:
             self._fixes.append(fix)
 
     def _attitude(self, msg) -> None:
-        vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-        if not _all_finite(vals):
+        """Kept for its frame, ENU/FLU as :func:`frames.euler_ned_to_enu` and :func:`frames.body_rates_frd_to_flu`
+        map it (phi = roll, theta = -pitch, psi = wrap(pi/2 - yaw); (p, -q, -r))."""
+        roll, pitch, yaw, p, q, r = msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed
+        if not math.isfinite(roll + pitch + yaw + p + q + r):      # float32 fields: as _all_finite
             self.rejected += 1
             return
         att = self._att
-        att[msg.time_boot_ms] = vals
+        att[msg.time_boot_ms] = [roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r]
         if len(att) > _KEEP:
             _trim(att)
 
@@ -249,12 +254,7 @@ class SensorFrameDecoder:
             self.rejected += 1
 
     def _float_array(self, msg) -> SensorFrame | None:
-        """ "truth" is kept for its frame; "servo_load" completes the frame of its time.
-
-        Attitude and rates come back ENU/FLU as :func:`frames.euler_ned_to_enu` and
-        :func:`frames.body_rates_frd_to_flu` map them (phi = roll, theta = -pitch,
-        psi = wrap(pi/2 - yaw); (p, -q, -r)).
-        """
+        """ "truth" is kept for its frame; "servo_load" completes the frame of its time."""
         array_id = msg.array_id
         if array_id == TRUTH_ID:
             truth = msg.data[:20]
@@ -272,15 +272,17 @@ class SensorFrameDecoder:
         time_usec = msg.time_usec
         t = time_usec * 1e-6
         ms = msec(t)
-        att = self._att.pop(ms, None)
-        if att is None:
+        readings = self._att.pop(ms, None)
+        if readings is None:
             self.rejected += 1
             return None
-        roll, pitch, yaw, p, q, r = att
-        fixes = tuple(self._fixes) if self._fixes else ()
-        self._fixes = []
-        v = np.array([roll, -pitch, _wrap_pi(_HALF_PI - yaw), p, -q, -r] + values[:8], dtype=float)
-        return SensorFrame(t, v, fixes, self._truth.pop(time_usec, None), self._pressure.pop(ms, math.nan))
+        fixes = ()
+        if self._fixes:
+            fixes = tuple(self._fixes)
+            self._fixes = []
+        readings += values[:8]
+        return SensorFrame(t, np.array(readings, dtype=float), fixes, self._truth.pop(time_usec, None),
+                           self._pressure.pop(ms, math.nan))
 
     def received(self, frame: SensorFrame) -> SensorFrame | None:
         """The frame :meth:`feed` completes from :func:`encode_sensor_frame` 's messages of ``frame``, fed in order
@@ -329,6 +331,10 @@ _FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's erro
 
 
 _KEEP = 8      # frames' parts kept waiting for their "servo_load"
+
+
+def _ignored(msg) -> None:
+    """A message the frames do not use."""
 
 
 def _trim(d: dict, keep: int = _KEEP) -> None:

@@ -40,6 +40,7 @@ import inspect
 import re
 import struct
 import sys
+import textwrap
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -75,7 +76,7 @@ class _Spec:
     """One message class compiled: its payload packers, its field builder and its framing constants."""
 
     __slots__ = ("cls", "msgid", "extra", "size", "unpack", "pack_msg", "pack_args", "build", "light",
-                 "build_light", "encoded", "delivered", "float_tail", "head_size", "unpack_head", "build_light_tail")
+                 "build_light", "encoded", "delivered", "float_tail", "light_of")
 
     def __init__(self, cls):
         for name in cls.fieldnames:
@@ -151,14 +152,24 @@ class _Spec:
         self.float_tail = (_FLOATS_LITTLE_ENDIAN and last_len > 0 and ftype[last] == "float" and tail_sets != sets
                            and unpacker.format.endswith(f"{last_len}f")
                            and struct.calcsize(head_format) + 4 * last_len == unpacker.size)
-        self.head_size, self.unpack_head, self.build_light_tail = 0, None, None
-        src_tail = ""
+        # light_of(data, start, stop, sysid, compid, seq): the light message of the payload data[start:stop], its
+        # truncated zeros back (as payload_of); with a float tail whose head came whole, the first branch reads it
+        head = ""
         if self.float_tail:
-            self.head_size = struct.calcsize(head_format)
-            self.unpack_head = struct.Struct(head_format).unpack_from
-            src_tail = (f"def build_light_tail(t, tail, sysid, compid, seq):\n    m = _new(_L)\n"
-                        f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{tail_sets}"
-                        f"    return m\n")
+            ns["_unpack_head"] = struct.Struct(head_format).unpack_from
+            size, head_size = unpacker.size, struct.calcsize(head_format)
+            head = (f"    if {head_size} <= plen <= {size}:\n"
+                    f"        body = data[start + {head_size}:stop]\n"
+                    f"        cut = (plen - {head_size}) & 3\n"
+                    f"        if cut:\n"
+                    f"            body += _ZEROS[:4 - cut]\n"
+                    f"        tail = memoryview(body).cast('f').tolist()\n"
+                    f"        tail += _ZERO_FLOATS[len(tail):{last_len}]\n"
+                    f"        t = _unpack_head(data, start)\n"
+                    f"        m = _new(_L)\n"
+                    f"        m._srcSystem = sysid\n        m._srcComponent = compid\n        m._seq = seq\n"
+                    f"{textwrap.indent(tail_sets, '    ')}        return m\n")
+        ns["_ZEROS"], ns["_ZERO_FLOATS"], ns["_unpack_from"] = _ZEROS, _ZERO_FLOATS, unpacker.unpack_from
         ns["_new"], ns["_Encoded"], ns["_spec"], ns["_unpack"] = object.__new__, Encoded, self, unpacker.unpack
         ns["_TEXTS"], ns["_text"] = _TEXTS, _text
         src = (f"def pack_msg(m):\n    return _pack({', '.join(a for a, _ in wire_args)})\n"
@@ -172,12 +183,15 @@ class _Spec:
                f"    t = _unpack(_pack({', '.join(b for _, b in wire_args)}))\n"
                f"    m = _new(_L)\n    seq = _link.seq\n    _link.seq = (seq + 1) & 0xFF\n"
                f"    m._srcSystem = _link.sysid\n    m._srcComponent = _link.compid\n    m._seq = seq\n"
-               f"{sets}    return m\n")
-        exec(compile(src + src_tail, f"<wire:{cls.msgname}>", "exec"), ns)
+               f"{sets}    return m\n"
+               f"def light_of(data, start, stop, sysid, compid, seq):\n    plen = stop - start\n{head}"
+               f"    t = _unpack(data[start:stop] + _ZEROS[:{self.size} - plen]) if plen < {self.size} "
+               f"else _unpack_from(data, start)\n    m = _new(_L)\n"
+               f"    m._srcSystem = sysid\n    m._srcComponent = compid\n    m._seq = seq\n{sets}    return m\n")
+        exec(compile(src, f"<wire:{cls.msgname}>", "exec"), ns)
         self.pack_msg, self.pack_args, self.build = ns["pack_msg"], ns["pack_args"], ns["build"]
         self.build_light, self.encoded, self.delivered = ns["build_light"], ns["encoded"], ns["delivered"]
-        if self.float_tail:
-            self.build_light_tail = ns["build_light_tail"]
+        self.light_of = ns["light_of"]
 
     def payload_of(self, data: bytes, start: int, stop: int) -> bytes:
         """The payload of ``size`` bytes that ``data[start:stop]`` carries: its truncated zeros back (MAVLink 2),
@@ -186,24 +200,6 @@ class _Spec:
         if stop - start < size:
             return data[start:stop] + _ZEROS[:size - (stop - start)]
         return data[start:start + size]
-
-    def light_of(self, data: bytes, start: int, stop: int, sysid: int, compid: int, seq: int):
-        """The light message of the payload ``data[start:stop]`` (:meth:`payload_of`).
-
-        A class with ``float_tail`` reads its last array from the bytes that came (its truncated floats 0.0) when
-        the rest of the payload came whole, without unpacking zeros.
-        """
-        size = self.size
-        plen = stop - start
-        if not (self.float_tail and self.head_size <= plen <= size):
-            return self.build_light(self.unpack(self.payload_of(data, start, stop)), sysid, compid, seq)
-        body = data[start + self.head_size:stop]
-        cut = len(body) & 3
-        if cut:                                    # truncated inside a float: its high bytes were zeros
-            body += _ZEROS[:4 - cut]
-        tail = memoryview(body).cast("f").tolist()
-        tail += _ZERO_FLOATS[len(tail):(size - self.head_size) >> 2]
-        return self.build_light_tail(self.unpack_head(data, start), tail, sysid, compid, seq)
 
 
 _FLOATS_LITTLE_ENDIAN = sys.byteorder == "little" and struct.calcsize("f") == 4     # memoryview's "f": "<f"
@@ -406,7 +402,8 @@ class FastEncoder:
             self.seq = (seq + 1) & 0xFF
         msgid = spec.msgid
         body = _V2_HEAD.pack(len(body), 0, 0, seq, self.sysid, self.compid, msgid & 0xFFFF, msgid >> 16) + body
-        return b"".join((b"\xfd", body, _CRC.pack(crc16(body, spec.extra))))
+        crc = crc16(body, spec.extra) if _mcrf4xx is None else _mcrf4xx(spec.extra, _mcrf4xx(body, 0xFFFF))
+        return b"".join((b"\xfd", body, _CRC.pack(crc)))
 
     def pack(self, msg) -> bytes:
         """The packet of one message: an :class:`Encoded`, a :class:`LightMessage` or a pymavlink object."""
