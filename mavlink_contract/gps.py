@@ -84,14 +84,25 @@ class GpsFix:
         """Course over ground in [0, 360), degrees clockwise from north."""
         return math.degrees(math.atan2(self.v_enu[0], self.v_enu[1])) % 360.0
 
-    def _common_fields(self) -> dict[str, int]:
+    def _common_values(self) -> tuple[int, ...]:
+        """The wire values both messages carry, in their argument order: time_usec, fix_type, lat, lon, alt, eph,
+        epv, vel, cog, satellites_visible (HIL_GPS puts vn, ve, vd before cog)."""
         lat, lon = _wire_int(self.lat_deg, DEG_E7, deg_to_e7), _wire_int(self.lon_deg, DEG_E7, deg_to_e7)
         alt = _wire_int(self.alt_m, MM_PER_M, m_to_mm)
         cog = int(round(self.course_deg * 100.0)) % 36000
-        return {"time_usec": self.time_usec, "fix_type": self.fix_type, "lat": lat, "lon": lon,
-                "alt": alt, "eph": UINT16_MAX, "epv": UINT16_MAX,
-                "vel": min(int(round(self.ground_speed_m_s * 100.0)), UINT16_MAX - 1),
-                "cog": cog, "satellites_visible": self.satellites_visible}
+        vel = min(int(round(self.ground_speed_m_s * 100.0)), UINT16_MAX - 1)
+        return (self.time_usec, self.fix_type, lat, lon, alt, UINT16_MAX, UINT16_MAX, vel, cog,
+                self.satellites_visible)
+
+    def _accuracies(self) -> tuple[int, int, int]:
+        """GPS_RAW_INT's h_acc, v_acc (mm) and vel_acc (mm/s)."""
+        return (int(round(self.h_acc_m * 1e3)), int(round(self.v_acc_m * 1e3)),
+                int(round(self.vel_acc_m_s * 1e3)))
+
+    def _velocity_ned_cm_s(self) -> tuple[int, int, int]:
+        """HIL_GPS's vn, ve, vd (cm/s): NED = (n, e, -u), as frames.enu_to_ned."""
+        e, n, u = self.v_enu
+        return int(round(float(n) * 100.0)), int(round(float(e) * 100.0)), int(round(-float(u) * 100.0))
 
     def gps_raw_int_fields(self) -> dict[str, int]:
         """Keyword arguments of MAVLink GPS_RAW_INT (integers in wire units).
@@ -100,25 +111,27 @@ class GpsFix:
         vel cm/s, cog cdeg, h_acc/v_acc mm, vel_acc mm/s; DOPs are not
         modelled (eph = epv = UINT16_MAX, "unknown"), nor is GPS yaw (0).
         """
-        return self._raw_fields(self._common_fields())
-
-    def _raw_fields(self, common: dict[str, int]) -> dict[str, int]:
-        out = dict(common)
-        out.update(alt_ellipsoid=out["alt"], h_acc=int(round(self.h_acc_m * 1e3)),
-                   v_acc=int(round(self.v_acc_m * 1e3)), vel_acc=int(round(self.vel_acc_m_s * 1e3)),
-                   hdg_acc=0, yaw=0)
-        return out
+        return dict(zip(_GPS_RAW_INT_ARGS, _gps_raw_int_args(self, self._common_values())))
 
     def hil_gps_fields(self, gps_id: int = 0) -> dict[str, int]:
         """Keyword arguments of MAVLink HIL_GPS (vn/ve/vd in cm/s, NED)."""
-        return self._hil_fields(self._common_fields(), gps_id)
+        return dict(zip(_HIL_GPS_ARGS, _hil_gps_args(self, self._common_values(), gps_id)))
 
-    def _hil_fields(self, common: dict[str, int], gps_id: int = 0) -> dict[str, int]:
-        out = dict(common)
-        e, n, u = self.v_enu                 # NED = (n, e, -u), as frames.enu_to_ned
-        out.update(vn=int(round(float(n) * 100.0)), ve=int(round(float(e) * 100.0)),
-                   vd=int(round(-float(u) * 100.0)), id=gps_id, yaw=0)
-        return out
+
+_GPS_RAW_INT_ARGS = ("time_usec", "fix_type", "lat", "lon", "alt", "eph", "epv", "vel", "cog", "satellites_visible",
+                     "alt_ellipsoid", "h_acc", "v_acc", "vel_acc", "hdg_acc", "yaw")
+_HIL_GPS_ARGS = ("time_usec", "fix_type", "lat", "lon", "alt", "eph", "epv", "vel", "vn", "ve", "vd", "cog",
+                 "satellites_visible", "id", "yaw")
+
+
+def _gps_raw_int_args(fix: GpsFix, common: tuple) -> tuple:
+    """GPS_RAW_INT's arguments in ``*_encode`` order (:data:`_GPS_RAW_INT_ARGS`): alt_ellipsoid = alt, no yaw."""
+    return (*common, common[4], *fix._accuracies(), 0, 0)
+
+
+def _hil_gps_args(fix: GpsFix, common: tuple, gps_id: int = 0) -> tuple:
+    """HIL_GPS's arguments in ``*_encode`` order (:data:`_HIL_GPS_ARGS`): the velocity before cog, no yaw."""
+    return (*common[:8], *fix._velocity_ned_cm_s(), common[8], common[9], gps_id, 0)
 
 
 def _wire_int(value: float, scale: float, encode) -> int:
@@ -138,8 +151,8 @@ def _wire_int(value: float, scale: float, encode) -> int:
 
 def encode_fix(mav: mavlink.MAVLink, fix: GpsFix) -> list:
     """GPS_RAW_INT and HIL_GPS of one fix (GPS_RAW_INT first)."""
-    common = fix._common_fields()
-    return [mav.gps_raw_int_encode(**fix._raw_fields(common)), mav.hil_gps_encode(**fix._hil_fields(common))]
+    common = fix._common_values()
+    return [mav.gps_raw_int_encode(*_gps_raw_int_args(fix, common)), mav.hil_gps_encode(*_hil_gps_args(fix, common))]
 
 
 class GpsFixDecoder:

@@ -302,6 +302,23 @@ class SensorFrameDecoder:
         v = np.empty(wire_values.F_LEN)
         status = wire_values.frame_as_received(readings, t, float(frame.pressure_hpa),
                                                _NO_TRUTH if truth is None else _f64(truth), v)
+        if not status:                     # nothing refused, t in range: the usual frame
+            t_rx = v.item(wire_values.F_T)
+        else:
+            t_rx = self._time_received(status, t, v)
+            if t_rx is None:
+                return None
+        fixes = ()
+        if self._fixes:
+            fixes = tuple(self._fixes)
+            self._fixes = []
+        if truth is not None:
+            truth = None if status & wire_values.TRUTH_NONFINITE else v[_TRUTH_PART]
+        return SensorFrame(t_rx, v[_READINGS_PART], fixes, truth, v.item(wire_values.F_PRESSURE))
+
+    def _time_received(self, status: int, t: float, v: np.ndarray) -> float | None:
+        """:meth:`received` 's frame time from ``frame_as_received`` 's nonzero ``status``, the rejections counted;
+        None where :meth:`feed` completes no frame (OverflowError where the packing raises)."""
         if status & wire_values.OVERFLOW:
             raise OverflowError(_FLOAT32_OVERFLOW)
         if status & wire_values.PRESSURE_REFUSED:
@@ -317,11 +334,7 @@ class SensorFrameDecoder:
         if status & wire_values.SERVO_NONFINITE or mismatch:
             self.rejected += 1
             return None
-        fixes = tuple(self._fixes) if self._fixes else ()
-        self._fixes = []
-        if truth is not None:
-            truth = None if status & wire_values.TRUTH_NONFINITE else v[_TRUTH_PART]
-        return SensorFrame(t_rx, v[_READINGS_PART], fixes, truth, v.item(wire_values.F_PRESSURE))
+        return t_rx
 
 
 _NO_TRUTH = np.empty(0)
@@ -468,6 +481,9 @@ def received_answer(a: Answer, scale: ActuatorScale, psi_near: float | None = No
         _f64(a.ref_pos) if has_ref else _NO_VECTOR, _f64(a.ref_vel) if has_ref else _NO_VECTOR,
         float(a.ref_psi) if has_ref else math.nan, has_ref, _f64(a.est_pos), _f64(a.est_vel), _f64(a.u),
         scale.thrust_n, scale.torque_nm, math.nan if psi_near is None else float(psi_near), out)
+    if not status:                          # every field finite, none beyond float32
+        target = (out[_TARGET_PART], out.item(wire_values.A_PSI)) if has_ref else None
+        return target, out[_ESTIMATE_PART], usec(a.t) * 1e-6, out[_U_PART]
     if status & wire_values.OVERFLOW:
         raise OverflowError(_FLOAT32_OVERFLOW)
     target = None

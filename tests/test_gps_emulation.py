@@ -277,3 +277,31 @@ def test_overrides_and_unreadable_file(tmp_path):
         load_sensors(overrides={"latecny_s": 0.1})
     with pytest.raises(ParamError, match="cannot read"):
         load_sensors(tmp_path / "nope.yaml")
+
+
+def test_encoded_fix_is_the_fields_packed():
+    """encode_fix passes the fields positionally, in the order of pymavlink's ``*_encode`` arguments: the packets of
+    the keyword fields (whose values test_mavlink_fields_pack checks), fix after fix (random positions and
+    velocities, a fix at rest whose course is 0)."""
+    import inspect
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from mavlink_contract import gps
+    from mavlink_contract.gps import encode_fix
+
+    for names, encode in ((gps._GPS_RAW_INT_ARGS, mavlink.MAVLink.gps_raw_int_encode),
+                          (gps._HIL_GPS_ARGS, mavlink.MAVLink.hil_gps_encode)):
+        assert names == tuple(inspect.signature(encode).parameters)[1:]
+
+    emu = DgpsEmulator(seed=3)
+    rng = np.random.default_rng(5)
+    fixes = [f for k in range(200) for f in emu.sample(0.1 * k, rng.normal(0, 50, 3), rng.normal(0, 5, 3))]
+    fixes.append(dataclasses.replace(fixes[0], v_enu=(0.0, 0.0, 0.0)))
+    assert len(fixes) > 150
+    mav = mavlink.MAVLink(None)
+    for f in fixes:
+        raw, hil = encode_fix(mav, f)
+        assert raw.pack(mav) == mavlink.MAVLink_gps_raw_int_message(**f.gps_raw_int_fields()).pack(mav)
+        assert hil.pack(mav) == mavlink.MAVLink_hil_gps_message(**f.hil_gps_fields()).pack(mav)
+    assert f.hil_gps_fields(gps_id=2)["id"] == 2 and f.gps_raw_int_fields()["alt_ellipsoid"] == f.gps_raw_int_fields()["alt"]

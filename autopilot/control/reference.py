@@ -643,7 +643,7 @@ class Trajectory:
             packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
         else:
             seg = self._segs[_leg_point(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot, packed)]
-        packed.setflags(write=False)           # (cheaper than through .flags)
+        packed.setflags(False)                 # write=False, positional: cheaper than by keyword or .flags
         return _new_reference(t, packed, seg, done)
 
     __call__ = evaluate
