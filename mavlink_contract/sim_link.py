@@ -236,7 +236,7 @@ class SensorFrameDecoder:
         """Kept for its frame, ENU/FLU as :func:`frames.euler_ned_to_enu` and :func:`frames.body_rates_frd_to_flu`
         map it (phi = roll, theta = -pitch, psi = wrap(pi/2 - yaw); (p, -q, -r))."""
         roll, pitch, yaw, p, q, r = msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed
-        if not math.isfinite(roll + pitch + yaw + p + q + r):      # float32 fields: as _all_finite
+        if not _all_finite((roll, pitch, yaw, p, q, r)):
             self.rejected += 1
             return
         att = self._att
@@ -481,9 +481,6 @@ def received_answer(a: Answer, scale: ActuatorScale, psi_near: float | None = No
         _f64(a.ref_pos) if has_ref else _NO_VECTOR, _f64(a.ref_vel) if has_ref else _NO_VECTOR,
         float(a.ref_psi) if has_ref else math.nan, has_ref, _f64(a.est_pos), _f64(a.est_vel), _f64(a.u),
         scale.thrust_n, scale.torque_nm, math.nan if psi_near is None else float(psi_near), out)
-    if not status:                          # every field finite, none beyond float32
-        target = (out[_TARGET_PART], out.item(wire_values.A_PSI)) if has_ref else None
-        return target, out[_ESTIMATE_PART], usec(a.t) * 1e-6, out[_U_PART]
     if status & wire_values.OVERFLOW:
         raise OverflowError(_FLOAT32_OVERFLOW)
     target = None
