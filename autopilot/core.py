@@ -38,6 +38,7 @@ from autopilot.mission_follower import MissionFollower, item_position_enu
 from dynamics.compiled import saturate_finite_into
 from dynamics.config import ParamError
 from dynamics.equilibrium import hover_equilibrium
+from dynamics.jit import entry_on_first_call
 from dynamics.model import TiltrotorModel
 from mavlink_contract import modes
 from mavlink_contract.geodesy import Home, geodetic_to_enu
@@ -64,6 +65,9 @@ SENSOR_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 SLACK_ANGLE_RAD = math.radians(10.0)
 #: Modes whose phases fly on the ground or through lift-off and touchdown (the load lies or is set down).
 _GROUND_PHASES = (LandedState.ON_GROUND, LandedState.TAKEOFF, LandedState.LANDING)
+#: saturate_finite_into at Autopilot.control_step's one call site: the law's command converted there, the held
+#: command and the output its own 4-vectors, the limits VehicleParams' read-only ones
+_saturate_finite_into = entry_on_first_call(saturate_finite_into, globals(), "_saturate_finite_into")
 
 
 class Autopilot:
@@ -366,7 +370,7 @@ class Autopilot:
             self.cycle.append((t, "motors up"))
         try:
             u = self.law().step(self._law_estimate(), ref, self.model, self.dt)
-            u = np.ascontiguousarray(u, dtype=float).reshape(4)     # as saturate_finite_into takes it
+            u = np.ascontiguousarray(u, dtype=float).reshape(4)     # as _saturate_finite_into takes it
         except Exception as exc:          # a plug-in's bug too: hold the last command, say why
             self.law_error = f"{type(exc).__name__}: {exc}"
             self.say(mavlink.MAV_SEVERITY_CRITICAL, f"law {self.law_name} failed: {exc}"[:50])
@@ -374,7 +378,7 @@ class Autopilot:
         limits, held = self.model.params, self.u
         self.u = np.empty(4)
         # VehicleParams.saturate, the held command where u has a NaN or an infinity: one compiled call
-        saturate_finite_into(u, held, limits.u_min, limits.u_max, self.u)
+        _saturate_finite_into(u, held, limits.u_min, limits.u_max, self.u)
         return self.u
 
     def _law_estimate(self) -> np.ndarray:

@@ -18,6 +18,7 @@ import numpy as np
 from . import compiled
 from .actuators import ActuatorDynamics
 from .contact import GROUND_Z, GroundContact
+from .jit import entry_on_first_call
 from .model import TiltrotorModel
 from .state import State
 from .tether import (FreeLoadVehicle, cable_angles, load_jacobian, load_position_velocity, retaut,
@@ -51,6 +52,20 @@ def advance(model: TiltrotorModel, x: np.ndarray, u: np.ndarray, dt: float, subs
 
 MAX_EVENTS_PER_SUBSTEP = 8
 _NO_FORCE = np.empty(0)
+#: compiled.taut_tension_and_rk4 at Plant.update_with_tension's one call site: every array is the plant's own, or
+#: converted there to a contiguous float vector of its length
+_taut_tension_and_rk4 = entry_on_first_call(compiled.taut_tension_and_rk4, globals(), "_taut_tension_and_rk4")
+
+
+def _generalized_force(d) -> np.ndarray:
+    """The generalized disturbance ``d`` (10, None: zeros) as a contiguous float vector (ValueError for another
+    length)."""
+    if d is None:
+        return np.zeros(10)
+    d = np.ascontiguousarray(d, dtype=float)
+    if d.shape != (10,):
+        raise ValueError(f"the generalized disturbance holds 10 values, got shape {d.shape}")
+    return d
 
 
 def _rk4(f, x: np.ndarray, h: float) -> np.ndarray:
@@ -175,7 +190,7 @@ class Plant:
         n, h = self._substeps(dt)
         u_applied = compiled.saturate(np.asarray(u, dtype=float), self._u_min, self._u_max)
         self.last_input = u_applied
-        self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
+        self._d = _generalized_force(d)
         d_kernel = _NO_FORCE if d is None else self._d
         if not self.cable and self.contact is None and self.actuators is None:
             self.state = State.adopt(compiled.rk4(self._kernel_params, self.state.x, u_applied, d_kernel, h, n))
@@ -202,16 +217,17 @@ class Plant:
         """
         n, h = self._substeps(dt)
         x = self.state.x
-        if not self._one_call_possible(n, x, h):
+        u = np.ascontiguousarray(u, dtype=float)
+        if u.shape != (4,) or not self._one_call_possible(n, x, h):
             return self._tension_then_update(u, dt, d)
         d_start = self._d                   # what tension_and_load reads: the last period's disturbance
-        self._d = np.zeros(10) if d is None else np.asarray(d, dtype=float)
+        self._d = _generalized_force(d)
         # the rod's update steps without a disturbance when there is none; the cable's substep with its zeros
         d_step = self._d if self.cable or d is not None else _NO_FORCE
         us, y, load = np.empty(4), np.empty(20), np.empty(3)
         end = np.empty(1) if self.cable else _NO_FORCE          # the cable's tension at the step's end
-        t = compiled.taut_tension_and_rk4(self._kernel_params, x, np.asarray(u, dtype=float), self._u_min, self._u_max,
-                                          d_start, d_step, h, n, us, y, load, end)
+        t = _taut_tension_and_rk4(self._kernel_params, x, u, self._u_min, self._u_max, d_start, d_step, h, n, us, y,
+                                  load, end)
         if self.cable and not self._stays_taut_in_the_air(y, end.item(0)):
             self._d = d_start               # the period again, on the path that locates the event
             return self._tension_then_update(u, dt, d)

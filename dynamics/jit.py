@@ -8,6 +8,9 @@ once (about 20 s), never a mix. The directory is ``$TILTROTOR_JIT_CACHE`` or
 ``~/.cache/tiltrotor-sitl/numba``, so an installed wheel caches too.
 
 Kernels are compiled with IEEE semantics (no ``fastmath``), on the first call, never at import.
+
+A hot call site may skip numba's per-call type dispatch with :func:`entry_on_first_call`: its first call
+binds the site's name to the compiled overload itself.
 """
 
 from __future__ import annotations
@@ -90,6 +93,73 @@ def float_array(a, _ndarray=np.ndarray, _float64=_FLOAT64):
     (a kernel's result carries an equal dtype that is not numpy's own object, so ``is`` would not do).
     """
     return a if type(a) is _ndarray and a.dtype == _float64 else np.asarray(a, dtype=float)
+
+
+#: Set (to anything but "" or "0") to check every call of an :func:`entry_on_first_call` site against its first
+#: call's argument types; the test suite sets it.
+CHECK_ENTRY_TYPES_ENV = "TILTROTOR_CHECK_ENTRY_TYPES"
+
+
+def entry_on_first_call(kernel, namespace: dict, name: str):
+    """A stand-in for the kernel ``kernel`` at one call site, bound as ``namespace[name]`` (the module's globals).
+
+    Its first call goes through numba's dispatcher, which compiles or loads the overload for the arguments'
+    types, and then rebinds ``namespace[name]`` to that overload's compiled entry point. Later calls skip the
+    dispatcher's type resolution: about 0.5 us a call in a flight, 5 us of a control period's 10 kernel calls.
+
+    The entry point converts its arguments as the overload's types say and does not check an array's number of
+    dimensions or layout. So a site may use this only when every call passes the types of its first call:
+    arrays the caller builds, or has converted, itself. With the environment variable
+    :data:`CHECK_ENTRY_TYPES_ENV` set, every call is checked against the first call's types instead (TypeError
+    on a change). Without numba's compiler (``NUMBA_DISABLE_JIT``), ``namespace[name]`` becomes ``kernel``.
+    """
+    def first_call(*args):
+        result = kernel(*args)
+        if not hasattr(kernel, "overloads"):
+            namespace[name] = kernel
+            return result
+        types = tuple(kernel.typeof_pyval(a) for a in args)
+        entry = kernel.overloads[types].entry_point
+        namespace[name] = _type_checked(entry, args, name) if _checking_entry_types() else entry
+        return result
+
+    first_call.__name__ = first_call.__qualname__ = name
+    first_call.__doc__ = kernel.__doc__
+    return first_call
+
+
+def _checking_entry_types() -> bool:
+    return os.environ.get(CHECK_ENTRY_TYPES_ENV, "") not in ("", "0")
+
+
+def _type_checked(entry, first_args: tuple, name: str):
+    """``entry`` behind a check that each call's arguments are of the kinds of ``first_args`` (:func:`_value_kind`)."""
+    want = tuple(map(_value_kind, first_args))
+
+    def checked(*args):
+        got = tuple(map(_value_kind, args))
+        if got != want:
+            changed = [f"argument {i}: {a} instead of {b}" for i, (a, b) in enumerate(zip(got, want)) if a != b]
+            raise TypeError(f"{name}: the call's arguments differ from its first call's "
+                            f"({'; '.join(changed) or f'{len(got)} arguments instead of {len(want)}'})")
+        return entry(*args)
+
+    return checked
+
+
+def _value_kind(a):
+    """What an overload's entry point reads of an argument: an array's dtype, dimensions and layout (read-only or
+    not, the same code), a scalar's kind."""
+    if isinstance(a, np.ndarray):
+        f = a.flags
+        return a.dtype.str, a.ndim, "C" if f.c_contiguous else ("F" if f.f_contiguous else "A")
+    if isinstance(a, (bool, np.bool_)):
+        return "bool"
+    if isinstance(a, (int, np.integer)):
+        return "int"
+    if isinstance(a, (float, np.floating)):
+        return "float"
+    return type(a)
 
 
 def kernel(fn=None, **options):

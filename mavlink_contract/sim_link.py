@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from dynamics.jit import float_array as _f64
+from dynamics.jit import entry_on_first_call
 
 from . import wire_values
 from .geodesy import Home, isa_altitude_m
@@ -293,15 +293,16 @@ class SensorFrameDecoder:
         frame by frame, and the flight logs of both paths are the same). None where :meth:`feed` completes no
         frame: a non-finite attitude or servo value (counted in ``rejected``).
         """
-        truth, readings = frame.truth, _f64(frame.readings)
-        if truth is not None and len(truth) != 20:
-            raise ValueError(f"a frame's truth holds the 20-state, got {len(truth)} values")
+        truth, readings = frame.truth, np.ascontiguousarray(frame.readings, dtype=float)
+        if truth is not None:
+            truth = np.ascontiguousarray(truth, dtype=float)
+            if truth.shape != (20,):
+                raise ValueError(f"a frame's truth holds the 20-state, got shape {truth.shape}")
         if readings.shape != (N_READINGS,):
             raise ValueError(f"a frame's readings hold {N_READINGS} values, got shape {readings.shape}")
         t = float(frame.t)
         v = np.empty(wire_values.F_LEN)
-        status = wire_values.frame_as_received(readings, t, float(frame.pressure_hpa),
-                                               _NO_TRUTH if truth is None else _f64(truth), v)
+        status = _frame_as_received(readings, t, float(frame.pressure_hpa), _NO_TRUTH if truth is None else truth, v)
         if not status:                     # nothing refused, t in range: the usual frame
             t_rx = v.item(wire_values.F_T)
         else:
@@ -338,6 +339,9 @@ class SensorFrameDecoder:
 
 
 _NO_TRUTH = np.empty(0)
+#: wire_values.frame_as_received at SensorFrameDecoder.received's one call site: the frame's vectors converted and
+#: checked there, the output a new vector
+_frame_as_received = entry_on_first_call(wire_values.frame_as_received, globals(), "_frame_as_received")
 _READINGS_PART = slice(wire_values.F_READINGS, wire_values.F_READINGS + N_READINGS)
 _TRUTH_PART = slice(wire_values.F_TRUTH, wire_values.F_T)
 _FLOAT32_OVERFLOW = "float too large to pack with f format"      # struct's error, as the messages' packing raises it
@@ -373,6 +377,10 @@ class ActuatorScale:
 
     thrust_n: float = 17.0
     torque_nm: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "thrust_n", float(self.thrust_n))      # floats, as the compiled decoder takes them
+        object.__setattr__(self, "torque_nm", float(self.torque_nm))
 
     @classmethod
     def of(cls, params) -> "ActuatorScale":
@@ -476,11 +484,18 @@ def received_answer(a: Answer, scale: ActuatorScale, psi_near: float | None = No
     (:func:`wire_values.answer_as_received`), the time from ``time_usec``.
     """
     has_ref = a.ref_pos is not None
+    ref_pos = np.ascontiguousarray(a.ref_pos, dtype=float) if has_ref else _NO_VECTOR
+    ref_vel = np.ascontiguousarray(a.ref_vel, dtype=float) if has_ref else _NO_VECTOR
+    est_pos, est_vel = np.ascontiguousarray(a.est_pos, dtype=float), np.ascontiguousarray(a.est_vel, dtype=float)
+    u = np.ascontiguousarray(a.u, dtype=float)
+    if ref_pos.shape != (3,) or ref_vel.shape != (3,) or est_pos.shape != (3,) or est_vel.shape != (3,) \
+            or u.shape != (4,):
+        raise ValueError(f"an answer holds 3-vectors and 4 inputs, got shapes {ref_pos.shape}, {ref_vel.shape}, "
+                         f"{est_pos.shape}, {est_vel.shape} and {u.shape}")
     out = np.empty(wire_values.A_LEN)
-    status = wire_values.answer_as_received(
-        _f64(a.ref_pos) if has_ref else _NO_VECTOR, _f64(a.ref_vel) if has_ref else _NO_VECTOR,
-        float(a.ref_psi) if has_ref else math.nan, has_ref, _f64(a.est_pos), _f64(a.est_vel), _f64(a.u),
-        scale.thrust_n, scale.torque_nm, math.nan if psi_near is None else float(psi_near), out)
+    status = _answer_as_received(ref_pos, ref_vel, float(a.ref_psi) if has_ref else math.nan, has_ref, est_pos,
+                                 est_vel, u, scale.thrust_n, scale.torque_nm,
+                                 math.nan if psi_near is None else float(psi_near), out)
     if status & wire_values.OVERFLOW:
         raise OverflowError(_FLOAT32_OVERFLOW)
     target = None
@@ -495,6 +510,9 @@ _TARGET_PART, _ESTIMATE_PART, _U_PART = (slice(wire_values.A_TARGET, wire_values
                                        slice(wire_values.A_U, wire_values.A_LEN))
 _NO_VECTOR = np.zeros(3)
 _NO_VECTOR.flags.writeable = False      # as a Reference's vectors: one compiled signature either way
+#: wire_values.answer_as_received at received_answer's one call site: the answer's vectors converted and checked
+#: there, the output a new vector
+_answer_as_received = entry_on_first_call(wire_values.answer_as_received, globals(), "_answer_as_received")
 
 
 # ---------------------------------------------------------------------------- bytes

@@ -35,6 +35,7 @@ from autopilot.endpoint import AutopilotEndpoint
 from autopilot.estimation.force_noise import ForceNoise
 from configuration import Configuration, data_path, load_config, split_set
 from dynamics.config import ParamError, params_path
+from dynamics.jit import entry_on_first_call
 from dynamics.kinematics import COORDINATE_NAMES
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
@@ -238,6 +239,11 @@ def divergence(x: np.ndarray, ref_pos: np.ndarray, t: float) -> tuple[ExitStatus
     return None
 
 
+#: inside_bounds at fly's one call site: the plant's state and the reference position the SITL decoded (float vectors
+#: of their own), the usual period's check of divergence in one call
+_inside_bounds = entry_on_first_call(inside_bounds, globals(), "_inside_bounds")
+
+
 class Pilot:
     """The ground station's part of the flight cycle from a landed start, as ``tiltrotor launch`` flies it.
 
@@ -294,7 +300,8 @@ def fly(flight: Flight, duration: float, progress: Callable[[float], None] | Non
         if u is None:
             status = (ExitStatus.NONFINITE, f"no answer to the frame at t = {v.t:.2f} s")
             break
-        stop = divergence(v.state.x, flight.sitl.ref_pos, v.t)
+        x = v.state.x
+        stop = None if _inside_bounds(x, flight.sitl.ref_pos) else divergence(x, flight.sitl.ref_pos, v.t)
         if stop is not None:
             status = stop
             break

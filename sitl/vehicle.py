@@ -19,6 +19,7 @@ from dynamics.config import ParamError
 from dynamics.contact import GROUND_Z, check_contact_substep
 from dynamics.equilibrium import hover_equilibrium
 from dynamics.integrate import Plant
+from dynamics.jit import entry_on_first_call
 from dynamics.kinematics import readings_into
 from dynamics.model import TiltrotorModel
 from dynamics.params import VehicleParams
@@ -30,6 +31,10 @@ from mavlink_contract.sim_link import N_READINGS, READING_PARTS, SensorFrame
 
 from .config import SitlConfig
 from .gps import DgpsEmulator, SensorParams
+
+#: readings_into at SitlVehicle.sensors' one call site (the plant's state and a new vector)
+_readings_into = entry_on_first_call(readings_into, globals(), "_readings_into")
+
 
 def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
     """Which readings (:func:`dynamics.kinematics.readings_into`: eta, body rates, alpha, alpha_dot, gamma,
@@ -232,7 +237,7 @@ class SitlVehicle:
         """Readings at the current time t_k (noise drawn per reading, seeded), with the true state if ``truth``."""
         x = self.plant.state.x
         v = np.empty(N_READINGS)
-        readings_into(x, v)             # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
+        _readings_into(x, v)            # eta, body rates omega_B = W_eta eta_dot (2.39), alpha, alpha_dot, gamma, gamma_dot
         fixes = self.gps.sample_state(self.t, x)
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._noise_draw()

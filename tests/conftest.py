@@ -1,3 +1,4 @@
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -6,8 +7,13 @@ import numpy as np
 import pytest
 
 from dynamics.equilibrium import hover_equilibrium
+from dynamics.jit import CHECK_ENTRY_TYPES_ENV
 from dynamics.model import TiltrotorModel
 from dynamics.params import load_vehicle
+
+# every entry_on_first_call site (bound at its first call) checks its arguments on every call, in this process and
+# in the ones it starts
+os.environ[CHECK_ENTRY_TYPES_ENV] = "1"
 
 
 @pytest.fixture(scope="session")

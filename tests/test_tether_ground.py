@@ -283,7 +283,7 @@ def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monk
     gives before ``update(u)``, and the same state after, bit for bit -- the rod and the taut cable in the air on
     the fused call (the cable going slack on the separate ones, from the period where it does), with substeps and
     on the ground on the separate ones."""
-    from dynamics import compiled
+    from dynamics import compiled, integrate
 
     sets = dict(sets)
     yank = sets.pop("yank", False)
@@ -292,7 +292,7 @@ def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monk
                         "vehicle": {k: v for k, v in sets.items() if k not in sitl_keys}}, command="sitl")
     a, b = (SitlVehicle(conf.vehicle, conf.sitl, conf.gps) for _ in range(2))
     calls, kernel = [], compiled.taut_tension_and_rk4
-    monkeypatch.setattr(compiled, "taut_tension_and_rk4", lambda *args: calls.append(1) or kernel(*args))
+    monkeypatch.setattr(integrate, "_taut_tension_and_rk4", lambda *args: calls.append(1) or kernel(*args))
     rng = np.random.default_rng(4)
     trim = a.equilibrium.u
     slackened_after_the_fused_call = []        # periods whose fused step went slack: done again on the separate calls

@@ -44,7 +44,7 @@ import numpy as np
 
 from dynamics.compiled import G as _K_GRAVITY
 from dynamics.compiled import bias_force, input_matrix, mass_matrix_and_bias_forces
-from dynamics.jit import kernel
+from dynamics.jit import entry_on_first_call, kernel
 from dynamics.kinematics import (body_thrust_kernel, drag_torque_ratio, euler_rate_matrix_kernel,
                                  load_offset_jacobian_kernel, load_offset_kernel, rotation_body_to_world_kernel,
                                  wrap_angle_kernel)
@@ -773,13 +773,19 @@ def cascade_step(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, cs: 
 
 def cascade_output_vector(x: np.ndarray, ref, model: TiltrotorModel, gains: GainSet, mode: str, state_mode: str,
                           s: np.ndarray, dt: float) -> np.ndarray:
-    """:func:`cascade_kernel` 's output (O_* layout, a new array) in ``mode`` from the state vector ``s`` (S_* layout,
-    read only) that ``state_mode`` left."""
+    """:func:`cascade_kernel` 's output (O_* layout, a new array) in ``mode`` from the state vector ``s`` that
+    ``state_mode`` left (read only: :func:`state_vector` 's, or a step's ``O_NEXT`` part)."""
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape != (20,):
+        raise ValueError(f"the cascade's estimate is x = [q, q_dot], 20 values; got shape {x.shape}")
     m, r, P, table, opts = _packed(mode, model, gains, ref)
     o = np.empty(O_OUT_LEN)
-    cascade_kernel(m, _mode_index(state_mode), np.ascontiguousarray(x, dtype=float), r, model._kernel_params, P,
-                   table, opts, s, float(dt), o)
+    _cascade_kernel(m, _mode_index(state_mode), x, r, model._kernel_params, P, table, opts, s, float(dt), o)
     return o
+
+
+#: cascade_kernel at cascade_output_vector's one call site: the estimate converted there, the rest packed here
+_cascade_kernel = entry_on_first_call(cascade_kernel, globals(), "_cascade_kernel")
 
 
 def output_from_vector(mode: str, o: np.ndarray) -> CascadeOutput:

@@ -45,7 +45,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from dynamics.jit import kernel
+from dynamics.jit import entry_on_first_call, kernel
 from dynamics.kinematics import wrap_angle
 
 __all__ = [
@@ -346,6 +346,10 @@ def _leg_point(D, starts, inv, exps, t, psi, psi_dot, psi_ddot, out):
     return i
 
 
+#: _leg_point at Trajectory.evaluate's one call site: the trajectory's own arrays, float times and yaws, a new vector
+_leg_point_at = entry_on_first_call(_leg_point, globals(), "_leg_point_at")
+
+
 # ----------------------------------------------------------------------------
 # Trajectory
 # ----------------------------------------------------------------------------
@@ -642,7 +646,8 @@ class Trajectory:
             packed[:PACKED_PSI] = held.reshape(PACKED_PSI)
             packed[PACKED_PSI], packed[PACKED_PSI_DOT], packed[PACKED_PSI_DDOT] = psi, psi_dot, psi_ddot
         else:
-            seg = self._segs[_leg_point(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot, packed)]
+            seg = self._segs[_leg_point_at(self._D, self._starts, self._inv, _EXPS, t, psi, psi_dot, psi_ddot,
+                                           packed)]
         packed.setflags(False)                 # write=False, positional: cheaper than by keyword or .flags
         return _new_reference(t, packed, seg, done)
 

@@ -19,13 +19,17 @@ import math
 
 import numpy as np
 
+from dynamics.jit import entry_on_first_call
 from dynamics.jit import float_array as _f64
+from mavlink_contract.sim_link import N_READINGS
 
 from .baro import BaroHeight
 from .filter_kernels import truth_state
 from .lkfui import Estimate, LkfuiParams, load_estimator, make_estimator, steady_covariance
 
 ESTIMATORS = ("truth", "lkfui", "kf")
+#: truth_state at StateEstimator.update's one call site: the frame's vectors converted and checked there
+_truth_state = entry_on_first_call(truth_state, globals(), "_truth_state")
 
 
 class StateEstimator:
@@ -44,7 +48,7 @@ class StateEstimator:
         if kind not in ESTIMATORS:
             raise ValueError(f"unknown estimator {kind!r} (known: {', '.join(ESTIMATORS)})")
         self.kind = kind
-        self.beta = beta
+        self.beta = float(beta)
         self.params = params if params is not None else load_estimator()
         if kind != "truth":
             self.params = self.params.with_overrides({"filter": "lkfui" if kind == "lkfui" else "lkf"})
@@ -86,8 +90,12 @@ class StateEstimator:
             if truth is None:
                 raise ValueError("truth estimator needs the true state")
             # eta, alpha, gamma and their rates, W_eta^-1 omega_B (2.39): one compiled call
+            readings, truth = np.ascontiguousarray(readings, dtype=float), np.ascontiguousarray(truth, dtype=float)
+            if readings.shape != (N_READINGS,) or truth.shape != (20,):
+                raise ValueError(f"a frame holds {N_READINGS} readings and the 20-state, got shapes {readings.shape} "
+                                 f"and {truth.shape}")
             x = np.empty(20)
-            truth_state(readings, self.beta, _f64(truth), x)
+            _truth_state(readings, self.beta, truth, x)
             return x
         if self.filter is None:
             if truth is not None:
