@@ -237,8 +237,7 @@ class Autopilot:
         self._pending = ("offboard", traj)
 
     def _apply_pending(self, t: float) -> None:
-        if self._pending is None:
-            return
+        """Enter the flight mode a command asked for (``_pending``, not None) since the last frame."""
         kind, arg = self._pending
         self._pending = None
         pos, psi = self._pos_psi()
@@ -310,10 +309,9 @@ class Autopilot:
             self._pending = ("hold", None)
 
     def _advance_phase(self, t: float) -> None:
-        """What follows a finished phase: hold after a take-off (or the mission), the ground after a landing."""
+        """What follows a finished phase (``phase.done``): hold after a take-off (or the mission), the ground after a
+        landing."""
         ph = self.phase
-        if not ph.done:
-            return
         if isinstance(ph, phases.TakeoffPhase):
             self.cycle.append((t, f"take-off done (swing settled in {ph.settle_time_s or 0.0:.1f} s)"))
             if self.flight_mode == FlightMode.MISSION:
@@ -348,7 +346,8 @@ class Autopilot:
             self._first_frame(t, frame)
         self._gps_failsafe(t)
         self._gcs_failsafe(t)
-        self._apply_pending(t)
+        if self._pending is not None:
+            self._apply_pending(t)
         f_r, f_l = thrust.tolist()
         ref = self.phase.reference(t, self.x_hat, f_r + f_l)
         if isinstance(self.phase, _FollowerPhase) and self.phase.core_events is not None:
@@ -356,8 +355,10 @@ class Autopilot:
             self._handle_follower_events(t, events)
         self.landed_state = self.phase.landed_state
         self.ref = ref
-        self._advance_phase(t)
-        self._auto_disarm(t)
+        if self.phase.done:
+            self._advance_phase(t)
+        if self.armed and self._ground_idle():
+            self._auto_disarm(t)
         if not self.armed or self._ground_idle():
             self._flying = False
             self.u = self._idle_command()
@@ -422,8 +423,7 @@ class Autopilot:
         return self.model.params.saturate(u)
 
     def _auto_disarm(self, t: float) -> None:
-        if not (self.armed and self._ground_idle()):
-            return
+        """Disarm once armed and idle on the ground (``_ground_idle``) for the configured time."""
         if self._ground_since is None:
             self._ground_since = t
         limit = self.cfg.disarm_land_s if self._touched_down else self.cfg.disarm_preflight_s

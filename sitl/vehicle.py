@@ -165,27 +165,30 @@ class SitlVehicle:
         With ``tether_row``, returns :meth:`tether_row` ``(u)`` at the period's start (the plant computes it with
         its step: :meth:`dynamics.integrate.Plant.update_with_tension`), else None.
         """
-        plant, dt = self.plant, self.dt
+        plant, dt, contact = self.plant, self._dt, self.plant.contact
         self.d = self.disturbance(self.t) if self.disturbance is not None else self._no_disturbance
-        sink_before, touching_before = -plant.state.x.item(12), self.on_ground()
+        sink_before = -plant.state.x.item(12)
+        touching_before = contact is not None and contact.gear.touching        # on_ground(), as below
         row = None
         if tether_row:
             taut = plant.taut
             row = _tether_columns(*plant.update_with_tension(u, dt, self.d), taut, touching_before)
         else:
             plant.update(u, dt, self.d)
-        touching = self.on_ground()
+        touching = contact is not None and contact.gear.touching
         if touching and not touching_before:
             self.landings.append((self.k * dt + dt, max(0.0, sink_before, -float(plant.state.x[12]))))
         self.u = plant.last_input
         self.k += 1
         self.t = self.k * dt
-        if plant.contact is not None and not self.crash_reason:
+        if contact is not None and not self.crash_reason and (touching or contact.gear.new_touchdowns
+                                                              or plant.state.x.item(2) < GROUND_Z):
             self._check_crash(touching)
         return row
 
     def _check_crash(self, touching: bool) -> None:
-        """Set ``crash_reason`` after a period that ended ``touching`` the ground (any gear point) or not."""
+        """Set ``crash_reason`` after a period that ended ``touching`` the ground (any gear point) or not: only
+        then, after new touchdowns or with the body below the ground can it be set."""
         c, x, gear = self.config, self.plant.state.x, self.plant.contact.gear
         for speed in (gear.take_touchdowns() if gear.new_touchdowns else ()):
             self.touchdowns.append((self.t, speed))
