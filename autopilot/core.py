@@ -357,9 +357,10 @@ class Autopilot:
         self.ref = ref
         if self.phase.done:
             self._advance_phase(t)
-        if self.armed and self._ground_idle():
-            self._auto_disarm(t)
-        if not self.armed or self._ground_idle():
+        ground_idle = self._ground_idle()
+        if self.armed and ground_idle:
+            self._auto_disarm(t)          # may disarm
+        if not self.armed or ground_idle:
             self._flying = False
             self.u = self._idle_command()
             return self.u
