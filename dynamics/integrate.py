@@ -207,9 +207,11 @@ class Plant:
         self.time += dt
         return self.state
 
-    def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None,
+                            load: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension (N) and the load's position
-        (world ENU, m) at the start of the period.
+        (world ENU, m) at the start of the period, written into ``load`` when given (a float 3-vector, e.g. a view of
+        the log's row), else a new vector.
 
         Taut, without actuator dynamics and away from the ground, in one compiled call
         (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls; the cable (one
@@ -219,30 +221,35 @@ class Plant:
         x = self.state.x
         u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (4,) or not self._one_call_possible(n, x, h):
-            return self._tension_then_update(u, dt, d)
+            return self._tension_then_update(u, dt, d, load)
         d_start = self._d                   # what tension_and_load reads: the last period's disturbance
         self._d = _generalized_force(d)
         # the rod's update steps without a disturbance when there is none; the cable's substep with its zeros
         d_step = self._d if self.cable or d is not None else _NO_FORCE
-        us, y, load = np.empty(4), np.empty(20), np.empty(3)
+        us, y = np.empty(4), np.empty(20)
+        at = np.empty(3) if load is None else load
         end = np.empty(1) if self.cable else _NO_FORCE          # the cable's tension at the step's end
         t = _taut_tension_and_rk4(self._kernel_params, x, u, self._u_min, self._u_max, d_start, d_step, h, n, us, y,
-                                  load, end)
+                                  at, end)
         if self.cable and not self._stays_taut_in_the_air(y, end.item(0)):
             self._d = d_start               # the period again, on the path that locates the event
-            return self._tension_then_update(u, dt, d)
+            return self._tension_then_update(u, dt, d, load)
         self.last_input = us
         self.state = State.adopt(y)
         if self.cable:
             self._gamma2 = y.item(9)
         self._steps += 1
         self.time += dt
-        return t, load
+        return t, at
 
-    def _tension_then_update(self, u: np.ndarray, dt: float, d: np.ndarray | None) -> tuple[float, np.ndarray]:
-        start = self.tension_and_load(u)
+    def _tension_then_update(self, u: np.ndarray, dt: float, d: np.ndarray | None,
+                             load: np.ndarray | None) -> tuple[float, np.ndarray]:
+        t, at = self.tension_and_load(u)
         self.update(u, dt, d)
-        return start
+        if load is None:
+            return t, at
+        load[:] = at
+        return t, load
 
     def _one_call_possible(self, n: int, x: np.ndarray, h: float) -> bool:
         """Whether the period can go through :func:`~dynamics.compiled.taut_tension_and_rk4`: taut, ideal actuators,

@@ -48,9 +48,14 @@ def _noise_layout(c: SitlConfig) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def _tether_columns(tension: float, p4, taut: bool, on_ground: bool) -> np.ndarray:
-    """flightlog.log.TETHER_COLUMNS: tension, taut, load x y z, on_ground."""
-    px, py, pz = p4.tolist()
-    return np.array([tension, float(taut), px, py, pz, float(on_ground)])
+    """flightlog.log.TETHER_COLUMNS: tension, taut, load x y z (``_LOAD_COLUMNS``), on_ground."""
+    row = np.empty(6)
+    row[0], row[1], row[5] = tension, taut, on_ground
+    row[_LOAD_COLUMNS] = p4
+    return row
+
+
+_LOAD_COLUMNS = slice(2, 5)
 
 
 def _with_initial(x0: np.ndarray, spawn: np.ndarray, initial: dict[int, float] | None) -> np.ndarray:
@@ -170,9 +175,10 @@ class SitlVehicle:
         sink_before = -plant.state.x.item(12)
         touching_before = contact is not None and contact.gear.touching        # on_ground(), as below
         row = None
-        if tether_row:
-            taut = plant.taut
-            row = _tether_columns(*plant.update_with_tension(u, dt, self.d), taut, touching_before)
+        if tether_row:                # _tether_columns, the load's position written by the plant's step
+            row = np.empty(6)
+            row[1], row[5] = plant.taut, touching_before
+            row[0] = plant.update_with_tension(u, dt, self.d, load=row[_LOAD_COLUMNS])[0]
         else:
             plant.update(u, dt, self.d)
         touching = contact is not None and contact.gear.touching
