@@ -18,6 +18,9 @@ class State:
 
     The arrays are views into one 20-vector (``x``), so the integrator can work
     on flat arrays while callers read ``state.position`` or ``state.gamma``.
+    A :class:`dynamics.integrate.Plant` step gives the plant a new State and
+    never writes into the old one's ``x``: the SITL's log rows and sensor
+    frames hold it without a copy.
     """
 
     x: np.ndarray = field(default_factory=lambda: np.zeros(20))

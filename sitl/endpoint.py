@@ -127,7 +127,7 @@ class SitlEndpoint:
             self.v.update(u)
             return None
         v = self.v
-        t, x, d = v.t, v.state.x.copy(), self._force_now()
+        t, x, d = v.t, v.state.x, self._force_now()       # the plant's step replaces x, never writes into it
         tether = v.update(u, tether_row=True)
         # v.u: u saturated as the plant applied it, VehicleParams.saturate's values
         return t, x, v.u, self.ref_pos, self.ref_psi, d, self.est_pos, tether

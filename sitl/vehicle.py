@@ -251,4 +251,5 @@ class SitlVehicle:
         if self._noise_sigma is not None:                     # one draw, in reading order (as one per reading)
             v[self._noise_at] += self._noise_draw()
         alt = self._home_alt + x.item(2) + (self._baro_draw() if self._baro_sigma > 0 else 0.0)
-        return SensorFrame(self.t, v, fixes, x.copy() if truth else None, isa_pressure_hpa(alt))
+        # the true state itself: the plant's step replaces it, never writes into it
+        return SensorFrame(self.t, v, fixes, x if truth else None, isa_pressure_hpa(alt))

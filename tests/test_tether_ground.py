@@ -280,7 +280,8 @@ def test_the_autopilot_starts_disarmed_on_the_ground_and_armed_in_the_air(ground
                          ids=["rod", "rod-substeps", "cable", "cable-slack", "cable-substeps", "landed"])
 def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monkeypatch):
     """``update(u, tether_row=True)`` (the log's cable columns computed with the step): the row ``tether_row(u)``
-    gives before ``update(u)``, and the same state after, bit for bit -- the rod and the taut cable in the air on
+    gives before ``update(u)``, and the same state after, bit for bit, in a new array (the old one, which the log's
+    row and the sensor frame hold, left as it was) -- the rod and the taut cable in the air on
     the fused call (the cable going slack on the separate ones, from the period where it does), with substeps and
     on the ground on the separate ones."""
     from dynamics import compiled, integrate
@@ -304,7 +305,10 @@ def test_update_with_the_tether_row_is_the_row_then_the_update(sets, fused, monk
         want = a.tether_row(u)
         a.update(u)
         fused_before, taut_before = len(calls), b.plant.taut
+        x_before = b.plant.state.x
+        x_was = x_before.copy()
         got = b.update(u, tether_row=True)
+        assert b.plant.state.x is not x_before and np.array_equal(x_before, x_was)    # replaced, never written
         if taut_before and not b.plant.taut and len(calls) > fused_before:
             slackened_after_the_fused_call.append(k)
         assert np.array_equal(got, want, equal_nan=True), k
