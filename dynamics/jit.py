@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Every file whose functions are compiled with :func:`kernel` (relative to the project root).
 KERNEL_FILES = ("dynamics/kinematics.py", "dynamics/linalg.py", "dynamics/compiled.py", "autopilot/control/cascade.py",
                 "autopilot/estimation/filter_kernels.py", "mavlink_contract/wire_values.py",
-                "autopilot/control/reference.py", "sim/bounds.py", "sim/log_block.py")
+                "autopilot/control/reference.py", "sim/bounds.py")
 
 
 def cache_dir() -> Path:

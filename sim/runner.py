@@ -49,7 +49,7 @@ from sitl.vehicle import SitlVehicle
 
 from . import metrics
 from .bounds import POSITION_BOUND, RATE_BOUND, TILT_BOUND, inside_bounds
-from .log_block import COLUMNS, DIST_AT, EST_AT, PSI_AT, REF_AT, TETHER_AT, U_AT, X_AT, fill_row
+from .log_block import COLUMNS, DIST_AT, EST_AT, PSI_AT, REF_AT, TETHER_AT, U_AT, X_AT
 from .scenario import Scenario, build_reference, load_scenario
 
 
@@ -96,10 +96,14 @@ class RunResult:
 # ---------------------------------------------------------------------------- the loop
 
 class LogRecorder:
-    """Rows of the SITL's log kept in memory, in preallocated blocks (and optionally written on through ``tee``).
+    """Rows of the SITL's log kept in memory, in blocks (and optionally written on through ``tee``).
 
     A row is t, x (20), u (4), reference position (3) and yaw, disturbance (3), estimate position (3, NaN
-    when none) and the tether columns (6, NaN when none): :data:`~sim.log_block.COLUMNS` values.
+    when none) and the tether columns (6, NaN when none): :data:`~sim.log_block.COLUMNS` values. A row's values
+    are kept as given and copied into the table a block at a time, every :attr:`BLOCK_ROWS` rows and when the
+    table is read: one numpy assignment per column group, the same bits as a copy per row at a fraction of its
+    cost. So a row's arrays must not be written into after :meth:`write` (the runner's never are: the plant's
+    step, the decoded answer and the tether row are new arrays every period).
     """
 
     BLOCK_ROWS = 1024
@@ -107,41 +111,55 @@ class LogRecorder:
     def __init__(self, tee=None):
         self.tee = tee
         self._blocks: list[np.ndarray] = []
-        self._n = self.BLOCK_ROWS             # rows used in the last block
+        self._rows: list[tuple] = []          # the rows not yet in a block
         self.has_tether = False
 
     def write(self, t, x, u, ref_pos, ref_psi, d, est_pos=None, tether=None) -> None:
-        if self._n == self.BLOCK_ROWS:
-            self._blocks.append(np.full((self.BLOCK_ROWS, COLUMNS), np.nan))
-            self._n = 0
-        block, i = self._blocks[-1], self._n
-        self._n += 1
+        """Keep one row (ValueError for a value whose length does not fit its columns)."""
+        if (len(x) != 20 or len(u) != 4 or len(ref_pos) != 3 or len(d) != 3
+                or (est_pos is not None and len(est_pos) != 3) or (tether is not None and len(tether) != 6)):
+            raise ValueError("a log row holds x (20), u (4), the reference position (3), the disturbance (3), the "
+                             "estimate position (3) and the tether columns (6)")
+        rows = self._rows
+        rows.append((t, x, u, ref_pos, ref_psi, d, est_pos, tether))
         if tether is not None:
             self.has_tether = True
-        nd = np.ndarray
-        if (type(x) is nd and type(u) is nd and type(ref_pos) is nd and type(d) is nd
-                and (est_pos is None or type(est_pos) is nd) and (tether is None or type(tether) is nd)):
-            fill_row(block, i, float(t), x, u, ref_pos, float(ref_psi), d, _EMPTY if est_pos is None else est_pos,
-                     _EMPTY if tether is None else tether)
-        else:                              # lists, tuples: the same code uncompiled, numpy's slice assignments
-            fill_row.py_func(block, i, t, x, u, ref_pos, ref_psi, d,
-                             _EMPTY if est_pos is None else np.asarray(est_pos, dtype=float),
-                             _EMPTY if tether is None else np.asarray(tether, dtype=float))
+        if len(rows) == self.BLOCK_ROWS:
+            self._store_block()
         if self.tee is not None:
             self.tee.write(t, x, u, ref_pos, ref_psi, d, est_pos=est_pos, tether=tether)
 
+    def _store_block(self) -> None:
+        """The kept rows as one block of the table."""
+        rows, self._rows = self._rows, []
+        block = np.full((len(rows), COLUMNS), np.nan)
+        t, x, u, ref_pos, ref_psi, d, est_pos, tether = zip(*rows)
+        block[:, 0], block[:, X_AT:U_AT], block[:, U_AT:REF_AT], block[:, REF_AT:PSI_AT] = t, x, u, ref_pos
+        block[:, PSI_AT], block[:, DIST_AT:EST_AT] = ref_psi, d
+        _put_given(block[:, EST_AT:TETHER_AT], est_pos)
+        _put_given(block[:, TETHER_AT:COLUMNS], tether)
+        self._blocks.append(block)
+
     def table(self) -> np.ndarray:
         """Every row so far, shape (rows, :data:`~sim.log_block.COLUMNS`)."""
+        if self._rows:
+            self._store_block()
         if not self._blocks:
             return np.zeros((0, COLUMNS))
-        return np.concatenate(self._blocks[:-1] + [self._blocks[-1][:self._n]])
+        return np.concatenate(self._blocks)
 
     def close(self) -> None:
         if self.tee is not None:
             self.tee.close()
 
 
-_EMPTY = np.empty(0)
+def _put_given(columns: np.ndarray, values: tuple) -> None:
+    """``columns[i] = values[i]`` for every value that is not None (those rows stay NaN)."""
+    given = [i for i, v in enumerate(values) if v is not None]
+    if len(given) == len(values):
+        columns[:] = values
+    elif given:
+        columns[given] = [values[i] for i in given]
 
 
 @dataclass

@@ -151,15 +151,17 @@ def test_divergence_compiled_fast_path_decides_as_the_named_checks():
     assert cases == 4 * 20 * len(edges)
 
 
-def test_log_recorder_compiled_row_equals_numpy_assignments_and_keeps_their_errors():
-    """LogRecorder.write's compiled row (arrays) against the same values as lists (numpy's slice assignments):
-    the same bits in every column, NaN left where no estimate or tether is given, over a block boundary; a value
-    of the wrong length is a ValueError on either path."""
+def test_log_recorder_keeps_every_value_bit_for_bit_over_blocks_and_refuses_wrong_lengths():
+    """LogRecorder.write's rows, kept and stored a block at a time, read back as the values given, bit for bit, over
+    two block boundaries and with the table read in between (its last block partial), from arrays or from lists;
+    NaN where no estimate or tether is given; a value of the wrong length is a ValueError at once, the rows before
+    it kept."""
     from sim.runner import LogRecorder
 
     rng = np.random.default_rng(3)
     arrays, lists = LogRecorder(), LogRecorder()
-    n = LogRecorder.BLOCK_ROWS + 5
+    n = 2 * LogRecorder.BLOCK_ROWS + 5
+    want = np.full((n, 41), np.nan)
     for k in range(n):
         t, x, u, ref, psi, d = k * 0.01, rng.normal(size=20), rng.normal(size=4), rng.normal(size=3), \
             float(rng.normal()), rng.normal(size=3)
@@ -168,14 +170,25 @@ def test_log_recorder_compiled_row_equals_numpy_assignments_and_keeps_their_erro
         arrays.write(t, x, u, ref, psi, d, est_pos=est, tether=tether)
         lists.write(t, x.tolist(), u.tolist(), ref.tolist(), psi, d.tolist(),
                     est_pos=None if est is None else est.tolist(), tether=None if tether is None else tether.tolist())
+        want[k, :32] = [t, *x, *u, *ref, psi, *d]
+        if est is not None:
+            want[k, 32:35] = est
+        if tether is not None:
+            want[k, 35:] = tether
+        if k == 700:                       # read mid-block: the rows so far, then writing goes on
+            np.testing.assert_array_equal(arrays.table(), want[:701])
     a, b = arrays.table(), lists.table()
     assert a.shape == b.shape == (n, 41)
-    np.testing.assert_array_equal(a, b)                     # NaN where the other is NaN
+    np.testing.assert_array_equal(a, want)                  # NaN where the other is NaN
+    np.testing.assert_array_equal(b, want)
     assert np.isnan(a[0, 32:41]).all() and not np.isnan(a[5, 32:41]).any()
     assert arrays.has_tether and lists.has_tether
     for recorder, x in ((arrays, np.zeros(5)), (lists, [0.0] * 5)):
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="x \\(20\\)"):
             recorder.write(1.0, x, np.zeros(4), np.zeros(3), 0.0, np.zeros(3))
+        assert recorder.table().shape == (n, 41)
+    with pytest.raises(ValueError):
+        arrays.write(1.0, np.zeros(20), np.zeros(4), np.zeros(3), 0.0, np.zeros(3), tether=np.zeros(5))
 
 
 def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
