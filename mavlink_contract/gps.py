@@ -11,6 +11,7 @@ the only code that turns one into the other.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,7 +169,7 @@ class GpsFixDecoder:
         self.home = home
         self.keep = keep
         self.rejected = 0
-        self.last_raw_fields: dict | None = None
+        self.last_raw_fields: Mapping | None = None      # MessageFields of the newest fix's GPS_RAW_INT
         self._raw: dict[int, object] = {}
         self._vel: dict[int, object] = {}
 
@@ -202,9 +203,33 @@ class GpsFixDecoder:
             self.rejected += 1
             return None
         v = (vel.ve * 0.01, vel.vn * 0.01, -(vel.vd * 0.01))    # cm/s NED -> m/s ENU, as frames.ned_to_enu
-        self.last_raw_fields = {f: getattr(raw, f) for f in raw.get_fieldnames()}
+        self.last_raw_fields = MessageFields(raw)
         t = key * 1e-6
-        return GpsFix(seq=None, t_validity=t, t_available=t, time_usec=int(key), p_enu=(e, n, u),
-                      v_enu=v, lat_deg=lat, lon_deg=lon, alt_m=alt,
-                      h_acc_m=raw.h_acc * 1e-3, v_acc_m=raw.v_acc * 1e-3, vel_acc_m_s=raw.vel_acc * 1e-3,
-                      fix_type=int(raw.fix_type), satellites_visible=int(raw.satellites_visible))
+        # GpsFix(seq, t_validity, t_available, time_usec, p_enu, v_enu, lat_deg, lon_deg, alt_m, h_acc_m, v_acc_m,
+        #        vel_acc_m_s, fix_type, satellites_visible)
+        return GpsFix(None, t, t, int(key), (e, n, u), v, lat, lon, alt, raw.h_acc * 1e-3, raw.v_acc * 1e-3,
+                      raw.vel_acc * 1e-3, int(raw.fix_type), int(raw.satellites_visible))
+
+
+class MessageFields(Mapping):
+    """A received message's fields as a read-only mapping (name: value), read from the message when asked: what a
+    fix's GPS_RAW_INT holds, built only where a ground station's stream forwards it."""
+
+    __slots__ = ("_msg",)
+
+    def __init__(self, msg):
+        self._msg = msg
+
+    def __getitem__(self, name: str):
+        if name not in self._msg.get_fieldnames():
+            raise KeyError(name)
+        return getattr(self._msg, name)
+
+    def __iter__(self):
+        return iter(self._msg.get_fieldnames())
+
+    def __len__(self) -> int:
+        return len(self._msg.get_fieldnames())
+
+    def __repr__(self) -> str:
+        return f"MessageFields({dict(self)!r})"

@@ -217,7 +217,7 @@ class DgpsEmulator:
                 k1 += 1
             p = np.asarray(p_enu, dtype=float).reshape(3)
             v = np.asarray(v_enu, dtype=float).reshape(3)
-            self._take(np.arange(k0, k1), t, p, v)
+            self._take(range(k0, k1), t, p, v)
             self._next_k = k1
         pending = self._pending
         out = []
@@ -243,13 +243,15 @@ class DgpsEmulator:
         each, taken from the streams in blocks: the same values as ``standard_normal((m, 6))`` and ``random(m)``
         per call, since a stream's draws do not depend on how many are asked for at once."""
         rows, drops = self._noise_rows, self._drop_draws
+        if m == 1 and rows:                # the usual call: one fix
+            return [rows.pop()], [drops.pop()]
         while len(rows) < m:
             block = self._noise_rng.standard_normal((self._DRAW_BLOCK, 6)).tolist()
             rows[:0] = block[::-1]
             drops[:0] = self._drop_rng.random(self._DRAW_BLOCK).tolist()[::-1]
         return [rows.pop() for _ in range(m)], [drops.pop() for _ in range(m)]
 
-    def _take(self, ks: np.ndarray, t: float, p: np.ndarray, v: np.ndarray) -> None:
+    def _take(self, ks: range, t: float, p: np.ndarray, v: np.ndarray) -> None:
         """Measure fixes ks (batched; same draws as one at a time) and queue the kept ones."""
         prm = self.params
         m = len(ks)
@@ -259,18 +261,17 @@ class DgpsEmulator:
         px, py, pz = p.tolist()
         vx, vy, vz = v.tolist()
         self.fixes_taken += m
-        for i, k in enumerate(ks.tolist()):
+        for i, k in enumerate(ks):
             tk = self.fix_time(k)
-            if uniform[i] < prm.dropout_prob or self._in_outage(tk):
+            if uniform[i] < prm.dropout_prob or (prm.outages and self._in_outage(tk)):
                 self.fixes_dropped += 1
                 continue
             # p + (t_k - t) v + noise, v + noise: float by float, the order numpy's arrays summed in
             dt, (n0, n1, n2, n3, n4, n5) = tk - t, z[i]
             pm = ((px + dt * vx) + n0 * sp, (py + dt * vy) + n1 * sp, (pz + dt * vz) + n2 * sp)
             lat, lon, alt = enu_to_geodetic(*pm, self.home)
-            self._pending.append(GpsFix(
-                seq=k, t_validity=tk, t_available=tk + prm.latency_s, time_usec=self._fix_usec(k),
-                p_enu=pm, v_enu=(vx + n3 * sv, vy + n4 * sv, vz + n5 * sv),
-                lat_deg=lat, lon_deg=lon, alt_m=alt,
-                h_acc_m=prm.pos_sigma_m, v_acc_m=prm.pos_sigma_m, vel_acc_m_s=prm.vel_sigma_m_s,
-                fix_type=GPS_FIX_TYPE_DGPS, satellites_visible=prm.satellites))
+            # GpsFix(seq, t_validity, t_available, time_usec, p_enu, v_enu, lat_deg, lon_deg, alt_m, h_acc_m,
+            #        v_acc_m, vel_acc_m_s, fix_type, satellites_visible)
+            self._pending.append(GpsFix(k, tk, tk + prm.latency_s, self._fix_usec(k), pm,
+                                        (vx + n3 * sv, vy + n4 * sv, vz + n5 * sv), lat, lon, alt, sp, sp, sv,
+                                        GPS_FIX_TYPE_DGPS, prm.satellites))
