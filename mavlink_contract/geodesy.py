@@ -120,6 +120,8 @@ _NUMBER = (float, int)
 
 def _scalars(a, b, c) -> bool:
     """All three plain numbers (float, int or a numpy float, not a bool): the math-module paths apply."""
+    if type(a) is float and type(b) is float and type(c) is float:     # the usual call, at once
+        return True
     return (isinstance(a, _NUMBER) and isinstance(b, _NUMBER) and isinstance(c, _NUMBER)
             and bool not in (type(a), type(b), type(c)))
 

@@ -134,8 +134,9 @@ class LogRecorder:
         rows, self._rows = self._rows, []
         block = np.full((len(rows), COLUMNS), np.nan)
         t, x, u, ref_pos, ref_psi, d, est_pos, tether = zip(*rows)
-        block[:, 0], block[:, X_AT:U_AT], block[:, U_AT:REF_AT], block[:, REF_AT:PSI_AT] = t, x, u, ref_pos
-        block[:, PSI_AT], block[:, DIST_AT:EST_AT] = ref_psi, d
+        block[:, 0], block[:, PSI_AT] = t, ref_psi
+        for values, at, end in ((x, X_AT, U_AT), (u, U_AT, REF_AT), (ref_pos, REF_AT, PSI_AT), (d, DIST_AT, EST_AT)):
+            block[:, at:end] = np.concatenate(values).reshape(len(rows), end - at)   # cheaper than the sequence
         _put_given(block[:, EST_AT:TETHER_AT], est_pos)
         _put_given(block[:, TETHER_AT:COLUMNS], tether)
         self._blocks.append(block)
@@ -153,13 +154,18 @@ class LogRecorder:
             self.tee.close()
 
 
+_NONE = type(None)
+
+
 def _put_given(columns: np.ndarray, values: tuple) -> None:
-    """``columns[i] = values[i]`` for every value that is not None (those rows stay NaN)."""
+    """``columns[i] = values[i]`` for every value that is not None (those rows stay NaN), all of them in one copy of
+    their values joined (cheaper than numpy's assignment of the sequence)."""
+    if _NONE not in set(map(type, values)):
+        columns[:] = np.concatenate(values).reshape(columns.shape)
+        return
     given = [i for i, v in enumerate(values) if v is not None]
-    if len(given) == len(values):
-        columns[:] = values
-    elif given:
-        columns[given] = [values[i] for i in given]
+    if given:
+        columns[given] = np.concatenate([values[i] for i in given]).reshape(len(given), columns.shape[1])
 
 
 @dataclass
