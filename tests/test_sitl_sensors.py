@@ -33,7 +33,7 @@ def test_readings_are_the_state_plus_one_draw_per_noisy_reading_in_frame_order(o
         for g, (value, sigma) in zip(got, expected):
             want = value + ref.normal(0.0, sigma, value.shape) if sigma > 0 else value
             assert np.array_equal(g, want)
-        assert np.array_equal(frame.truth, x) and frame.truth is not x
+        assert frame.truth is x            # the plant's state itself: a step replaces it, never writes into it
         v.t += 0.01
 
 
