@@ -57,6 +57,15 @@ _NO_FORCE = np.empty(0)
 _taut_tension_and_rk4 = entry_on_first_call(compiled.taut_tension_and_rk4, globals(), "_taut_tension_and_rk4")
 
 
+def _float_vector_out(a, n: int) -> bool:
+    """Whether ``a`` is a writable contiguous float64 numpy vector of ``n`` values (what a kernel may write into)."""
+    return (type(a) is np.ndarray and a.shape == (n,) and a.strides == _ONE_FLOAT and a.dtype == _F64
+            and a.flags.writeable)
+
+
+_ONE_FLOAT, _F64 = (8,), np.dtype(np.float64)
+
+
 def _generalized_force(d) -> np.ndarray:
     """The generalized disturbance ``d`` (10, None: zeros) as a contiguous float vector (ValueError for another
     length)."""
@@ -207,16 +216,19 @@ class Plant:
         self.time += dt
         return self.state
 
-    def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None,
+    def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None, *,
                             load: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension (N) and the load's position
-        (world ENU, m) at the start of the period, written into ``load`` when given (a float 3-vector, e.g. a view of
-        the log's row), else a new vector.
+        (world ENU, m) at the start of the period, written into ``load`` when given (a writable contiguous float
+        3-vector, e.g. a view of the log's row; ValueError for another), else a new vector.
 
         Taut, without actuator dynamics and away from the ground, in one compiled call
         (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls; the cable (one
         substep) also needs the tension at the step's end, and takes the two calls' path when it would go slack.
         """
+        if load is not None and not _float_vector_out(load, 3):
+            raise ValueError(f"update_with_tension writes the load's position into a writable contiguous float "
+                             f"3-vector, not {type(load).__name__} {getattr(load, 'shape', '')}")
         n, h = self._substeps(dt)
         x = self.state.x
         u = np.ascontiguousarray(u, dtype=float)
@@ -227,10 +239,10 @@ class Plant:
         # the rod's update steps without a disturbance when there is none; the cable's substep with its zeros
         d_step = self._d if self.cable or d is not None else _NO_FORCE
         us, y = np.empty(4), np.empty(20)
-        at = np.empty(3) if load is None else load
+        load = np.empty(3) if load is None else load
         end = np.empty(1) if self.cable else _NO_FORCE          # the cable's tension at the step's end
         t = _taut_tension_and_rk4(self._kernel_params, x, u, self._u_min, self._u_max, d_start, d_step, h, n, us, y,
-                                  at, end)
+                                  load, end)
         if self.cable and not self._stays_taut_in_the_air(y, end.item(0)):
             self._d = d_start               # the period again, on the path that locates the event
             return self._tension_then_update(u, dt, d, load)
@@ -240,10 +252,10 @@ class Plant:
             self._gamma2 = y.item(9)
         self._steps += 1
         self.time += dt
-        return t, at
+        return t, load
 
     def _tension_then_update(self, u: np.ndarray, dt: float, d: np.ndarray | None,
-                             load: np.ndarray | None) -> tuple[float, np.ndarray]:
+                             load: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         t, at = self.tension_and_load(u)
         self.update(u, dt, d)
         if load is None:

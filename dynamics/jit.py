@@ -111,15 +111,17 @@ def entry_on_first_call(kernel, namespace: dict, name: str):
     dimensions or layout. So a site may use this only when every call passes the types of its first call:
     arrays the caller builds, or has converted, itself. With the environment variable
     :data:`CHECK_ENTRY_TYPES_ENV` set, every call is checked against the first call's types instead (TypeError
-    on a change). Without numba's compiler (``NUMBA_DISABLE_JIT``), ``namespace[name]`` becomes ``kernel``.
+    on a change). Without numba's compiler (``NUMBA_DISABLE_JIT``), or where the first call ran an overload
+    compiled for other types (numba converts, e.g., an int for a float), ``namespace[name]`` becomes ``kernel``.
     """
     def first_call(*args):
         result = kernel(*args)
-        if not hasattr(kernel, "overloads"):
+        compiled = getattr(kernel, "overloads", {}).get(tuple(kernel.typeof_pyval(a) for a in args)) \
+            if hasattr(kernel, "typeof_pyval") else None
+        if compiled is None:               # no compiler, or numba converted the arguments to another overload's
             namespace[name] = kernel
             return result
-        types = tuple(kernel.typeof_pyval(a) for a in args)
-        entry = kernel.overloads[types].entry_point
+        entry = compiled.entry_point
         namespace[name] = _type_checked(entry, args, name) if _checking_entry_types() else entry
         return result
 
