@@ -57,13 +57,7 @@ _NO_FORCE = np.empty(0)
 _taut_tension_and_rk4 = entry_on_first_call(compiled.taut_tension_and_rk4, globals(), "_taut_tension_and_rk4")
 
 
-def _float_vector_out(a, n: int) -> bool:
-    """Whether ``a`` is a writable contiguous float64 numpy vector of ``n`` values (what a kernel may write into)."""
-    return (type(a) is np.ndarray and a.shape == (n,) and a.strides == _ONE_FLOAT and a.dtype == _F64
-            and a.flags.writeable)
-
-
-_ONE_FLOAT, _F64 = (8,), np.dtype(np.float64)
+_F64 = np.dtype(np.float64)
 
 
 def _generalized_force(d) -> np.ndarray:
@@ -219,16 +213,18 @@ class Plant:
     def update_with_tension(self, u: np.ndarray, dt: float, d: np.ndarray | None = None, *,
                             load: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         """:meth:`tension_and_load` under ``u``, then :meth:`update`: returns the tension (N) and the load's position
-        (world ENU, m) at the start of the period, written into ``load`` when given (a writable contiguous float
-        3-vector, e.g. a view of the log's row; ValueError for another), else a new vector.
+        (world ENU, m) at the start of the period, written into ``load`` when given (a float vector of 3 values,
+        e.g. a view of the log's row; ValueError for another shape or dtype; contiguous and writable, as the
+        compiled step writes it, unchecked), else a new vector.
 
         Taut, without actuator dynamics and away from the ground, in one compiled call
         (:func:`dynamics.compiled.taut_tension_and_rk4`), the same arithmetic as the two calls; the cable (one
         substep) also needs the tension at the step's end, and takes the two calls' path when it would go slack.
         """
-        if load is not None and not _float_vector_out(load, 3):
-            raise ValueError(f"update_with_tension writes the load's position into a writable contiguous float "
-                             f"3-vector, not {type(load).__name__} {getattr(load, 'shape', '')}")
+        if load is not None and not (type(load) is np.ndarray and load.ndim == 1 and len(load) == 3
+                                     and load.dtype == _F64):
+            raise ValueError(f"update_with_tension writes the load's position into a float vector of 3 values, not "
+                             f"{type(load).__name__} {getattr(load, 'shape', '')}")
         n, h = self._substeps(dt)
         x = self.state.x
         u = np.ascontiguousarray(u, dtype=float)

@@ -272,8 +272,8 @@ def test_the_autopilot_starts_disarmed_on_the_ground_and_armed_in_the_air(ground
 
 def test_update_with_tension_writes_the_load_into_a_float_vector_only():
     """``Plant.update_with_tension(load=...)``: the load's position written into the vector given (a view of a row:
-    the values returned without it, bit for bit); anything but a writable contiguous float 3-vector is a ValueError
-    before the step (the compiled step would misread it), the plant left as it was."""
+    the values returned without it, bit for bit); another shape or dtype is a ValueError before the step (the
+    compiled step would misread it), the plant left as it was."""
     a, b = _sitl(spawn="air"), _sitl(spawn="air")
     u = a.equilibrium.u * 1.01
     row = np.full(6, np.nan)
@@ -281,14 +281,12 @@ def test_update_with_tension_writes_the_load_into_a_float_vector_only():
     want_t, want_load = b.plant.update_with_tension(u, 0.01, np.zeros(10))
     assert t == want_t and load.tolist() == want_load.tolist() == row[2:5].tolist()
     assert np.isnan(row[[0, 1, 5]]).all() and np.array_equal(a.plant.state.x, b.plant.state.x)
-    readonly = np.zeros(3)
-    readonly.setflags(write=False)
-    x = a.plant.state.x
-    for bad in (np.zeros((3, 1)), np.zeros(6)[::2], np.zeros(3, dtype=np.float32), np.zeros(4), [0.0, 0.0, 0.0],
-                readonly):
-        with pytest.raises(ValueError, match="3-vector"):
+    x, d = a.plant.state.x, a.plant._d
+    for bad in (np.zeros((3, 1)), np.zeros((1, 3)), np.zeros(3, dtype=np.float32), np.zeros(3, dtype=int), np.zeros(4),
+                [0.0, 0.0, 0.0]):
+        with pytest.raises(ValueError, match="float vector of 3 values"):
             a.plant.update_with_tension(u, 0.01, np.zeros(10), load=bad)
-        assert a.plant.state.x is x
+        assert a.plant.state.x is x and a.plant._d is d
 
 
 @pytest.mark.parametrize("sets, fused", [({"spawn": "air", "spawn_altitude_m": 5.0, "tether": "rod"}, 150),
