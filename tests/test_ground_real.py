@@ -187,9 +187,10 @@ def test_record_for_a_duration(pair, tmp_path):
 def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
     """Upload, start, record while the SITL flies the square from t = 0; plot the .tlog and the CSV.
 
-    The autopilot streams its telemetry by the wall clock, so the lockstep pair is capped at 10x real time
-    (``sitl.lockstep_speedup``): 32 rows in the recording measured; uncapped, a faster pair leaves fewer (9 at
-    about 36x).
+    The autopilot streams its telemetry by the wall clock, so the lockstep pair is capped at 5x real time
+    (``sitl.lockstep_speedup``): uncapped, a faster pair leaves fewer rows (9 at about 36x); at 10x (32 rows) a
+    fresh-clone run on the two loaded cores once lost the position stream for two of its periods, a gap of
+    simulated seconds in the resampled position.
     The recording is given a generous ``--duration`` and ended with Ctrl-C once the SITL has finished.
     """
     tlog, csv = tmp_path / "flight.tlog", tmp_path / "flight.csv"
@@ -213,7 +214,7 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
         assert p.returncode == 1 and "PREARM: no sensor frame yet" in p.stdout, p.stdout
         p = ok(fp.G("start"))                               # airborne spawn: armed at the first frame
         assert "COMMAND_ACK MISSION_START: accepted" in p.stdout
-        fp.start_sitl(30, speedup=10)                       # the mission flies from t = 0
+        fp.start_sitl(30, speedup=5)                        # the mission flies from t = 0
         assert fp.sitl.wait(60) == 0, fp.sitl_err.read_text()
         assert "completed at t=30.00" in fp.sitl_err.read_text()
         assert rec.poll() is None, rec.communicate()
@@ -258,7 +259,7 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
     flown = read_log(tlog)
     assert flown.t[-1] - flown.t[0] > 20.0                # sim time of the recorded flight
     xy = flown.q[:, :2]
-    # rows are the ATTITUDE samples (32 measured at 10x): the position, resampled onto them, is NaN only before its
+    # rows are the ATTITUDE samples (62 measured at 5x): the position, resampled onto them, is NaN only before its
     # first sample or after its last, as the end of a recording may cut it
     known = np.flatnonzero(np.isfinite(xy).all(axis=1))
     assert known.size >= 10 and known[-1] - known[0] + 1 == known.size, (len(xy), known)
