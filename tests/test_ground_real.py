@@ -189,7 +189,7 @@ def test_record_a_mission_flight_and_plot_it_and_the_sitl_log(tmp_path):
 
     The autopilot streams its telemetry by the wall clock, so the lockstep pair is capped at 5x real time
     (``sitl.lockstep_speedup``): uncapped, a faster pair leaves fewer rows (9 at about 36x); at 10x (32 rows) a
-    fresh-clone run on the two loaded cores once lost the position stream for two of its periods, a gap of
+    fresh-clone run on the two loaded cores once lost the position stream for over two of its periods, a gap of
     simulated seconds in the resampled position.
     The recording is given a generous ``--duration`` and ended with Ctrl-C once the SITL has finished.
     """
