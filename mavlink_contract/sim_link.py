@@ -276,12 +276,8 @@ class SensorFrameDecoder:
         if readings is None:
             self.rejected += 1
             return None
-        fixes = ()
-        if self._fixes:
-            fixes = tuple(self._fixes)
-            self._fixes = []
         readings += values[:8]
-        return SensorFrame(t, np.array(readings, dtype=float), fixes, self._truth.pop(time_usec, None),
+        return SensorFrame(t, np.array(readings, dtype=float), self._take_fixes(), self._truth.pop(time_usec, None),
                            self._pressure.pop(ms, math.nan))
 
     def received(self, frame: SensorFrame) -> SensorFrame | None:
@@ -309,13 +305,16 @@ class SensorFrameDecoder:
             t_rx = self._time_received(status, t, v)
             if t_rx is None:
                 return None
-        fixes = ()
-        if self._fixes:
-            fixes = tuple(self._fixes)
-            self._fixes = []
         if truth is not None:
             truth = None if status & wire_values.TRUTH_NONFINITE else v[_TRUTH_PART]
-        return SensorFrame(t_rx, v[_READINGS_PART], fixes, truth, v.item(wire_values.F_PRESSURE))
+        return SensorFrame(t_rx, v[_READINGS_PART], self._take_fixes(), truth, v.item(wire_values.F_PRESSURE))
+
+    def _take_fixes(self) -> tuple[GpsFix, ...]:
+        """The fixes decoded since the last frame, for the frame that completes now."""
+        if not self._fixes:
+            return ()
+        fixes, self._fixes = tuple(self._fixes), []
+        return fixes
 
     def _time_received(self, status: int, t: float, v: np.ndarray) -> float | None:
         """:meth:`received` 's frame time from ``frame_as_received`` 's nonzero ``status``, the rejections counted;
