@@ -57,7 +57,11 @@ def test_fixes_ride_on_the_next_frame_in_enu_at_wire_precision():
     assert np.allclose(fix.p_enu, fixes[0].p_enu, atol=0.012)       # degE7 (1.1 cm) and mm on the wire
     assert np.allclose(fix.v_enu, fixes[0].v_enu, atol=0.006)       # cm/s
     assert fix.t_validity == fixes[0].t_validity and fix.seq is None
-    assert dec.gps.last_raw_fields["satellites_visible"] == 12
+    raw = dec.gps.last_raw_fields                                    # the GPS_RAW_INT, read when asked
+    assert raw["satellites_visible"] == 12
+    assert dict(raw) == fixes[0].gps_raw_int_fields() and len(raw) == 16    # what the ground station is sent
+    with pytest.raises(KeyError):
+        raw["vn"]                                                    # HIL_GPS's, not GPS_RAW_INT's
 
 
 def test_malformed_and_implausible_data_is_dropped_and_counted():
